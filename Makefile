@@ -1,0 +1,41 @@
+# Set-up and checks. Every target creates .venv on first use.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install test test-slow lint format type demo clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(BIN)/ruff check mbtrpo tests
+	$(BIN)/ruff format --check mbtrpo tests
+
+format: $(STAMP)
+	$(BIN)/ruff format mbtrpo tests
+	$(BIN)/ruff check --fix mbtrpo tests
+
+type: $(STAMP)
+	$(BIN)/mypy mbtrpo
+
+# A small but real comparison of both planners on Pothole (about 2-3 minutes on two cores).
+demo: $(STAMP)
+	$(BIN)/mbtrpo run --task pothole --method rs-planner --epochs 4 --out results/demo
+	$(BIN)/mbtrpo run --task pothole --method eff-planner --epochs 4 --out results/demo
+	@echo "Demo results: $(CURDIR)/results/demo (read with pandas.read_parquet('results/demo/curves'))"
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

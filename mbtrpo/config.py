@@ -1,0 +1,197 @@
+"""Typed, validated configuration of one experiment; the paper's constants are the defaults.
+
+A configuration is built from defaults, then a YAML file (``--config``), then CLI flags, then
+``--set section.key=value`` overrides. Every field is checked (unknown keys are errors), and any
+problem surfaces as a :class:`ConfigError` whose message names the field in one line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+Method = Literal["rs-planner", "eff-planner"]
+METHODS: tuple[str, ...] = ("rs-planner", "eff-planner")
+
+
+class ConfigError(ValueError):
+    """A configuration problem, with a one-line message that names the offending field."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class DynamicsConfig(_Section):
+    """The dynamics model f(s, a) = s' − s and its training (Nagabandi et al. 2017)."""
+
+    hidden_sizes: tuple[int, ...] = Field((500, 500), min_length=1)
+    """Widths of the hidden ReLU layers."""
+    learning_rate: float = Field(1e-3, gt=0)
+    """Adam step size."""
+    batch_size: int = Field(512, gt=0)
+    """Minibatch size (transitions)."""
+    noise_std: float = Field(0.01, ge=0)
+    """Std of the zero-mean Gaussian noise on normalised inputs and targets (1% of the data's)."""
+    pretrain_epochs: int = Field(60, ge=0)
+    """Passes over D_rand before the first planning epoch."""
+    finetune_epochs: int = Field(5, ge=0)
+    """Passes over the fine-tuning data after every planning epoch."""
+
+    @field_validator("hidden_sizes")
+    @classmethod
+    def _positive_widths(cls, value: tuple[int, ...]) -> tuple[int, ...]:
+        if any(width <= 0 for width in value):
+            raise ValueError("every hidden width must be > 0")
+        return value
+
+
+class RandomShootingConfig(_Section):
+    """The random-shooting MPC planner of Nagabandi et al. (2017)."""
+
+    num_sequences: int = Field(400, gt=0)
+    """K: action sequences sampled per real step."""
+    horizon: int = Field(10, gt=0)
+    """H: length of each action sequence."""
+
+
+class EffectiveActionConfig(_Section):
+    """The effective-action planner (the paper's Algorithm 1)."""
+
+    initial_sequences: int = Field(100, gt=0)
+    """K: sequences in the first plan of every real step."""
+    added_sequences: int = Field(10, gt=0)
+    """v: new sequences added at each re-plan."""
+    max_replans: int = Field(30, ge=0)
+    """Y: re-plans allowed in one state before the best action seen is executed."""
+    horizon: int = Field(10, gt=0)
+    """H: length of each action sequence."""
+
+
+class TeacherConfig(_Section):
+    """The model-based teacher loop."""
+
+    epochs: int = Field(30, ge=0)
+    """Planning epochs; each is ``steps_per_epoch`` real MPC steps followed by fine-tuning."""
+    steps_per_epoch: int = Field(512, gt=0)
+    """Real steps per epoch (the paper: 512)."""
+    pretrain_samples: int | None = Field(None, ge=0)
+    """Size of D_rand; None takes the task's default (Pothole: 3000)."""
+    aggregation: bool = True
+    """Fine-tune on D_rand ∪ D_RL (True) or on D_RL alone (False, the paper's ablation)."""
+
+
+class ExperimentConfig(_Section):
+    """One experiment: a task, a method and a seed, with every stage's settings."""
+
+    experiment: str = Field("default", min_length=1)
+    """Free-form name grouping runs in the result store."""
+    task: str = "pothole"
+    """Registered task name (see ``mbtrpo.tasks.task_names()``)."""
+    method: Method = "eff-planner"
+    """``rs-planner`` (random shooting) or ``eff-planner`` (effective actions)."""
+    seed: int = Field(0, ge=0)
+    """Seeds the environment, the random data, the model initialisation and the planner."""
+    threads: int = Field(1, gt=0)
+    """torch CPU threads of this run (1 suits one-CPU sweep trials)."""
+    dynamics: DynamicsConfig = DynamicsConfig()
+    random_shooting: RandomShootingConfig = RandomShootingConfig()
+    effective_action: EffectiveActionConfig = EffectiveActionConfig()
+    teacher: TeacherConfig = TeacherConfig()
+
+    @field_validator("task")
+    @classmethod
+    def _known_task(cls, value: str) -> str:
+        from mbtrpo.tasks import task_names
+
+        if value not in task_names():
+            raise ValueError(f"unknown task {value!r}; known tasks: {', '.join(task_names())}")
+        return value
+
+    def canonical_json(self) -> str:
+        """The full configuration as JSON with sorted keys (stable across runs)."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def run_id(self) -> str:
+        """A short id derived from the full configuration: same config, same id."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+
+
+def _describe(error: ValidationError) -> str:
+    """The first validation problem as ``field.path: message (got value)``."""
+    first = error.errors()[0]
+    location = ".".join(str(part) for part in first["loc"]) or "config"
+    message = first["msg"]
+    if first["type"] == "extra_forbidden":
+        message = "unknown key"
+    elif first["type"] == "literal_error" and location == "method":
+        message = f"unknown method; choose one of {', '.join(METHODS)}"
+    if "input" in first and first["type"] not in ("extra_forbidden", "missing"):
+        return f"{location}: {message} (got {first['input']!r})"
+    return f"{location}: {message}"
+
+
+def _set_nested(values: dict[str, Any], dotted_key: str, value: Any) -> None:
+    """Set ``values[a][b] = value`` for ``dotted_key == "a.b"``, creating sections."""
+    *sections, key = dotted_key.split(".")
+    target = values
+    for section in sections:
+        existing = target.setdefault(section, {})
+        if not isinstance(existing, dict):
+            raise ConfigError(f"{dotted_key}: {section} is not a section")
+        target = existing
+    target[key] = value
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse ``key=value`` from ``--set``; the value is read as YAML (``5``, ``true``, ``[1, 2]``)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {text!r}: expected key=value")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.strip(), value
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping of configuration values; problems raise :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ConfigError(f"config file {path}: cannot read ({error.strerror})") from None
+    try:
+        values = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"config file {path}: not valid YAML{where}") from None
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise ConfigError(f"config file {path}: expected a mapping of keys to values")
+    return values
+
+
+def build_config(
+    file_values: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
+    assignments: list[tuple[str, Any]] | None = None,
+) -> ExperimentConfig:
+    """Defaults < ``file_values`` < ``overrides`` (dotted keys) < ``assignments`` (dotted keys)."""
+    values: dict[str, Any] = json.loads(json.dumps(file_values or {}, default=str))
+    for key, value in (overrides or {}).items():
+        _set_nested(values, key, value)
+    for key, value in assignments or []:
+        _set_nested(values, key, value)
+    try:
+        return ExperimentConfig.model_validate(values)
+    except ValidationError as error:
+        raise ConfigError(_describe(error)) from None

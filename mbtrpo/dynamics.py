@@ -1,0 +1,155 @@
+"""The learned dynamics model f_θ(s, a) = s' − s (paper Equation 1; Nagabandi et al. 2017).
+
+An MLP maps the z-normalised input (s, a) to the z-normalised state change. The normalisation
+statistics are buffers of the module, recomputed from the training data at every :func:`fit`
+(Nagabandi et al. do the same on the aggregated data), so that a saved model carries them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import Tensor, nn
+
+from mbtrpo.config import DynamicsConfig
+from mbtrpo.data import Transitions
+
+# Columns whose std is below this are treated as constant: dividing by ~0 would blow them up.
+MIN_STD = 1e-6
+
+
+def _mean_and_std(values: Tensor) -> tuple[Tensor, Tensor]:
+    """Column mean and std of ``values[N, D]``; constant columns get std 1."""
+    mean = values.mean(dim=0)
+    std = values.std(dim=0, correction=0) if values.shape[0] > 1 else torch.ones_like(mean)
+    return mean, torch.where(std < MIN_STD, torch.ones_like(std), std)
+
+
+class DeltaDynamicsModel(nn.Module):
+    """MLP predicting the state change, with the data's normalisation built in.
+
+    Args:
+        state_dim: S, the size of a state.
+        action_dim: A, the size of an action.
+        hidden_sizes: widths of the hidden ReLU layers (paper: two of 500).
+    """
+
+    def __init__(self, state_dim: int, action_dim: int, hidden_sizes: tuple[int, ...]) -> None:
+        super().__init__()
+        self.state_dim = state_dim
+        self.action_dim = action_dim
+        self.hidden_sizes = tuple(hidden_sizes)
+        layers: list[nn.Module] = []
+        width = state_dim + action_dim
+        for hidden in hidden_sizes:
+            layers += [nn.Linear(width, hidden), nn.ReLU()]
+            width = hidden
+        layers.append(nn.Linear(width, state_dim))
+        self.network = nn.Sequential(*layers)
+        self.input_mean: Tensor
+        self.input_std: Tensor
+        self.delta_mean: Tensor
+        self.delta_std: Tensor
+        self.register_buffer("input_mean", torch.zeros(state_dim + action_dim))
+        self.register_buffer("input_std", torch.ones(state_dim + action_dim))
+        self.register_buffer("delta_mean", torch.zeros(state_dim))
+        self.register_buffer("delta_std", torch.ones(state_dim))
+
+    def set_normalisation(self, data: Transitions) -> None:
+        """Set input and target statistics from ``data``."""
+        self.input_mean, self.input_std = _mean_and_std(data.inputs())
+        self.delta_mean, self.delta_std = _mean_and_std(data.deltas())
+
+    def forward(self, normalised_input: Tensor) -> Tensor:
+        """Normalised (s, a) of shape [B, S + A] -> normalised state change [B, S]."""
+        out: Tensor = self.network(normalised_input)
+        return out
+
+    def predict_next(self, state: Tensor, action: Tensor) -> Tensor:
+        """Predicted next state s + f(s, a) for ``state[B, S]``, ``action[B, A]`` -> [B, S]."""
+        normalised = (torch.cat((state, action), dim=-1) - self.input_mean) / self.input_std
+        return state + self.forward(normalised) * self.delta_std + self.delta_mean
+
+    def save(self, path: str | Path) -> None:
+        """Write weights, statistics and architecture to ``path`` (a torch file)."""
+        torch.save(
+            {
+                "state_dim": self.state_dim,
+                "action_dim": self.action_dim,
+                "hidden_sizes": self.hidden_sizes,
+                "state_dict": self.state_dict(),
+            },
+            path,
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> DeltaDynamicsModel:
+        """Read a model written by :meth:`save`."""
+        saved = torch.load(path, weights_only=True)
+        model = cls(saved["state_dim"], saved["action_dim"], tuple(saved["hidden_sizes"]))
+        model.load_state_dict(saved["state_dict"])
+        return model
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What one call of :func:`fit` did."""
+
+    epochs: int
+    final_loss: float
+    """Mean training loss (MSE in normalised units, noise included) over the last epoch."""
+
+
+def fit(
+    model: DeltaDynamicsModel,
+    data: Transitions,
+    config: DynamicsConfig,
+    epochs: int,
+    generator: torch.Generator,
+    optimizer: torch.optim.Optimizer | None = None,
+) -> FitResult:
+    """Train ``model`` on ``data`` for ``epochs`` passes of shuffled minibatches (Equation 2).
+
+    Normalisation is recomputed from ``data`` first. Zero-mean Gaussian noise of std
+    ``config.noise_std`` (in normalised units, i.e. a fraction of the data's std) is added to
+    inputs and targets, as in the paper's preprocessing. Passing the same ``optimizer`` across
+    calls keeps Adam's moments when fine-tuning.
+    """
+    if len(data) == 0:
+        raise ValueError("cannot fit the dynamics model on an empty data set")
+    if epochs == 0:
+        return FitResult(epochs=0, final_loss=float("nan"))
+    model.set_normalisation(data)
+    inputs = (data.inputs() - model.input_mean) / model.input_std
+    targets = (data.deltas() - model.delta_mean) / model.delta_std
+    if optimizer is None:
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    model.train()
+    last_epoch_loss = float("nan")
+    for _ in range(epochs):
+        order = torch.randperm(len(data), generator=generator)
+        total, count = 0.0, 0
+        for start in range(0, len(data), config.batch_size):
+            batch = order[start : start + config.batch_size]
+            x, y = inputs[batch], targets[batch]
+            if config.noise_std > 0:
+                x = x + config.noise_std * torch.randn(x.shape, generator=generator)
+                y = y + config.noise_std * torch.randn(y.shape, generator=generator)
+            loss = nn.functional.mse_loss(model(x), y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(batch)
+            count += len(batch)
+        last_epoch_loss = total / count
+    model.eval()
+    return FitResult(epochs=epochs, final_loss=last_epoch_loss)
+
+
+@torch.inference_mode()
+def prediction_error(model: DeltaDynamicsModel, data: Transitions) -> float:
+    """Mean Euclidean distance between predicted and real next states (state units)."""
+    predicted = model.predict_next(data.states, data.actions)
+    return float(torch.linalg.vector_norm(predicted - data.next_states, dim=-1).mean())

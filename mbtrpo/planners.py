@@ -1,0 +1,213 @@
+"""MPC planners over a learned dynamics model, batched over the whole population of sequences.
+
+Both planners score action sequences by rolling them through the model (one batched model call
+per horizon step for all sequences) and summing the task's reward on the predicted transitions
+(paper Equation 3). Only the first action of the chosen sequence is executed (MPC).
+
+- :class:`RandomShootingPlanner`: Nagabandi et al. (2017), K=400, H=10.
+- :class:`EffectiveActionPlanner`: the paper's Algorithm 1. K=100 sequences first; while the best
+  sequence's first action is not *effective* (its predicted reward is not > 0, Equation 5) and
+  fewer than Y=30 re-plans happened, v=10 new sequences join the pool and the best is chosen
+  again. Only the new sequences are evaluated; earlier results are kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+from torch import Tensor
+
+from mbtrpo.config import EffectiveActionConfig, RandomShootingConfig
+from mbtrpo.tasks.base import BatchedReward
+
+
+class NextStateModel(Protocol):
+    """Anything that predicts next states: ``predict_next(state[B, S], action[B, A]) -> [B, S]``."""
+
+    def predict_next(self, state: Tensor, action: Tensor) -> Tensor: ...
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The outcome of planning in one real state."""
+
+    action: Tensor
+    """First action of the chosen sequence, shape [A]."""
+    predicted_return: float
+    """Predicted sum of rewards of the chosen sequence over the horizon."""
+    first_reward: float
+    """Predicted reward of the chosen first action."""
+    replans: int
+    """Re-plans it took (always 0 for random shooting)."""
+
+
+class Planner(Protocol):
+    """A planner maps the current real state (shape [S]) to a :class:`Plan`."""
+
+    def plan(self, state: Tensor) -> Plan: ...
+
+
+def sample_sequences(
+    count: int, horizon: int, low: Tensor, high: Tensor, generator: torch.Generator
+) -> Tensor:
+    """``count`` action sequences uniform in the box [low, high]: shape [count, horizon, A]."""
+    unit = torch.rand((count, horizon, low.shape[0]), generator=generator)
+    return low + unit * (high - low)
+
+
+@torch.inference_mode()
+def evaluate_sequences(
+    model: NextStateModel, reward: BatchedReward, state: Tensor, sequences: Tensor
+) -> tuple[Tensor, Tensor]:
+    """Roll ``sequences[N, H, A]`` from ``state[S]`` through ``model``.
+
+    Returns ``(returns[N], first_rewards[N])``: the predicted sum of rewards over the horizon and
+    the predicted reward of each sequence's first action. One model call per horizon step.
+    """
+    count, horizon, _ = sequences.shape
+    states = state.expand(count, -1)
+    first_rewards = torch.empty(0)
+    returns = torch.zeros(count, dtype=state.dtype)
+    for step in range(horizon):
+        actions = sequences[:, step]
+        next_states = model.predict_next(states, actions)
+        rewards = reward(states, actions, next_states)
+        if step == 0:
+            first_rewards = rewards
+        returns += rewards
+        states = next_states
+    return returns, first_rewards
+
+
+class RandomShootingPlanner:
+    """Random shooting: K uniform sequences, execute the first action of the best one."""
+
+    def __init__(
+        self,
+        model: NextStateModel,
+        reward: BatchedReward,
+        action_low: Tensor,
+        action_high: Tensor,
+        config: RandomShootingConfig,
+        generator: torch.Generator,
+    ) -> None:
+        self.model = model
+        self.reward = reward
+        self.low = action_low
+        self.high = action_high
+        self.config = config
+        self.generator = generator
+
+    def plan(self, state: Tensor) -> Plan:
+        sequences = sample_sequences(
+            self.config.num_sequences, self.config.horizon, self.low, self.high, self.generator
+        )
+        returns, first_rewards = evaluate_sequences(self.model, self.reward, state, sequences)
+        best = int(returns.argmax())
+        return Plan(sequences[best, 0], float(returns[best]), float(first_rewards[best]), 0)
+
+
+def choose_from_evaluated_pool(
+    returns: Tensor, first_rewards: Tensor, initial: int, added: int, max_replans: int
+) -> tuple[int, int]:
+    """Algorithm 1's choice, given every sequence of the pool already evaluated.
+
+    The pool is ordered as drawn: the first ``initial`` sequences, then ``added`` more per
+    re-plan. Re-plan i sees the prefix of length ``initial + i * added``. Returns
+    ``(index of the chosen sequence, re-plans taken)``. This is the reference that the
+    incremental planner must match exactly.
+    """
+    for replans in range(max_replans + 1):
+        prefix = initial + replans * added
+        best = int(returns[:prefix].argmax())
+        if float(first_rewards[best]) > 0.0:
+            return best, replans
+    return int(returns[: initial + max_replans * added].argmax()), max_replans
+
+
+class EffectiveActionPlanner:
+    """The paper's effective-action planner (Algorithm 1), evaluated incrementally.
+
+    The whole pool of K + Y·v sequences of a state is drawn up front, so that the random
+    numbers consumed do not depend on how many re-plans happen; the sequences are *evaluated*
+    lazily, the first K at once and then v per re-plan, keeping the running best. With
+    ``incremental=False`` the whole pool is evaluated in one call and the choice is made by
+    :func:`choose_from_evaluated_pool`; both give the same action and re-plan count.
+    """
+
+    def __init__(
+        self,
+        model: NextStateModel,
+        reward: BatchedReward,
+        action_low: Tensor,
+        action_high: Tensor,
+        config: EffectiveActionConfig,
+        generator: torch.Generator,
+        incremental: bool = True,
+    ) -> None:
+        self.model = model
+        self.reward = reward
+        self.low = action_low
+        self.high = action_high
+        self.config = config
+        self.generator = generator
+        self.incremental = incremental
+        self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
+
+    def plan(self, state: Tensor) -> Plan:
+        config = self.config
+        pool = sample_sequences(self.pool_size, config.horizon, self.low, self.high, self.generator)
+        if not self.incremental:
+            returns, first_rewards = evaluate_sequences(self.model, self.reward, state, pool)
+            best, replans = choose_from_evaluated_pool(
+                returns,
+                first_rewards,
+                config.initial_sequences,
+                config.added_sequences,
+                config.max_replans,
+            )
+            return Plan(pool[best, 0], float(returns[best]), float(first_rewards[best]), replans)
+
+        returns, first_rewards = evaluate_sequences(
+            self.model, self.reward, state, pool[: config.initial_sequences]
+        )
+        best = int(returns.argmax())
+        best_return, best_first = float(returns[best]), float(first_rewards[best])
+        replans = 0
+        while not best_first > 0.0 and replans < config.max_replans:
+            start = config.initial_sequences + replans * config.added_sequences
+            new_returns, new_first = evaluate_sequences(
+                self.model, self.reward, state, pool[start : start + config.added_sequences]
+            )
+            candidate = int(new_returns.argmax())
+            # Strictly greater: on a tie the earlier sequence stays best, as argmax over the
+            # whole prefix would choose.
+            if float(new_returns[candidate]) > best_return:
+                best = start + candidate
+                best_return, best_first = float(new_returns[candidate]), float(new_first[candidate])
+            replans += 1
+        return Plan(pool[best, 0], best_return, best_first, replans)
+
+
+def make_planner(
+    method: str,
+    model: NextStateModel,
+    reward: BatchedReward,
+    action_low: Tensor,
+    action_high: Tensor,
+    random_shooting: RandomShootingConfig,
+    effective_action: EffectiveActionConfig,
+    generator: torch.Generator,
+) -> Planner:
+    """The planner of a teacher method: ``rs-planner`` or ``eff-planner``."""
+    if method == "rs-planner":
+        return RandomShootingPlanner(
+            model, reward, action_low, action_high, random_shooting, generator
+        )
+    if method == "eff-planner":
+        return EffectiveActionPlanner(
+            model, reward, action_low, action_high, effective_action, generator
+        )
+    raise ValueError(f"method {method!r} has no planner")

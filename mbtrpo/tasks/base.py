@@ -1,0 +1,81 @@
+"""What a task is: a gymnasium environment plus the reward the planners evaluate on predictions.
+
+The planners never call the real environment's reward: they roll action sequences through the
+learned dynamics model and score the *predicted* states with :attr:`Task.reward`, batched over the
+whole population. Adding a task for any gymnasium environment with a ``Box`` action space is
+therefore a matter of writing that reward (and, optionally, the collision and goal predicates
+that the safety and effectiveness metrics count) and calling :func:`register_task`. Nothing in the
+planners or the teacher changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+from torch import Tensor
+
+BatchedReward = Callable[[Tensor, Tensor, Tensor], Tensor]
+"""``reward(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (float)."""
+
+BatchedPredicate = Callable[[Tensor, Tensor, Tensor], Tensor]
+"""``predicate(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (bool)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """A gymnasium environment id coupled with its batched reward and metric predicates."""
+
+    name: str
+    """Short name used in configs, the CLI and the result store (e.g. ``"pothole"``)."""
+    env_id: str
+    """Gymnasium id passed to ``gymnasium.make``; its action space must be a ``Box``."""
+    reward: BatchedReward
+    """Reward of transitions, batched; must agree with the environment's own reward."""
+    collision: BatchedPredicate | None = None
+    """Which transitions are collisions (safety metric); None if the task has no such notion."""
+    goal: BatchedPredicate | None = None
+    """Which transitions reach the goal (effectiveness metric); None if the task has no goal."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments for ``gymnasium.make``."""
+    pretrain_samples: int = 3000
+    """Default size of the random data set D_rand that pretrains the dynamics model."""
+
+    def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
+        """Create the environment, checking that its action space is a ``Box``."""
+        env = gym.make(self.env_id, **{**self.env_kwargs, **overrides})
+        if not isinstance(env.action_space, gym.spaces.Box):
+            env.close()
+            raise TypeError(
+                f"task {self.name!r}: planners need a Box action space, "
+                f"{self.env_id} has {type(env.action_space).__name__}"
+            )
+        return env
+
+
+TaskFactory = Callable[[], Task]
+
+_REGISTRY: dict[str, TaskFactory] = {}
+
+
+def register_task(name: str, factory: TaskFactory) -> None:
+    """Make a task available by name to configs and ``mbtrpo run --task NAME``.
+
+    ``factory`` is called each time the task is needed (it may build tensors or layouts).
+    Registering a name twice replaces the earlier factory.
+    """
+    _REGISTRY[name] = factory
+
+
+def task_names() -> list[str]:
+    """Names of all registered tasks, sorted."""
+    return sorted(_REGISTRY)
+
+
+def make_task(name: str) -> Task:
+    """Build the registered task called ``name``; a KeyError names the known tasks."""
+    if name not in _REGISTRY:
+        raise KeyError(f"unknown task {name!r}; known tasks: {', '.join(task_names())}")
+    return _REGISTRY[name]()

@@ -1,0 +1,84 @@
+"""The Pothole task: the environment's reward and predicates, batched in torch for the planners.
+
+These functions restate :class:`~mbtrpo.tasks.pothole_env.PotholeEnv`'s reward on batches of
+(possibly predicted) transitions; ``tests/test_pothole.py`` checks that both agree.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from mbtrpo.tasks.base import Task
+from mbtrpo.tasks.pothole_env import COLLISION_PENALTY, WORLD_SIZE, PotholeLayout
+
+ENV_ID = "mbtrpo/Pothole-v0"
+
+
+class PotholeRules:
+    """Reward, collision and goal of a Pothole layout, as batched torch functions.
+
+    All take ``state[B, 2]``, ``action[B, 2]``, ``next_state[B, 2]`` (position units) and return
+    a tensor of shape ``[B]``. Tensors of the layout are cached per device and dtype.
+    """
+
+    def __init__(self, layout: PotholeLayout) -> None:
+        self.layout = layout
+        self._cache: dict[tuple[torch.device, torch.dtype], tuple[Tensor, Tensor]] = {}
+
+    def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor]:
+        """(goal[2], potholes[P, 3]) on ``like``'s device and dtype."""
+        key = (like.device, like.dtype)
+        if key not in self._cache:
+            goal = torch.tensor(self.layout.goal, device=like.device, dtype=like.dtype)
+            holes = torch.tensor(self.layout.pothole_array(), device=like.device, dtype=like.dtype)
+            self._cache[key] = (goal, holes)
+        return self._cache[key]
+
+    def wall_contact(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        """True where the step (action clipped to [-1, 1]) would leave the world."""
+        unclipped = state + action.clamp(-1.0, 1.0)
+        return ((unclipped < 0.0) | (unclipped > WORLD_SIZE)).any(dim=-1)
+
+    def pothole(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        """True where the next position lies strictly inside a pothole."""
+        _, holes = self._tensors(next_state)
+        offsets = next_state.unsqueeze(-2) - holes[:, :2]  # [B, P, 2]
+        return ((offsets**2).sum(dim=-1) < holes[:, 2] ** 2).any(dim=-1)
+
+    def collision(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        """Wall contact or pothole entry: the paper's collision (Figure 7)."""
+        return self.wall_contact(state, action, next_state) | self.pothole(
+            state, action, next_state
+        )
+
+    def goal(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        """True where the next position lies within the goal disc."""
+        goal, _ = self._tensors(next_state)
+        return torch.linalg.vector_norm(next_state - goal, dim=-1) <= self.layout.goal_radius
+
+    def reward(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        """Progress toward the goal minus 100 per wall contact and per pothole entry."""
+        goal, _ = self._tensors(next_state)
+        progress = torch.linalg.vector_norm(state - goal, dim=-1) - torch.linalg.vector_norm(
+            next_state - goal, dim=-1
+        )
+        penalties = self.wall_contact(state, action, next_state).to(progress.dtype) + self.pothole(
+            state, action, next_state
+        ).to(progress.dtype)
+        return progress - COLLISION_PENALTY * penalties
+
+
+def pothole_task(layout: PotholeLayout | None = None) -> Task:
+    """The Pothole task for a layout (the documented default layout when None)."""
+    layout = layout if layout is not None else PotholeLayout()
+    rules = PotholeRules(layout)
+    return Task(
+        name="pothole",
+        env_id=ENV_ID,
+        env_kwargs={"layout": layout},
+        reward=rules.reward,
+        collision=rules.collision,
+        goal=rules.goal,
+        pretrain_samples=3000,
+    )
