@@ -63,9 +63,7 @@ class Transitions:
 
     def last(self, count: int) -> Transitions:
         """The most recent ``count`` transitions (all of them if fewer)."""
-        return Transitions(
-            self.states[-count:], self.actions[-count:], self.next_states[-count:]
-        )
+        return Transitions(self.states[-count:], self.actions[-count:], self.next_states[-count:])
 
 
 def collect_random(env: gym.Env[Any, Any], samples: int, seed: int) -> Transitions:

@@ -201,7 +201,9 @@ def run_teacher(
         model_error = prediction_error(model, epoch_data)
         planner_data = planner_data.concat(epoch_data)
         real_samples += len(epoch_data)
-        finetune_data = random_data.concat(planner_data) if config.teacher.aggregation else planner_data
+        finetune_data = (
+            random_data.concat(planner_data) if config.teacher.aggregation else planner_data
+        )
         finetune = fit(
             model,
             finetune_data,

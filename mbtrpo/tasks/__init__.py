@@ -2,7 +2,14 @@
 
 import gymnasium as gym
 
-from mbtrpo.tasks.base import BatchedPredicate, BatchedReward, Task, make_task, register_task, task_names
+from mbtrpo.tasks.base import (
+    BatchedPredicate,
+    BatchedReward,
+    Task,
+    make_task,
+    register_task,
+    task_names,
+)
 from mbtrpo.tasks.pothole import ENV_ID as POTHOLE_ENV_ID
 from mbtrpo.tasks.pothole import PotholeRules, pothole_task
 from mbtrpo.tasks.pothole_env import PotholeEnv, PotholeLayout

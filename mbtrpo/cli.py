@@ -1,0 +1,133 @@
+"""The ``mbtrpo`` command line.
+
+    mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
+               [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
+
+Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
+unusable results directory) prints one line naming the problem and exits with code 2, before
+anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any, NoReturn
+
+from mbtrpo.config import METHODS, ConfigError, build_config, parse_assignment, read_config_file
+from mbtrpo.results import ResultsError, ResultStore
+
+EXIT_OK = 0
+EXIT_RUN_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but errors are one line (no usage dump) and exit with code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    from mbtrpo import __version__
+
+    parser = _OneLineParser(prog="mbtrpo", description=__doc__.splitlines()[0] if __doc__ else "")
+    parser.add_argument("--version", action="version", version=f"mbtrpo {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+
+    run = commands.add_parser("run", help="run one experiment and write its results")
+    run.add_argument("--task", help="registered task name (default: pothole)")
+    run.add_argument("--method", help=f"one of: {', '.join(METHODS)} (default: eff-planner)")
+    run.add_argument("--seed", type=int, help="random seed (default: 0)")
+    run.add_argument("--epochs", type=int, help="planning epochs of 512 steps (default: 30)")
+    run.add_argument(
+        "--no-aggregation",
+        action="store_true",
+        help="fine-tune the model on the planner's data only (the paper's ablation)",
+    )
+    run.add_argument("--out", default="results", help="results directory (default: results)")
+    run.add_argument("--config", metavar="FILE.yaml", help="YAML file of configuration values")
+    run.add_argument(
+        "--set",
+        dest="assignments",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"mbtrpo: error: {message}", file=sys.stderr)
+    raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _format_steps(mean: float, std: float) -> str:
+    if math.isnan(mean):
+        return "no goal reached"
+    spread = "" if math.isnan(std) else f" ± {std:.1f}"
+    return f"{mean:.1f}{spread} steps to goal"
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mbtrpo.pipeline import run_experiment
+
+    overrides: dict[str, Any] = {}
+    for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
+        if value is not None:
+            overrides[key] = value
+    if args.epochs is not None:
+        overrides["teacher.epochs"] = args.epochs
+    if args.no_aggregation:
+        overrides["teacher.aggregation"] = False
+    try:
+        file_values = read_config_file(args.config) if args.config else {}
+        assignments = [parse_assignment(text) for text in args.assignments]
+        config = build_config(file_values, overrides, assignments)
+        store = ResultStore.open(args.out)
+    except (ConfigError, ResultsError) as error:
+        _fail(str(error))
+
+    from tqdm import tqdm
+
+    label = f"{config.method} on {config.task} (seed {config.seed})"
+    with tqdm(
+        total=config.teacher.epochs, desc=label, unit="epoch", disable=args.quiet, leave=False
+    ) as bar:
+
+        def on_epoch(metrics: Any) -> None:
+            bar.set_postfix(
+                reward=f"{metrics.reward:.0f}", goals=metrics.goals, collisions=metrics.collisions
+            )
+            bar.update()
+
+        summary = run_experiment(config, store, on_epoch=on_epoch)
+
+    if summary.status != "ok":
+        print(f"{label}: failed: {summary.error}; recorded in {args.out}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    prefix = "already finished, nothing run: " if summary.skipped else ""
+    print(
+        f"{prefix}{label}: {summary.goals} goals, "
+        f"{_format_steps(summary.steps_to_goal_mean, summary.steps_to_goal_std)}, "
+        f"{summary.collisions} collisions in {summary.planner_steps} planner steps, "
+        f"{summary.wall_time_s:.0f} s; results in {args.out} (run {summary.run_id})"
+    )
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mbtrpo`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    if args.command == "run":
+        return _run(args)
+    raise AssertionError(f"unhandled command {args.command}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

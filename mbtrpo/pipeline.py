@@ -1,0 +1,190 @@
+"""One experiment end to end: configuration in, rows in the result store out.
+
+Only this module writes results; the stages (:mod:`mbtrpo.teacher`, later the learner) return
+values. A finished configuration is recognised by its run id and not run again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import functools
+import json
+import math
+import platform
+import socket
+import subprocess
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.results import SCHEMA_VERSION, ResultStore
+from mbtrpo.tasks import make_task
+from mbtrpo.teacher import EpochMetrics, TeacherResult, run_teacher
+
+PACKAGES = ("mbtrpo", "torch", "gymnasium", "numpy", "pandas", "pyarrow", "pydantic")
+
+
+@functools.cache
+def code_version() -> str:
+    """``git describe`` of the source tree when it is a checkout, else the package version."""
+    source = Path(__file__).resolve().parent.parent
+    try:
+        described = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=source,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        described = ""
+    return described or f"mbtrpo-{metadata.version('mbtrpo')}"
+
+
+@functools.cache
+def package_versions() -> str:
+    """JSON object of the versions of Python and the packages that shape the results."""
+    versions = {"python": platform.python_version()}
+    for package in PACKAGES:
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return json.dumps(versions, sort_keys=True)
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """The headline numbers of one run, read back from the result store."""
+
+    run_id: str
+    status: str
+    skipped: bool
+    """True when the run was already finished and nothing was run."""
+    goals: int
+    steps_to_goal_mean: float
+    steps_to_goal_std: float
+    collisions: int
+    planner_steps: int
+    """Real steps the planner executed (random pretraining samples not counted)."""
+    wall_time_s: float
+    error: str | None = None
+
+
+def _curve_rows(result: TeacherResult) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = [
+        {
+            "stage": "pretrain",
+            "step": 0,
+            "real_samples": result.pretrain_samples,
+            "model_loss": result.pretrain.final_loss,
+        }
+    ]
+    for metrics in result.epochs:
+        row = dataclasses.asdict(metrics)
+        row["step"] = row.pop("epoch")
+        rows.append({"stage": "teacher", **row})
+    return rows
+
+
+def _episode_rows(result: TeacherResult) -> list[dict[str, Any]]:
+    rows = []
+    for episode in result.episodes:
+        row = dataclasses.asdict(episode)
+        row["episode"] = row.pop("index")
+        rows.append({"stage": "teacher", **row})
+    return rows
+
+
+def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """Lengths of the goal-reaching episodes of an ``episodes`` frame (Table I's sample)."""
+    return episodes.loc[episodes["reached_goal"].astype(bool), "length"].to_numpy(float)
+
+
+def summarise(store: ResultStore, run_id: str) -> RunSummary:
+    """Headline numbers of ``run_id`` from the store's tables."""
+    runs = store.read("runs")
+    run = runs[runs["run_id"] == run_id].iloc[0]
+    curves = store.read("curves")
+    curves = curves[curves["run_id"] == run_id]
+    pretrain_samples = int(curves.loc[curves["stage"] == "pretrain", "real_samples"].sum())
+    curves = curves[curves["stage"] == "teacher"]
+    episodes = store.read("episodes")
+    episodes = episodes[episodes["run_id"] == run_id]
+    to_goal = steps_to_goal(episodes)
+    return RunSummary(
+        run_id=run_id,
+        status=str(run["status"]),
+        skipped=False,
+        goals=len(to_goal),
+        steps_to_goal_mean=float(to_goal.mean()) if len(to_goal) else math.nan,
+        steps_to_goal_std=float(to_goal.std(ddof=1)) if len(to_goal) > 1 else math.nan,
+        collisions=int(curves["collisions"].sum()),
+        planner_steps=int(curves["real_samples"].max()) - pretrain_samples if len(curves) else 0,
+        wall_time_s=float(run["wall_time_s"]),
+        error=None if pd.isna(run["error"]) else str(run["error"]),
+    )
+
+
+def run_experiment(
+    config: ExperimentConfig,
+    store: ResultStore,
+    on_epoch: Callable[[EpochMetrics], None] | None = None,
+) -> RunSummary:
+    """Run ``config`` and write its rows to ``store``; a finished run is not run again.
+
+    A run that raises is recorded with status ``failed`` and its error (no curves or episodes)
+    and reported in the summary; interrupting it (Ctrl-C) writes nothing.
+    """
+    run_id = config.run_id()
+    if store.is_finished(config.task, config.method, run_id):
+        return dataclasses.replace(summarise(store, run_id), skipped=True)
+
+    torch.set_num_threads(config.threads)
+    started_at = dt.datetime.now(dt.UTC)
+    started = time.perf_counter()
+    run_row: dict[str, Any] = {
+        "run_id": run_id,
+        "schema_version": SCHEMA_VERSION,
+        "experiment": config.experiment,
+        "task": config.task,
+        "method": config.method,
+        "seed": config.seed,
+        "config": config.canonical_json(),
+        "code_version": code_version(),
+        "package_versions": package_versions(),
+        "started_at": started_at,
+        "host": socket.gethostname(),
+    }
+    try:
+        result = run_teacher(make_task(config.task), config, on_epoch=on_epoch)
+    except Exception as error:
+        last = traceback.extract_tb(error.__traceback__)[-1]
+        where = f" at {Path(last.filename).name}:{last.lineno}"
+        run_row |= {
+            "status": "failed",
+            "error": f"{type(error).__name__}: {error}{where}",
+            "finished_at": dt.datetime.now(dt.UTC),
+            "wall_time_s": time.perf_counter() - started,
+        }
+        store.write_run(run_row)
+        return summarise(store, run_id)
+
+    run_row |= {
+        "status": "ok",
+        "finished_at": dt.datetime.now(dt.UTC),
+        "wall_time_s": time.perf_counter() - started,
+    }
+    store.write_run(run_row, _curve_rows(result), _episode_rows(result))
+    return summarise(store, run_id)

@@ -1,0 +1,231 @@
+"""The Parquet result store: three tidy tables, hive-partitioned by task and method.
+
+Layout of a results directory::
+
+    _mbtrpo.json                                   format marker and schema version
+    runs/task=pothole/method=eff-planner/<run_id>.parquet       one row per run
+    curves/task=pothole/method=eff-planner/<run_id>.parquet     one row per epoch / eval point
+    episodes/task=pothole/method=eff-planner/<run_id>.parquet   one row per real episode
+
+Every table reads as it is: ``pandas.read_parquet("DIR/curves")``, ``pyarrow.dataset`` with hive
+partitioning, or DuckDB's ``read_parquet('DIR/curves/**/*.parquet', hive_partitioning = true)``.
+The partition columns ``task`` and ``method`` live in the directory names, not in the files.
+
+Each run writes its own files, each atomically (a hidden temporary name, then a rename), curves
+and episodes first and the ``runs`` row last: a run counts as finished only when its ``runs`` row
+with status ``ok`` exists. The run id derives from the full configuration, so running a finished
+configuration again writes nothing, and re-running an unfinished one replaces its files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.dataset as pads
+import pyarrow.parquet as pq
+
+SCHEMA_VERSION = 1
+MARKER_FILE = "_mbtrpo.json"
+MARKER_FORMAT = "mbtrpo-results"
+TABLES = ("runs", "curves", "episodes")
+
+PARTITION_SCHEMA = pa.schema([("task", pa.string()), ("method", pa.string())])
+"""Columns encoded in the directory names (``task=.../method=...``)."""
+
+RUNS_SCHEMA = pa.schema(
+    [
+        ("run_id", pa.string()),
+        ("schema_version", pa.int32()),
+        ("experiment", pa.string()),
+        ("seed", pa.int64()),
+        ("config", pa.string()),  # the full configuration as JSON
+        ("code_version", pa.string()),
+        ("package_versions", pa.string()),  # JSON object: package -> version
+        ("status", pa.string()),  # "ok" or "failed"
+        ("error", pa.string()),  # null when ok
+        ("started_at", pa.timestamp("us", tz="UTC")),
+        ("finished_at", pa.timestamp("us", tz="UTC")),
+        ("wall_time_s", pa.float64()),
+        ("host", pa.string()),
+    ]
+)
+
+CURVES_SCHEMA = pa.schema(
+    [
+        ("run_id", pa.string()),
+        ("stage", pa.string()),  # "pretrain" | "teacher"
+        ("step", pa.int64()),  # epoch number (teacher); 0 for pretraining
+        ("real_samples", pa.int64()),  # all real env steps so far, random data included
+        ("reward", pa.float64()),  # summed real reward of the epoch
+        ("collisions", pa.int64()),
+        ("goals", pa.int64()),
+        ("steps_to_goal_mean", pa.float64()),
+        ("replans", pa.int64()),
+        ("effective_fraction", pa.float64()),
+        ("model_error", pa.float64()),  # next-state error on fresh real data (state units)
+        ("model_loss", pa.float64()),  # training loss (normalised MSE)
+        ("wall_time_s", pa.float64()),
+    ]
+)
+
+EPISODES_SCHEMA = pa.schema(
+    [
+        ("run_id", pa.string()),
+        ("stage", pa.string()),  # "teacher"
+        ("episode", pa.int64()),  # 0-based index within the run and stage
+        ("epoch", pa.int64()),  # epoch in which the episode ended
+        ("episode_return", pa.float64()),
+        ("length", pa.int64()),  # steps
+        ("reached_goal", pa.bool_()),
+        ("collisions", pa.int64()),
+        ("truncated", pa.bool_()),  # ended by the time limit
+    ]
+)
+
+SCHEMAS: dict[str, pa.Schema] = {
+    "runs": RUNS_SCHEMA,
+    "curves": CURVES_SCHEMA,
+    "episodes": EPISODES_SCHEMA,
+}
+
+
+class ResultsError(ValueError):
+    """A results directory that cannot be used; the message is one line."""
+
+
+def atomic_write_table(table: pa.Table, path: Path) -> None:
+    """Write ``table`` to ``path`` so that readers see the whole file or none of it.
+
+    The temporary file starts with a dot and ends in ``.tmp``: pyarrow and DuckDB globs over
+    ``*.parquet`` never pick it up, even while it is being written.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
+    try:
+        pq.write_table(table, temporary)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+class ResultStore:
+    """A results directory. Open it with :meth:`open` (checks it) before writing or reading."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    @classmethod
+    def open(cls, root: str | Path, create: bool = True) -> ResultStore:
+        """Check ``root`` and return its store; nothing is written until a run is written.
+
+        Raises :class:`ResultsError` if ``root`` is a file, a non-empty directory that is not a
+        results directory, or a results directory of another schema version; or, with
+        ``create=False``, if it does not exist.
+        """
+        root = Path(root)
+        if root.exists() and not root.is_dir():
+            raise ResultsError(f"results directory {root} is a file")
+        if not root.exists():
+            if not create:
+                raise ResultsError(f"results directory {root} does not exist")
+            return cls(root)
+        marker = root / MARKER_FILE
+        if not marker.exists():
+            if any(root.iterdir()):
+                raise ResultsError(
+                    f"{root} is not an mbtrpo results directory (no {MARKER_FILE}) and is not empty"
+                )
+            if not create:
+                raise ResultsError(f"results directory {root} is empty")
+            return cls(root)
+        try:
+            meta = json.loads(marker.read_text())
+        except (OSError, ValueError):
+            raise ResultsError(f"{marker} is unreadable or not JSON") from None
+        if not isinstance(meta, dict) or meta.get("format") != MARKER_FORMAT:
+            raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
+        if meta.get("schema_version") != SCHEMA_VERSION:
+            raise ResultsError(
+                f"{root} holds results of schema version {meta.get('schema_version')}; "
+                f"this mbtrpo reads version {SCHEMA_VERSION}"
+            )
+        return cls(root)
+
+    def _path(self, table: str, task: str, method: str, run_id: str) -> Path:
+        return self.root / table / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
+
+    def _write_marker(self) -> None:
+        marker = self.root / MARKER_FILE
+        if marker.exists():
+            return
+        self.root.mkdir(parents=True, exist_ok=True)
+        temporary = self.root / f".{MARKER_FILE}.{uuid.uuid4().hex}.tmp"
+        temporary.write_text(
+            json.dumps({"format": MARKER_FORMAT, "schema_version": SCHEMA_VERSION}) + "\n"
+        )
+        os.replace(temporary, marker)
+
+    def is_finished(self, task: str, method: str, run_id: str) -> bool:
+        """Whether the run has a ``runs`` row with status ``ok``."""
+        path = self._path("runs", task, method, run_id)
+        if not path.exists():
+            return False
+        status = pq.read_table(path, columns=["status"]).column("status").to_pylist()
+        return status == ["ok"]
+
+    def write_run(
+        self,
+        run: Mapping[str, Any],
+        curves: Sequence[Mapping[str, Any]] = (),
+        episodes: Sequence[Mapping[str, Any]] = (),
+    ) -> None:
+        """Write one run: its curves and episodes, then its ``runs`` row (the commit point).
+
+        ``run`` holds every column of :data:`RUNS_SCHEMA` plus ``task`` and ``method``; rows of
+        ``curves`` and ``episodes`` hold their schema's columns (``run_id`` is filled in).
+        Missing optional columns are null. Unknown keys are an error (a schema drift).
+        """
+        task, method, run_id = str(run["task"]), str(run["method"]), str(run["run_id"])
+        self._write_marker()
+        for name, rows in (("curves", curves), ("episodes", episodes)):
+            table = _to_table(name, [{**row, "run_id": run_id} for row in rows])
+            atomic_write_table(table, self._path(name, task, method, run_id))
+        run_row = {k: v for k, v in run.items() if k not in PARTITION_SCHEMA.names}
+        atomic_write_table(_to_table("runs", [run_row]), self._path("runs", task, method, run_id))
+
+    def read(self, table: str) -> pd.DataFrame:
+        """One table as a DataFrame, partition columns included (empty if nothing is written)."""
+        return read_table(self.root, table)
+
+
+def _to_table(name: str, rows: list[dict[str, Any]]) -> pa.Table:
+    schema = SCHEMAS[name]
+    unknown = {key for row in rows for key in row} - set(schema.names)
+    if unknown:
+        raise KeyError(f"{name}: columns not in the schema: {sorted(unknown)}")
+    return pa.Table.from_pylist(rows, schema=schema)
+
+
+def read_table(root: str | Path, table: str) -> pd.DataFrame:
+    """Read table ``table`` (``runs``, ``curves`` or ``episodes``) of the results at ``root``."""
+    if table not in SCHEMAS:
+        raise ValueError(f"unknown table {table!r}; tables: {', '.join(TABLES)}")
+    directory = Path(root) / table
+    full_schema = pa.schema(list(SCHEMAS[table]) + list(PARTITION_SCHEMA))
+    if not directory.is_dir():
+        return full_schema.empty_table().to_pandas()
+    dataset = pads.dataset(
+        directory,
+        format="parquet",
+        schema=full_schema,
+        partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),
+    )
+    frame: pd.DataFrame = dataset.to_table().to_pandas()
+    return frame
