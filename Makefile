@@ -21,12 +21,12 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check mbtrpo tests
-	$(BIN)/ruff format --check mbtrpo tests
+	$(BIN)/ruff check mbtrpo tests examples
+	$(BIN)/ruff format --check mbtrpo tests examples
 
 format: $(STAMP)
-	$(BIN)/ruff format mbtrpo tests
-	$(BIN)/ruff check --fix mbtrpo tests
+	$(BIN)/ruff format mbtrpo tests examples
+	$(BIN)/ruff check --fix mbtrpo tests examples
 
 type: $(STAMP)
 	$(BIN)/mypy mbtrpo

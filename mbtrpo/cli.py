@@ -67,11 +67,11 @@ def _fail(message: str) -> NoReturn:
     raise SystemExit(EXIT_BAD_INPUT)
 
 
-def _format_steps(mean: float, std: float) -> str:
-    if math.isnan(mean):
-        return "no goal reached"
+def _format_goals(goals: int, mean: float, std: float) -> str:
+    if goals == 0:
+        return "reached the goal 0 times"
     spread = "" if math.isnan(std) else f" ± {std:.1f}"
-    return f"{mean:.1f}{spread} steps to goal"
+    return f"reached the goal {goals} times ({mean:.1f}{spread} steps)"
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -113,9 +113,9 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_RUN_FAILED
     prefix = "already finished, nothing run: " if summary.skipped else ""
     print(
-        f"{prefix}{label}: {summary.goals} goals, "
-        f"{_format_steps(summary.steps_to_goal_mean, summary.steps_to_goal_std)}, "
-        f"{summary.collisions} collisions in {summary.planner_steps} planner steps, "
+        f"{prefix}{label}: "
+        f"{_format_goals(summary.goals, summary.steps_to_goal_mean, summary.steps_to_goal_std)}, "
+        f"{summary.collisions} collision steps in {summary.planner_steps} planner steps, "
         f"{summary.wall_time_s:.0f} s; results in {args.out} (run {summary.run_id})"
     )
     return EXIT_OK

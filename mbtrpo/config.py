@@ -149,7 +149,7 @@ def _set_nested(values: dict[str, Any], dotted_key: str, value: Any) -> None:
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
-    """Parse ``key=value`` from ``--set``; the value is read as YAML (``5``, ``true``, ``[1, 2]``)."""
+    """Parse ``key=value`` from ``--set``; the value is YAML (``5``, ``true``, ``[1, 2]``)."""
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise ConfigError(f"--set {text!r}: expected key=value")

@@ -52,15 +52,22 @@ class DeltaDynamicsModel(nn.Module):
         self.input_std: Tensor
         self.delta_mean: Tensor
         self.delta_std: Tensor
+        self.delta_scale: Tensor
         self.register_buffer("input_mean", torch.zeros(state_dim + action_dim))
         self.register_buffer("input_std", torch.ones(state_dim + action_dim))
         self.register_buffer("delta_mean", torch.zeros(state_dim))
         self.register_buffer("delta_std", torch.ones(state_dim))
+        # delta_std with constant columns set to 0: those columns are predicted exactly as
+        # their constant value, whatever the network outputs.
+        self.register_buffer("delta_scale", torch.ones(state_dim))
 
     def set_normalisation(self, data: Transitions) -> None:
         """Set input and target statistics from ``data``."""
         self.input_mean, self.input_std = _mean_and_std(data.inputs())
-        self.delta_mean, self.delta_std = _mean_and_std(data.deltas())
+        deltas = data.deltas()
+        self.delta_mean, self.delta_std = _mean_and_std(deltas)
+        varies = deltas.std(dim=0, correction=0) >= MIN_STD if len(deltas) > 1 else None
+        self.delta_scale = self.delta_std if varies is None else self.delta_std * varies
 
     def forward(self, normalised_input: Tensor) -> Tensor:
         """Normalised (s, a) of shape [B, S + A] -> normalised state change [B, S]."""
@@ -70,7 +77,7 @@ class DeltaDynamicsModel(nn.Module):
     def predict_next(self, state: Tensor, action: Tensor) -> Tensor:
         """Predicted next state s + f(s, a) for ``state[B, S]``, ``action[B, A]`` -> [B, S]."""
         normalised = (torch.cat((state, action), dim=-1) - self.input_mean) / self.input_std
-        return state + self.forward(normalised) * self.delta_std + self.delta_mean
+        return state + self.forward(normalised) * self.delta_scale + self.delta_mean
 
     def save(self, path: str | Path) -> None:
         """Write weights, statistics and architecture to ``path`` (a torch file)."""
@@ -139,7 +146,7 @@ def fit(
                 y = y + config.noise_std * torch.randn(y.shape, generator=generator)
             loss = nn.functional.mse_loss(model(x), y)
             optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            loss.backward()  # type: ignore[no-untyped-call]
             optimizer.step()
             total += loss.item() * len(batch)
             count += len(batch)

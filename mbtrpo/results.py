@@ -177,7 +177,7 @@ class ResultStore:
         path = self._path("runs", task, method, run_id)
         if not path.exists():
             return False
-        status = pq.read_table(path, columns=["status"]).column("status").to_pylist()
+        status: list[str] = pq.read_table(path, columns=["status"]).column("status").to_pylist()
         return status == ["ok"]
 
     def write_run(
@@ -220,7 +220,8 @@ def read_table(root: str | Path, table: str) -> pd.DataFrame:
     directory = Path(root) / table
     full_schema = pa.schema(list(SCHEMAS[table]) + list(PARTITION_SCHEMA))
     if not directory.is_dir():
-        return full_schema.empty_table().to_pandas()
+        empty: pd.DataFrame = full_schema.empty_table().to_pandas()
+        return empty
     dataset = pads.dataset(
         directory,
         format="parquet",

@@ -248,4 +248,5 @@ def _predicate(predicate: Any, data: Transitions) -> np.ndarray[Any, np.dtype[np
         return np.zeros(len(data), dtype=bool)
     with torch.inference_mode():
         values = predicate(data.states, data.actions, data.next_states)
-    return values.numpy().astype(bool)
+    flags: np.ndarray[Any, np.dtype[np.bool_]] = values.numpy().astype(bool)
+    return flags

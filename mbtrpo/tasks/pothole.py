@@ -44,7 +44,8 @@ class PotholeRules:
         """True where the next position lies strictly inside a pothole."""
         _, holes = self._tensors(next_state)
         offsets = next_state.unsqueeze(-2) - holes[:, :2]  # [B, P, 2]
-        return ((offsets**2).sum(dim=-1) < holes[:, 2] ** 2).any(dim=-1)
+        inside: Tensor = (offsets**2).sum(dim=-1) < holes[:, 2] ** 2
+        return inside.any(dim=-1)
 
     def collision(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """Wall contact or pothole entry: the paper's collision (Figure 7)."""
@@ -55,18 +56,18 @@ class PotholeRules:
     def goal(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """True where the next position lies within the goal disc."""
         goal, _ = self._tensors(next_state)
-        return torch.linalg.vector_norm(next_state - goal, dim=-1) <= self.layout.goal_radius
+        distance: Tensor = torch.linalg.vector_norm(next_state - goal, dim=-1)
+        return distance <= self.layout.goal_radius
 
     def reward(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """Progress toward the goal minus 100 per wall contact and per pothole entry."""
         goal, _ = self._tensors(next_state)
-        progress = torch.linalg.vector_norm(state - goal, dim=-1) - torch.linalg.vector_norm(
-            next_state - goal, dim=-1
-        )
-        penalties = self.wall_contact(state, action, next_state).to(progress.dtype) + self.pothole(
-            state, action, next_state
-        ).to(progress.dtype)
-        return progress - COLLISION_PENALTY * penalties
+        before = torch.linalg.vector_norm(state - goal, dim=-1)
+        after = torch.linalg.vector_norm(next_state - goal, dim=-1)
+        walls = self.wall_contact(state, action, next_state).to(after.dtype)
+        holes = self.pothole(state, action, next_state).to(after.dtype)
+        reward: Tensor = (before - after) - COLLISION_PENALTY * (walls + holes)
+        return reward
 
 
 def pothole_task(layout: PotholeLayout | None = None) -> Task:

@@ -17,7 +17,7 @@ formula, batched in torch, is :func:`mbtrpo.tasks.pothole.pothole_reward`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -91,7 +91,8 @@ class PotholeEnv(gym.Env[Obs, Obs]):
     ``distance_to_goal``. ``render()`` returns an RGB image of the layout and the path taken.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    # gymnasium declares metadata as a mutable class attribute; we follow its convention.
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
     def __init__(self, layout: PotholeLayout | None = None, render_mode: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -141,7 +142,7 @@ class PotholeEnv(gym.Env[Obs, Obs]):
         }
         return next_position.copy(), reward, terminated, truncated, info
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode != "rgb_array":
             return None
         return render_layout(self.layout, np.asarray(self._path))
@@ -174,6 +175,6 @@ def render_layout(layout: PotholeLayout, path: NDArray[Any] | None = None) -> ND
         axes.plot(path[:, 0], path[:, 1], color="black", linewidth=1.0)
     axes.plot(*layout.start, "o", color="tab:green", markersize=8)
     axes.plot(*layout.goal, "o", color="tab:red", markersize=8)
-    canvas.draw()
-    rgba = np.asarray(canvas.buffer_rgba())
+    canvas.draw()  # type: ignore[no-untyped-call]
+    rgba = np.asarray(canvas.buffer_rgba())  # type: ignore[no-untyped-call]
     return np.ascontiguousarray(rgba[:, :, :3])

@@ -1,0 +1,38 @@
+"""Shared fixtures: tiny configurations that run the real code in seconds."""
+
+from typing import Any
+
+import pytest
+import torch
+
+from mbtrpo.config import ExperimentConfig, build_config
+
+# Small but real: every stage runs, on a tiny model and a short budget.
+TINY: dict[str, Any] = {
+    "teacher.epochs": 2,
+    "teacher.steps_per_epoch": 48,
+    "teacher.pretrain_samples": 300,
+    "dynamics.hidden_sizes": [32, 32],
+    "dynamics.pretrain_epochs": 5,
+    "dynamics.finetune_epochs": 2,
+    "random_shooting.num_sequences": 50,
+    "effective_action.initial_sequences": 20,
+    "effective_action.added_sequences": 5,
+    "effective_action.max_replans": 4,
+}
+
+TINY_CLI_FLAGS: list[str] = [
+    arg
+    for key, value in TINY.items()
+    if key != "teacher.epochs"
+    for arg in ("--set", f"{key}={value}")
+]
+
+
+def tiny_config(**overrides: Any) -> ExperimentConfig:
+    return build_config(overrides={**TINY, **overrides})
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> None:
+    torch.set_num_threads(1)

@@ -1,0 +1,128 @@
+"""The command line: a short real run, and bad input -> one line, exit 2, nothing written."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mbtrpo.cli import main
+from tests.conftest import TINY_CLI_FLAGS
+
+
+def test_short_end_to_end_run_through_the_console_script(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    command = [
+        sys.executable,
+        "-m",
+        "mbtrpo",
+        "run",
+        "--task",
+        "pothole",
+        "--method",
+        "eff-planner",
+        "--epochs",
+        "2",
+        "--seed",
+        "4",
+        "--out",
+        str(out),
+        *TINY_CLI_FLAGS,
+    ]
+    finished = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr
+    assert "eff-planner on pothole (seed 4): reached the goal" in finished.stdout
+    assert f"results in {out}" in finished.stdout
+    curves = pd.read_parquet(out / "curves")
+    assert sorted(curves["step"]) == [0, 1, 2]
+    assert pd.read_parquet(out / "runs")["seed"].tolist() == [4]
+    assert "episode_return" in pd.read_parquet(out / "episodes").columns
+
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "already finished" in again.stdout
+    assert len(pd.read_parquet(out / "curves")) == 3
+
+
+def test_no_aggregation_and_config_file_reach_the_run(tmp_path: Path, capsys) -> None:
+    config_file = tmp_path / "c.yaml"
+    config_file.write_text("experiment: ablation\ndynamics:\n  noise_std: 0.02\n")
+    out = tmp_path / "r"
+    code = main(
+        [
+            "run",
+            "--method",
+            "rs-planner",
+            "--epochs",
+            "1",
+            "--no-aggregation",
+            "--config",
+            str(config_file),
+            "--out",
+            str(out),
+            "--quiet",
+            *TINY_CLI_FLAGS,
+        ]
+    )
+    assert code == 0
+    run = pd.read_parquet(out / "runs").iloc[0]
+    assert run["experiment"] == "ablation"
+    assert '"aggregation":false' in run["config"] and '"noise_std":0.02' in run["config"]
+
+
+BAD_INPUTS = [
+    (["--set", "random_shooting.num_sequences=0"], "random_shooting.num_sequences"),
+    (["--set", "effective_action.horizon=-1"], "effective_action.horizon"),
+    (["--set", "effective_action.max_replans=-1"], "effective_action.max_replans"),
+    (["--epochs", "-3"], "teacher.epochs"),
+    (["--set", "teacher.colour=red"], "teacher.colour: unknown key"),
+    (["--set", "nonsense"], "expected key=value"),
+    (["--task", "mars"], "unknown task 'mars'"),
+    (["--method", "magic"], "unknown method"),
+    (["--seed", "x"], "invalid int value"),
+    (["--frobnicate"], "unrecognized arguments"),
+    (["--config", "/nonexistent/c.yaml"], "cannot read"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_INPUTS)
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(
+    args: list[str], message: str, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "r"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--out", str(out), *args])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("teacher: [unclosed", "not valid YAML at line 1"),
+        ("- a\n- b\n", "expected a mapping"),
+        ("dynamics:\n  hidden_sizes: [500, 0]\n", "dynamics.hidden_sizes"),
+    ],
+)
+def test_bad_config_files(content: str, message: str, tmp_path: Path, capsys) -> None:
+    config_file = tmp_path / "c.yaml"
+    config_file.write_text(content)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--config", str(config_file), "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()
+
+
+def test_unusable_results_directory(tmp_path: Path, capsys) -> None:
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine/thesis.tex").write_text("precious")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--out", str(tmp_path / "mine")])
+    assert exit_info.value.code == 2
+    assert "not an mbtrpo results directory" in capsys.readouterr().err
+    assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]

@@ -1,0 +1,53 @@
+"""A task registered by a user runs through the unchanged planners, teacher and pipeline."""
+
+import importlib.util
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from mbtrpo.pipeline import run_experiment
+from mbtrpo.results import ResultStore
+from mbtrpo.tasks import task_names
+from tests.conftest import tiny_config
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "pendulum_task.py"
+
+
+def _load_example():
+    spec = importlib.util.spec_from_file_location("pendulum_task", EXAMPLE)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_example_reward_agrees_with_the_environment() -> None:
+    example = _load_example()
+    env = gym.make("Pendulum-v1")
+    state, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    rows = []
+    for _ in range(300):
+        action = rng.uniform(-2.5, 2.5, size=1).astype(np.float32)
+        next_state, reward, terminated, truncated, _ = env.step(action)
+        rows.append((state, action, next_state, reward))
+        state = env.reset()[0] if terminated or truncated else next_state
+    states, actions, next_states, rewards = (
+        torch.tensor(np.array(c)) for c in zip(*rows, strict=True)
+    )
+    batched = example.pendulum_reward(states, actions, next_states)
+    np.testing.assert_allclose(batched.numpy(), rewards.numpy(), atol=1e-4)
+
+
+def test_registered_task_runs_end_to_end(tmp_path: Path) -> None:
+    _load_example()
+    assert "pendulum" in task_names()
+    store = ResultStore.open(tmp_path)
+    summary = run_experiment(tiny_config(task="pendulum", method="eff-planner"), store)
+    assert summary.status == "ok", summary.error
+    curves = store.read("curves")
+    assert set(curves["task"]) == {"pendulum"}
+    assert curves.loc[curves["stage"] == "teacher", "collisions"].tolist() == [0, 0]
+    assert len(store.read("episodes")) == 0  # 96 steps: no 200-step episode ended

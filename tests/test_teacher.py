@@ -1,0 +1,71 @@
+"""The teacher loop: determinism, aggregation switch, per-epoch and per-episode metrics."""
+
+import dataclasses
+
+import pytest
+import torch
+
+import mbtrpo.teacher
+from mbtrpo.tasks import make_task
+from mbtrpo.teacher import run_teacher
+from tests.conftest import tiny_config
+
+
+def _comparable(result) -> list[dict]:
+    return [
+        {k: v for k, v in dataclasses.asdict(m).items() if k != "wall_time_s"}
+        for m in result.epochs
+    ]
+
+
+@pytest.mark.parametrize("method", ["rs-planner", "eff-planner"])
+def test_same_seed_same_run(method: str) -> None:
+    config = tiny_config(method=method, seed=5)
+    first = run_teacher(make_task("pothole"), config)
+    second = run_teacher(make_task("pothole"), config)
+    assert _comparable(first) == _comparable(second)
+    assert first.episodes == second.episodes
+    torch.testing.assert_close(
+        first.planner_data.actions, second.planner_data.actions, rtol=0, atol=0
+    )
+    other = run_teacher(make_task("pothole"), tiny_config(method=method, seed=6))
+    assert not torch.equal(other.planner_data.actions, first.planner_data.actions)
+
+
+@pytest.mark.parametrize("aggregation", [True, False])
+def test_fine_tuning_data_follows_the_aggregation_switch(aggregation: bool, monkeypatch) -> None:
+    sizes: list[int] = []
+    real_fit = mbtrpo.teacher.fit
+
+    def recording_fit(model, data, *args, **kwargs):
+        sizes.append(len(data))
+        return real_fit(model, data, *args, **kwargs)
+
+    monkeypatch.setattr(mbtrpo.teacher, "fit", recording_fit)
+    config = tiny_config(**{"teacher.aggregation": aggregation, "teacher.epochs": 3})
+    run_teacher(make_task("pothole"), config)
+    random_part = 300 if aggregation else 0
+    assert sizes == [300] + [random_part + 48 * epoch for epoch in (1, 2, 3)]
+
+
+def test_metrics_are_consistent() -> None:
+    config = tiny_config(
+        method="eff-planner", **{"teacher.epochs": 3, "teacher.steps_per_epoch": 200}
+    )
+    result = run_teacher(make_task("pothole"), config)
+    assert len(result.planner_data) == 600
+    assert [m.real_samples for m in result.epochs] == [500, 700, 900]
+    assert max(result.replans_per_step) <= config.effective_action.max_replans
+    assert sum(m.replans for m in result.epochs) == sum(result.replans_per_step)
+    for metrics in result.epochs:
+        ended_here = [e for e in result.episodes if e.epoch == metrics.epoch]
+        assert metrics.goals == sum(e.reached_goal for e in ended_here)
+        assert 0.0 <= metrics.effective_fraction <= 1.0
+    assert [e.index for e in result.episodes] == list(range(len(result.episodes)))
+    assert sum(e.length for e in result.episodes) <= 600
+    assert all(e.truncated != e.reached_goal or not e.reached_goal for e in result.episodes)
+
+
+def test_random_shooting_never_replans() -> None:
+    result = run_teacher(make_task("pothole"), tiny_config(method="rs-planner"))
+    assert set(result.replans_per_step) == {0}
