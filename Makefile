@@ -35,7 +35,8 @@ type: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/mbtrpo run --task pothole --method rs-planner --epochs 4 --out results/demo
 	$(BIN)/mbtrpo run --task pothole --method eff-planner --epochs 4 --out results/demo
-	@echo "Demo results: $(CURDIR)/results/demo (read with pandas.read_parquet('results/demo/curves'))"
+	$(BIN)/mbtrpo summary results/demo
+	@echo "Demo results: $(CURDIR)/results/demo (pandas.read_parquet('results/demo/curves'))"
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -2,6 +2,7 @@
 
     mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
+    mbtrpo summary RESULTS_DIR
 
 Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
 unusable results directory) prints one line naming the problem and exits with code 2, before
@@ -59,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
         help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    summary = commands.add_parser("summary", help="print a results directory at a glance")
+    summary.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
     return parser
 
 
@@ -121,11 +125,24 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _summary(args: argparse.Namespace) -> int:
+    from mbtrpo.summary import format_summary, summary_table
+
+    try:
+        store = ResultStore.open(args.results, create=False)
+    except ResultsError as error:
+        _fail(str(error))
+    print(format_summary(summary_table(store)))
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mbtrpo`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
     if args.command == "run":
         return _run(args)
+    if args.command == "summary":
+        return _summary(args)
     raise AssertionError(f"unhandled command {args.command}")
 
 

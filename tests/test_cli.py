@@ -126,3 +126,35 @@ def test_unusable_results_directory(tmp_path: Path, capsys) -> None:
     assert exit_info.value.code == 2
     assert "not an mbtrpo results directory" in capsys.readouterr().err
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
+
+
+def test_summary_shows_each_variant(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "r"
+    for extra in ([], ["--no-aggregation"]):
+        code = main(
+            [
+                "run",
+                "--method",
+                "rs-planner",
+                "--epochs",
+                "1",
+                "--out",
+                str(out),
+                "--quiet",
+                *extra,
+                *TINY_CLI_FLAGS,
+            ]
+        )
+        assert code == 0
+    capsys.readouterr()
+    assert main(["summary", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| default | pothole | rs-planner | 1 | 1 |" in printed
+    assert "| default | pothole | rs-planner (no aggregation) | 1 | 1 |" in printed
+
+
+def test_summary_of_a_missing_directory_exits_2(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["summary", str(tmp_path / "nothing")])
+    assert exit_info.value.code == 2
+    assert "does not exist" in capsys.readouterr().err

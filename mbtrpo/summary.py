@@ -1,0 +1,90 @@
+"""A quick text summary of a results directory: one line per (experiment, task, variant).
+
+This is the at-a-glance view printed by ``mbtrpo summary DIR`` and ``make demo``; the paper's
+table and figures with bootstrap intervals are the analysis scripts' job.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+
+from mbtrpo.results import ResultStore
+
+
+def _variant(config_json: str, method: str) -> str:
+    """The method, marked when the teacher fine-tuned without aggregation."""
+    aggregation = json.loads(config_json).get("teacher", {}).get("aggregation", True)
+    return method if aggregation else f"{method} (no aggregation)"
+
+
+def _mean_std(values: np.ndarray) -> str:
+    if len(values) == 0:
+        return "–"
+    if len(values) == 1:
+        return f"{values[0]:.1f}"
+    return f"{values.mean():.1f} ± {values.std(ddof=1):.1f}"
+
+
+def summary_table(store: ResultStore) -> pd.DataFrame:
+    """Per (experiment, task, variant): seeds, goals, steps to goal, collisions, wall time.
+
+    ``goals per run`` and ``collisions per epoch`` are mean ± std over runs (seeds);
+    ``steps to goal`` is mean ± std over all goal-reaching episodes of those runs, as in the
+    paper's Table I. Only runs with status ``ok`` count.
+    """
+    runs = store.read("runs")
+    runs = runs[runs["status"] == "ok"].copy()
+    if runs.empty:
+        return pd.DataFrame()
+    runs["variant"] = [
+        _variant(c, str(m)) for c, m in zip(runs["config"], runs["method"], strict=True)
+    ]
+    curves = store.read("curves")
+    curves = curves[curves["stage"] == "teacher"]
+    episodes = store.read("episodes")
+    rows = []
+    for (experiment, task, variant), group in runs.groupby(
+        ["experiment", "task", "variant"], observed=True, sort=True
+    ):
+        ids = set(group["run_id"])
+        run_curves = curves[curves["run_id"].isin(ids)]
+        run_episodes = episodes[episodes["run_id"].isin(ids)]
+        goals_per_run = (
+            run_episodes.groupby("run_id", observed=True)["reached_goal"]
+            .sum()
+            .reindex(list(ids), fill_value=0)
+            .to_numpy(float)
+        )
+        to_goal = run_episodes.loc[run_episodes["reached_goal"].astype(bool), "length"]
+        collisions = run_curves.groupby("run_id", observed=True)["collisions"].mean()
+        rows.append(
+            {
+                "experiment": experiment,
+                "task": task,
+                "variant": variant,
+                "seeds": len(ids),
+                "epochs": int(run_curves["step"].max()) if len(run_curves) else 0,
+                "goals per run": _mean_std(goals_per_run),
+                "goals (all runs)": int(goals_per_run.sum()),
+                "steps to goal": _mean_std(to_goal.to_numpy(float)),
+                "collisions per epoch": _mean_std(collisions.to_numpy(float)),
+                "reward per epoch": _mean_std(
+                    run_curves.groupby("run_id", observed=True)["reward"].mean().to_numpy(float)
+                ),
+                "wall time per run (s)": _mean_std(group["wall_time_s"].to_numpy(float)),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def format_summary(table: pd.DataFrame) -> str:
+    """The summary as a Markdown table (or a note when there is nothing to show)."""
+    if table.empty:
+        return "no finished runs"
+    header = "| " + " | ".join(table.columns) + " |"
+    rule = "|" + "|".join("---" for _ in table.columns) + "|"
+    lines = ["| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(False)]
+    return "\n".join([header, rule, *lines])
