@@ -17,7 +17,16 @@ import sys
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
-from mbtrpo.config import METHODS, ConfigError, build_config, parse_assignment, read_config_file
+from mbtrpo.config import (
+    LEARNER_METHODS,
+    METHODS,
+    PLANNER_OF_METHOD,
+    ConfigError,
+    ExperimentConfig,
+    build_config,
+    parse_assignment,
+    read_config_file,
+)
 from mbtrpo.results import ResultsError, ResultStore
 
 EXIT_OK = 0
@@ -78,7 +87,16 @@ def _format_goals(goals: int, mean: float, std: float) -> str:
     return f"reached the goal {goals} times ({mean:.1f}{spread} steps)"
 
 
+def _progress_total(config: ExperimentConfig) -> int:
+    """Progress-bar steps: one per teacher epoch and one per learner evaluation."""
+    total = config.teacher.epochs if PLANNER_OF_METHOD[config.method] is not None else 0
+    if config.method in LEARNER_METHODS and config.learner.eval_every > 0:
+        total += config.learner.timesteps // config.learner.eval_every + 2
+    return total
+
+
 def _run(args: argparse.Namespace) -> int:
+    from mbtrpo.methods import Progress
     from mbtrpo.pipeline import run_experiment
 
     overrides: dict[str, Any] = {}
@@ -101,16 +119,26 @@ def _run(args: argparse.Namespace) -> int:
 
     label = f"{config.method} on {config.task} (seed {config.seed})"
     with tqdm(
-        total=config.teacher.epochs, desc=label, unit="epoch", disable=args.quiet, leave=False
+        total=_progress_total(config), desc=label, unit="stage", disable=args.quiet, leave=False
     ) as bar:
 
         def on_epoch(metrics: Any) -> None:
             bar.set_postfix(
-                reward=f"{metrics.reward:.0f}", goals=metrics.goals, collisions=metrics.collisions
+                epoch=metrics.epoch,
+                reward=f"{metrics.reward:.0f}",
+                goals=metrics.goals,
+                collisions=metrics.collisions,
             )
             bar.update()
 
-        summary = run_experiment(config, store, on_epoch=on_epoch)
+        def on_evaluation(evaluation: Any) -> None:
+            bar.set_postfix(
+                learner_samples=evaluation.learner_samples,
+                eval_return=f"{evaluation.return_mean:.1f}",
+            )
+            bar.update()
+
+        summary = run_experiment(config, store, Progress(on_epoch, on_evaluation))
 
     if summary.status != "ok":
         print(f"{label}: failed: {summary.error}; recorded in {args.out}", file=sys.stderr)

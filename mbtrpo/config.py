@@ -15,8 +15,20 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-Method = Literal["rs-planner", "eff-planner"]
-METHODS: tuple[str, ...] = ("rs-planner", "eff-planner")
+Method = Literal["rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo"]
+METHODS: tuple[str, ...] = ("rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo")
+
+PLANNER_OF_METHOD: dict[str, str | None] = {
+    "rs-planner": "rs-planner",  # the random-shooting teacher alone
+    "eff-planner": "eff-planner",  # the effective-action teacher alone
+    "trpo": None,  # TRPO from scratch: no teacher
+    "mbmf": "rs-planner",  # random-shooting teacher -> BC -> TRPO (Nagabandi et al.)
+    "mbtrpo": "eff-planner",  # effective-action teacher -> BC -> TRPO (the paper)
+}
+"""Which planner teaches each method (None: no teacher)."""
+
+LEARNER_METHODS: frozenset[str] = frozenset({"trpo", "mbmf", "mbtrpo"})
+"""Methods that end with a TRPO learner."""
 
 
 class ConfigError(ValueError):
@@ -86,6 +98,55 @@ class TeacherConfig(_Section):
     """Fine-tune on D_rand ∪ D_RL (True) or on D_RL alone (False, the paper's ablation)."""
 
 
+class TransferConfig(_Section):
+    """Behaviour cloning of the planner's transitions into a Gaussian policy (Equation 4)."""
+
+    samples: int | None = Field(None, gt=0)
+    """Transitions of D_RL cloned (the most recent ones); None takes the task's default
+    (Pothole: 10,000; HalfCheetah: 100,000), capped at the size of D_RL."""
+    epochs: int = Field(30, ge=0)
+    """Passes of minibatch SGD (Adam) over the cloned transitions."""
+    batch_size: int = Field(256, gt=0)
+    learning_rate: float = Field(1e-3, gt=0)
+    validation_fraction: float = Field(0.1, ge=0, lt=1)
+    """Share of the cloned transitions held out to measure the validation loss."""
+    log_std: float = -1.0
+    """Fixed log standard deviation of the cloned Gaussian policy (per action dimension)."""
+
+
+class LearnerConfig(_Section):
+    """The model-free TRPO learner (sb3-contrib), its warm start and its evaluation."""
+
+    timesteps: int = Field(100_000, ge=0)
+    """Real environment steps of TRPO training (the learner's own counter)."""
+    n_steps: int = Field(2048, gt=1)
+    """Rollout length per TRPO update."""
+    batch_size: int = Field(128, gt=0)
+    """Minibatch size of the critic updates."""
+    gamma: float = Field(0.99, gt=0, le=1)
+    gae_lambda: float = Field(0.95, ge=0, le=1)
+    learning_rate: float = Field(1e-3, gt=0)
+    """Critic learning rate (TRPO's policy step is set by target_kl)."""
+    target_kl: float = Field(0.01, gt=0)
+    n_critic_updates: int = Field(10, gt=0)
+    cg_max_steps: int = Field(15, gt=0)
+    net_arch: tuple[int, ...] = Field((64, 64), min_length=1)
+    """Hidden widths (tanh) of the policy and of the value network; BC clones into the policy."""
+    log_std_init: float = 0.0
+    """Initial log std of TRPO from scratch (warm starts use ``transfer.log_std``)."""
+    normalize_observations: bool = True
+    """Normalise observations with running statistics (sb3 VecNormalize); warm starts begin
+    from the statistics of the cloned states."""
+    critic_pretraining: bool = True
+    """Before TRPO, fit the value function to the discounted returns of the planner's
+    episodes, so that a random critic does not spoil the first updates of a warm start."""
+    critic_pretrain_epochs: int = Field(20, ge=0)
+    eval_every: int = Field(10_000, ge=0)
+    """Deterministic evaluation every this many learner steps (and at step 0); 0: never."""
+    eval_episodes: int = Field(5, gt=0)
+    """Episodes per evaluation."""
+
+
 class ExperimentConfig(_Section):
     """One experiment: a task, a method and a seed, with every stage's settings."""
 
@@ -94,7 +155,9 @@ class ExperimentConfig(_Section):
     task: str = "pothole"
     """Registered task name (see ``mbtrpo.tasks.task_names()``)."""
     method: Method = "eff-planner"
-    """``rs-planner`` (random shooting) or ``eff-planner`` (effective actions)."""
+    """A teacher alone (``rs-planner``, ``eff-planner``) or a learner (``trpo`` from scratch,
+    ``mbmf``: random-shooting teacher -> BC -> TRPO, ``mbtrpo``: effective-action teacher ->
+    BC -> TRPO)."""
     seed: int = Field(0, ge=0)
     """Seeds the environment, the random data, the model initialisation and the planner."""
     threads: int = Field(1, gt=0)
@@ -103,6 +166,8 @@ class ExperimentConfig(_Section):
     random_shooting: RandomShootingConfig = RandomShootingConfig()
     effective_action: EffectiveActionConfig = EffectiveActionConfig()
     teacher: TeacherConfig = TeacherConfig()
+    transfer: TransferConfig = TransferConfig()
+    learner: LearnerConfig = LearnerConfig()
 
     @field_validator("task")
     @classmethod
@@ -117,9 +182,29 @@ class ExperimentConfig(_Section):
         """The full configuration as JSON with sorted keys (stable across runs)."""
         return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
 
+    def unused_sections(self) -> set[str]:
+        """Sections that ``method`` never reads (e.g. the learner of a teacher-only method)."""
+        planner = PLANNER_OF_METHOD[self.method]
+        unused = set() if self.method in LEARNER_METHODS else {"transfer", "learner"}
+        if planner != "rs-planner":
+            unused.add("random_shooting")
+        if planner != "eff-planner":
+            unused.add("effective_action")
+        if planner is None:
+            unused |= {"teacher", "dynamics", "transfer"}
+        return unused
+
     def run_id(self) -> str:
-        """A short id derived from the full configuration: same config, same id."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+        """A short id derived from every setting the method uses: same settings, same id.
+
+        Sections the method never reads are left out, so that (say) a learner setting does not
+        split identical teacher-only runs into two.
+        """
+        used = {
+            k: v for k, v in self.model_dump(mode="json").items() if k not in self.unused_sections()
+        }
+        canonical = json.dumps(used, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
 
 def _describe(error: ValidationError) -> str:

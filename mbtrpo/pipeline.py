@@ -16,7 +16,6 @@ import socket
 import subprocess
 import time
 import traceback
-from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -27,9 +26,9 @@ import pandas as pd
 import torch
 
 from mbtrpo.config import ExperimentConfig
+from mbtrpo.methods import Progress, run_method
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 from mbtrpo.tasks import make_task
-from mbtrpo.teacher import EpochMetrics, TeacherResult, run_teacher
 
 PACKAGES = ("mbtrpo", "torch", "gymnasium", "numpy", "pandas", "pyarrow", "pydantic")
 
@@ -82,31 +81,6 @@ class RunSummary:
     error: str | None = None
 
 
-def _curve_rows(result: TeacherResult) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = [
-        {
-            "stage": "pretrain",
-            "step": 0,
-            "real_samples": result.pretrain_samples,
-            "model_loss": result.pretrain.final_loss,
-        }
-    ]
-    for metrics in result.epochs:
-        row = dataclasses.asdict(metrics)
-        row["step"] = row.pop("epoch")
-        rows.append({"stage": "teacher", **row})
-    return rows
-
-
-def _episode_rows(result: TeacherResult) -> list[dict[str, Any]]:
-    rows = []
-    for episode in result.episodes:
-        row = dataclasses.asdict(episode)
-        row["episode"] = row.pop("index")
-        rows.append({"stage": "teacher", **row})
-    return rows
-
-
 def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64]]:
     """Lengths of the goal-reaching episodes of an ``episodes`` frame (Table I's sample)."""
     return episodes.loc[episodes["reached_goal"].astype(bool), "length"].to_numpy(float)
@@ -140,7 +114,7 @@ def summarise(store: ResultStore, run_id: str) -> RunSummary:
 def run_experiment(
     config: ExperimentConfig,
     store: ResultStore,
-    on_epoch: Callable[[EpochMetrics], None] | None = None,
+    progress: Progress | None = None,
 ) -> RunSummary:
     """Run ``config`` and write its rows to ``store``; a finished run is not run again.
 
@@ -168,7 +142,7 @@ def run_experiment(
         "host": socket.gethostname(),
     }
     try:
-        result = run_teacher(make_task(config.task), config, on_epoch=on_epoch)
+        rows = run_method(make_task(config.task), config, progress)
     except Exception as error:
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
@@ -186,5 +160,5 @@ def run_experiment(
         "finished_at": dt.datetime.now(dt.UTC),
         "wall_time_s": time.perf_counter() - started,
     }
-    store.write_run(run_row, _curve_rows(result), _episode_rows(result))
+    store.write_run(run_row, rows.curves, rows.episodes)
     return summarise(store, run_id)

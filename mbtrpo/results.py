@@ -31,6 +31,7 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
+# Columns may be added (nullable) within a version: files written before read them as null.
 SCHEMA_VERSION = 1
 MARKER_FILE = "_mbtrpo.json"
 MARKER_FORMAT = "mbtrpo-results"
@@ -60,9 +61,10 @@ RUNS_SCHEMA = pa.schema(
 CURVES_SCHEMA = pa.schema(
     [
         ("run_id", pa.string()),
-        ("stage", pa.string()),  # "pretrain" | "teacher"
-        ("step", pa.int64()),  # epoch number (teacher); 0 for pretraining
-        ("real_samples", pa.int64()),  # all real env steps so far, random data included
+        ("stage", pa.string()),  # "pretrain" | "teacher" | "bc" | "critic" | "learner"
+        ("step", pa.int64()),  # epoch (teacher, bc, critic), evaluation index (learner)
+        ("real_samples", pa.int64()),  # all real env steps of the method so far (honest count)
+        ("learner_samples", pa.int64()),  # the TRPO learner's own step counter
         ("reward", pa.float64()),  # summed real reward of the epoch
         ("collisions", pa.int64()),
         ("goals", pa.int64()),
@@ -71,6 +73,12 @@ CURVES_SCHEMA = pa.schema(
         ("effective_fraction", pa.float64()),
         ("model_error", pa.float64()),  # next-state error on fresh real data (state units)
         ("model_loss", pa.float64()),  # training loss (normalised MSE)
+        ("bc_train_loss", pa.float64()),  # mean ½‖a − μ(s)‖² over the training split
+        ("bc_validation_loss", pa.float64()),  # the same on the held-out split
+        ("critic_loss", pa.float64()),  # critic pre-training MSE on the planner's returns
+        ("eval_return_mean", pa.float64()),  # deterministic evaluation episodes
+        ("eval_return_std", pa.float64()),
+        ("eval_episodes", pa.int64()),
         ("wall_time_s", pa.float64()),
     ]
 )
@@ -78,9 +86,10 @@ CURVES_SCHEMA = pa.schema(
 EPISODES_SCHEMA = pa.schema(
     [
         ("run_id", pa.string()),
-        ("stage", pa.string()),  # "teacher"
+        ("stage", pa.string()),  # "teacher" | "learner" (training episodes)
         ("episode", pa.int64()),  # 0-based index within the run and stage
-        ("epoch", pa.int64()),  # epoch in which the episode ended
+        ("epoch", pa.int64()),  # teacher epoch in which the episode ended (null for learner)
+        ("real_samples", pa.int64()),  # the method's real steps when the episode ended
         ("episode_return", pa.float64()),
         ("length", pa.int64()),  # steps
         ("reached_goal", pa.bool_()),

@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mbtrpo.config import ExperimentConfig
+from mbtrpo.config import PLANNER_OF_METHOD, ExperimentConfig
 from mbtrpo.data import Transitions, collect_random
 from mbtrpo.dynamics import DeltaDynamicsModel, FitResult, fit, prediction_error
 from mbtrpo.planners import Planner, make_planner
@@ -61,6 +61,8 @@ class EpisodeRecord:
 
     index: int
     epoch: int
+    real_samples: int
+    """Real environment steps (D_rand included) when the episode ended."""
     episode_return: float
     length: int
     reached_goal: bool
@@ -79,6 +81,10 @@ class TeacherResult:
     random_data: Transitions
     planner_data: Transitions
     """D_RL: every real transition the planner executed, in order."""
+    planner_rewards: torch.Tensor
+    """Real reward of each transition of D_RL, shape [N]."""
+    planner_episode_ends: torch.Tensor
+    """Whether each transition of D_RL ended its episode (terminated or truncated), [N] bool."""
     model: DeltaDynamicsModel
     replans_per_step: list[int] = field(default_factory=list)
 
@@ -104,7 +110,14 @@ def run_teacher(
     config: ExperimentConfig,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
 ) -> TeacherResult:
-    """Run the model-based teacher of ``config.method`` on ``task``; deterministic per seed."""
+    """Run the model-based teacher of ``config.method`` on ``task``; deterministic per seed.
+
+    The planner is the method's teacher: random shooting for ``rs-planner`` and ``mbmf``,
+    effective actions for ``eff-planner`` and ``mbtrpo``.
+    """
+    planner_method = PLANNER_OF_METHOD[config.method]
+    if planner_method is None:
+        raise ValueError(f"method {config.method!r} has no teacher")
     seed = config.seed
     env = task.make_env()
     state_dim = int(np.prod(env.observation_space.shape or ()))
@@ -132,7 +145,7 @@ def run_teacher(
         pretrain = FitResult(epochs=0, final_loss=math.nan)
 
     planner: Planner = make_planner(
-        config.method,
+        planner_method,
         model,
         task.reward,
         action_low,
@@ -143,6 +156,8 @@ def run_teacher(
     )
 
     planner_data = Transitions.empty(state_dim, action_low.shape[0])
+    all_rewards: list[float] = []
+    all_ends: list[bool] = []
     epochs: list[EpochMetrics] = []
     episodes: list[EpisodeRecord] = []
     replans_per_step: list[int] = []
@@ -186,6 +201,7 @@ def run_teacher(
                     EpisodeRecord(
                         index=running.index,
                         epoch=epoch,
+                        real_samples=real_samples + step + 1,
                         episode_return=running.episode_return,
                         length=running.length,
                         reached_goal=reached_goal,
@@ -198,6 +214,8 @@ def run_teacher(
                     goal_lengths.append(running.length)
                 running = _RunningEpisode(index=running.index + 1)
 
+        all_rewards += rewards
+        all_ends += [ended for ended, _ in endings]
         model_error = prediction_error(model, epoch_data)
         planner_data = planner_data.concat(epoch_data)
         real_samples += len(epoch_data)
@@ -237,6 +255,8 @@ def run_teacher(
         episodes=episodes,
         random_data=random_data,
         planner_data=planner_data,
+        planner_rewards=torch.tensor(all_rewards, dtype=torch.float32),
+        planner_episode_ends=torch.tensor(all_ends, dtype=torch.bool),
         model=model,
         replans_per_step=replans_per_step,
     )

@@ -144,7 +144,7 @@ def test_a_failed_run_is_recorded_with_its_error(tmp_path: Path, monkeypatch) ->
     def broken(*args, **kwargs):
         raise RuntimeError("model diverged")
 
-    monkeypatch.setattr(mbtrpo.pipeline, "run_teacher", broken)
+    monkeypatch.setattr(mbtrpo.pipeline, "run_method", broken)
     store = ResultStore.open(tmp_path)
     summary = run_experiment(tiny_config(), store)
     runs = store.read("runs")

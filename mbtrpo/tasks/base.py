@@ -42,6 +42,8 @@ class Task:
     """Keyword arguments for ``gymnasium.make``."""
     pretrain_samples: int = 3000
     """Default size of the random data set D_rand that pretrains the dynamics model."""
+    transfer_samples: int = 10_000
+    """Default number of planner transitions cloned into the learner's initial policy."""
 
     def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """Create the environment, checking that its action space is a ``Box``."""

@@ -82,4 +82,5 @@ def pothole_task(layout: PotholeLayout | None = None) -> Task:
         collision=rules.collision,
         goal=rules.goal,
         pretrain_samples=3000,
+        transfer_samples=10_000,
     )

@@ -1,0 +1,267 @@
+"""The model-free learner: sb3-contrib's TRPO, warm-started from the cloned policy.
+
+- :func:`build_trpo` makes TRPO on the task's environment (observations normalised by sb3's
+  ``VecNormalize`` unless switched off), with the policy and value networks of the config.
+- :func:`warm_start` copies the cloned mean network into TRPO's actor and sets its log std; the
+  normaliser starts from the statistics the clone was trained on. Before any update the TRPO
+  policy's mean is the cloned mean (``tests/test_transfer.py``).
+- :func:`pretrain_critic` fits TRPO's value function to the planner's discounted returns.
+- :func:`train` runs ``learn()`` with a callback that evaluates deterministic episodes every
+  ``eval_every`` learner steps (and before the first update) and records training episodes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from sb3_contrib import TRPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
+from torch import Tensor, nn
+
+from mbtrpo.config import LearnerConfig
+from mbtrpo.tasks.base import Task
+from mbtrpo.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
+
+
+def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float) -> TRPO:
+    """TRPO (sb3-contrib) on ``task``'s environment with ``config``'s settings."""
+
+    def make_env() -> gym.Env[Any, Any]:
+        return Monitor(task.make_env())
+
+    env: VecEnv = DummyVecEnv([make_env])
+    if config.normalize_observations:
+        env = VecNormalize(
+            env,
+            norm_obs=True,
+            norm_reward=False,
+            clip_obs=NORMALISER_CLIP,
+            epsilon=NORMALISER_EPSILON,
+            gamma=config.gamma,
+        )
+    return TRPO(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        target_kl=config.target_kl,
+        n_critic_updates=config.n_critic_updates,
+        cg_max_steps=config.cg_max_steps,
+        policy_kwargs={
+            "net_arch": {"pi": list(config.net_arch), "vf": list(config.net_arch)},
+            "activation_fn": nn.Tanh,
+            "log_std_init": log_std_init,
+        },
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def warm_start(model: TRPO, cloned: ClonedPolicy) -> None:
+    """Make TRPO's initial policy the cloned Gaussian: same mean weights, same log std."""
+    policy = model.policy
+    policy.mlp_extractor.policy_net.load_state_dict(cloned.policy.latent.state_dict())
+    policy.action_net.load_state_dict(cloned.policy.mean_head.state_dict())
+    with torch.no_grad():
+        policy.log_std.copy_(cloned.policy.log_std)
+    env = model.get_env()
+    if isinstance(env, VecNormalize):
+        statistics = env.obs_rms
+        assert isinstance(statistics, RunningMeanStd)
+        statistics.mean = cloned.statistics.mean.double().numpy().copy()
+        statistics.var = cloned.statistics.var.double().numpy().copy()
+        statistics.count = float(cloned.statistics.count)
+
+
+def normalise_for(model: BaseAlgorithm, observations: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """Observations as ``model``'s policy sees them (through its VecNormalize, if any)."""
+    env = model.get_env()
+    if isinstance(env, VecNormalize):
+        normalised = env.normalize_obs(observations)
+        assert isinstance(normalised, np.ndarray)
+        return normalised
+    return observations
+
+
+def discounted_returns(rewards: Tensor, episode_ends: Tensor, gamma: float) -> Tensor:
+    """Return-to-go Σ_k γ^k r_{t+k} within each episode: ``rewards[N]``, ``episode_ends[N]``.
+
+    An episode still running at the end of the data is cut there (no bootstrap).
+    """
+    returns = torch.zeros_like(rewards)
+    running = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        if bool(episode_ends[t]):
+            running = 0.0
+        running = float(rewards[t]) + gamma * running
+        returns[t] = running
+    return returns
+
+
+def pretrain_critic(
+    model: TRPO,
+    states: Tensor,
+    returns: Tensor,
+    epochs: int,
+    batch_size: int,
+    learning_rate: float,
+    generator: torch.Generator,
+) -> list[float]:
+    """Fit TRPO's value function to ``returns[N]`` on raw ``states[N, S]``; loss per epoch."""
+    policy = model.policy
+    inputs = torch.as_tensor(normalise_for(model, states.numpy()), dtype=torch.float32)
+    targets = returns.float()
+    parameters = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
+    optimizer = torch.optim.Adam(parameters, lr=learning_rate)
+    losses = []
+    for _ in range(epochs):
+        order = torch.randperm(len(inputs), generator=generator)
+        total = 0.0
+        for start in range(0, len(order), batch_size):
+            batch = order[start : start + batch_size]
+            values = policy.predict_values(inputs[batch]).squeeze(-1)
+            loss = nn.functional.mse_loss(values, targets[batch])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()  # type: ignore[no-untyped-call]
+            optimizer.step()
+            total += loss.item() * len(batch)
+        losses.append(total / len(inputs))
+    return losses
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Deterministic evaluation episodes at one point of training."""
+
+    learner_samples: int
+    return_mean: float
+    return_std: float
+    episodes: int
+    wall_time_s: float
+    """Seconds since training started."""
+
+
+@dataclass(frozen=True)
+class TrainingEpisode:
+    """One episode that TRPO collected while training."""
+
+    learner_samples: int
+    episode_return: float
+    length: int
+
+
+@dataclass
+class LearnerResult:
+    evaluations: list[Evaluation] = field(default_factory=list)
+    episodes: list[TrainingEpisode] = field(default_factory=list)
+    learner_samples: int = 0
+
+
+def evaluate(model: BaseAlgorithm, env: gym.Env[Any, Any], episodes: int, seed: int) -> list[float]:
+    """Returns of ``episodes`` deterministic episodes of ``model``'s policy in ``env``."""
+    returns = []
+    observation, _ = env.reset(seed=seed)
+    for _ in range(episodes):
+        total, done = 0.0, False
+        while not done:
+            normalised = normalise_for(model, np.asarray(observation)[None])
+            action, _ = model.predict(normalised, deterministic=True)
+            observation, reward, terminated, truncated, _ = env.step(action[0])
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+        observation, _ = env.reset()
+    return returns
+
+
+class _Progress(BaseCallback):
+    """Evaluates every ``eval_every`` learner steps and keeps training episodes; no logging."""
+
+    def __init__(
+        self,
+        task: Task,
+        config: LearnerConfig,
+        seed: int,
+        result: LearnerResult,
+        on_evaluation: Callable[[Evaluation], None] | None,
+    ) -> None:
+        super().__init__()
+        self.on_evaluation = on_evaluation
+        self.config = config
+        self.eval_env = task.make_env() if config.eval_every > 0 else None
+        self.eval_seed = seed + 10_000
+        self.result = result
+        self.next_eval = 0
+        self.started = time.perf_counter()
+
+    def _evaluate(self) -> None:
+        assert self.eval_env is not None
+        returns = evaluate(self.model, self.eval_env, self.config.eval_episodes, self.eval_seed)
+        evaluation = Evaluation(
+            learner_samples=self.num_timesteps,
+            return_mean=float(np.mean(returns)),
+            return_std=float(np.std(returns, ddof=1)) if len(returns) > 1 else math.nan,
+            episodes=len(returns),
+            wall_time_s=time.perf_counter() - self.started,
+        )
+        self.result.evaluations.append(evaluation)
+        if self.on_evaluation is not None:
+            self.on_evaluation(evaluation)
+        self.next_eval = self.num_timesteps + self.config.eval_every
+
+    def _on_training_start(self) -> None:
+        self.started = time.perf_counter()
+        if self.eval_env is not None:
+            self._evaluate()
+
+    def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            episode = info.get("episode")
+            if episode is not None:
+                self.result.episodes.append(
+                    TrainingEpisode(self.num_timesteps, float(episode["r"]), int(episode["l"]))
+                )
+        if self.eval_env is not None and self.num_timesteps >= self.next_eval:
+            self._evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        self.result.learner_samples = self.num_timesteps
+        last = self.result.evaluations[-1].learner_samples if self.result.evaluations else -1
+        if self.eval_env is not None and last != self.num_timesteps:
+            self._evaluate()
+        if self.eval_env is not None:
+            self.eval_env.close()
+
+
+def train(
+    model: TRPO,
+    task: Task,
+    config: LearnerConfig,
+    seed: int,
+    on_evaluation: Callable[[Evaluation], None] | None = None,
+) -> LearnerResult:
+    """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
+
+    sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to
+    a multiple of ``n_steps``.
+    """
+    result = LearnerResult()
+    callback = _Progress(task, config, seed, result, on_evaluation)
+    model.learn(total_timesteps=config.timesteps, callback=callback)
+    return result

@@ -1,0 +1,80 @@
+"""The HalfCheetah task: gymnasium's ``HalfCheetah-v5`` with its reward restated for planners.
+
+HalfCheetah-v5 rewards ``(x_after − x_before) / dt − 0.1·‖a‖²`` (forward velocity minus the
+control cost), but its observation leaves out the x position, so that reward is not a function of
+(state, action, next state). :class:`ForwardVelocityObservation` appends the step's forward
+velocity, ``info["x_velocity"]``, to the observation (18 entries instead of 17; 0 after a reset).
+Dynamics and reward are HalfCheetah-v5's own; the batched reward then is exactly
+
+    r = next_state[:, 17] − 0.1 · ‖action‖²
+
+and agrees with the environment's to float32 precision (``tests/test_halfcheetah.py``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from torch import Tensor
+
+from mbtrpo.tasks.base import Task
+
+ENV_ID = "mbtrpo/HalfCheetah-v5"
+CONTROL_COST_WEIGHT = 0.1
+FORWARD_REWARD_WEIGHT = 1.0
+VELOCITY_INDEX = 17
+
+Obs = NDArray[np.float64]
+
+
+class ForwardVelocityObservation(gym.Wrapper[Obs, Any, Obs, Any]):
+    """Append the last step's forward velocity (m/s) to HalfCheetah's observation."""
+
+    def __init__(self, env: gym.Env[Obs, Any]) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        assert isinstance(space, gym.spaces.Box) and space.shape == (17,)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(18,), dtype=np.float64)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Obs, dict[str, Any]]:
+        observation, info = self.env.reset(seed=seed, options=options)
+        return np.append(observation, 0.0), info
+
+    def step(self, action: Any) -> tuple[Obs, float, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return (
+            np.append(observation, info["x_velocity"]),
+            float(reward),
+            terminated,
+            truncated,
+            info,
+        )
+
+
+def make_halfcheetah_env(**kwargs: Any) -> gym.Env[Obs, Any]:
+    """HalfCheetah-v5 (time limit 1000 steps) with the forward velocity observed."""
+    return ForwardVelocityObservation(gym.make("HalfCheetah-v5", **kwargs))
+
+
+def halfcheetah_reward(state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+    """Forward velocity of the step minus the control cost: [B, 18], [B, 6], [B, 18] -> [B]."""
+    control_cost = CONTROL_COST_WEIGHT * (action**2).sum(dim=-1)
+    reward: Tensor = FORWARD_REWARD_WEIGHT * next_state[:, VELOCITY_INDEX] - control_cost
+    return reward
+
+
+def halfcheetah_task() -> Task:
+    """The paper's HalfCheetah task: 50,000 random samples pretrain the model, 100,000 planner
+    samples are transferred."""
+    return Task(
+        name="halfcheetah",
+        env_id=ENV_ID,
+        reward=halfcheetah_reward,
+        pretrain_samples=50_000,
+        transfer_samples=100_000,
+    )
