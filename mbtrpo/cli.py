@@ -144,10 +144,20 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{label}: failed: {summary.error}; recorded in {args.out}", file=sys.stderr)
         return EXIT_RUN_FAILED
     prefix = "already finished, nothing run: " if summary.skipped else ""
+    parts = []
+    if summary.planner_steps > 0:
+        goals = _format_goals(summary.goals, summary.steps_to_goal_mean, summary.steps_to_goal_std)
+        parts.append(
+            f"teacher {goals}, {summary.collisions} collision steps in "
+            f"{summary.planner_steps} planner steps"
+        )
+    if summary.eval_first is not None and summary.eval_last is not None:
+        parts.append(
+            f"learner eval return {summary.eval_first:.1f} -> {summary.eval_last:.1f} "
+            f"after {summary.learner_samples} TRPO steps"
+        )
     print(
-        f"{prefix}{label}: "
-        f"{_format_goals(summary.goals, summary.steps_to_goal_mean, summary.steps_to_goal_std)}, "
-        f"{summary.collisions} collision steps in {summary.planner_steps} planner steps, "
+        f"{prefix}{label}: {'; '.join(parts)}; {summary.real_samples} real samples, "
         f"{summary.wall_time_s:.0f} s; results in {args.out} (run {summary.run_id})"
     )
     return EXIT_OK

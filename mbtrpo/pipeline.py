@@ -78,6 +78,14 @@ class RunSummary:
     planner_steps: int
     """Real steps the planner executed (random pretraining samples not counted)."""
     wall_time_s: float
+    real_samples: int
+    """Every real environment step the method cost (random data, planner, TRPO)."""
+    learner_samples: int | None = None
+    """TRPO's own step counter (None for teacher-only methods)."""
+    eval_first: float | None = None
+    """Mean deterministic evaluation return before the first TRPO update."""
+    eval_last: float | None = None
+    """Mean deterministic evaluation return at the end of training."""
     error: str | None = None
 
 
@@ -93,6 +101,8 @@ def summarise(store: ResultStore, run_id: str) -> RunSummary:
     curves = store.read("curves")
     curves = curves[curves["run_id"] == run_id]
     pretrain_samples = int(curves.loc[curves["stage"] == "pretrain", "real_samples"].sum())
+    learner = curves[curves["stage"] == "learner"].sort_values("step")
+    real_samples = int(curves["real_samples"].max()) if len(curves) else 0
     curves = curves[curves["stage"] == "teacher"]
     episodes = store.read("episodes")
     episodes = episodes[episodes["run_id"] == run_id]
@@ -104,9 +114,13 @@ def summarise(store: ResultStore, run_id: str) -> RunSummary:
         goals=len(to_goal),
         steps_to_goal_mean=float(to_goal.mean()) if len(to_goal) else math.nan,
         steps_to_goal_std=float(to_goal.std(ddof=1)) if len(to_goal) > 1 else math.nan,
-        collisions=int(curves["collisions"].sum()),
+        collisions=int(curves["collisions"].sum()) if len(curves) else 0,
         planner_steps=int(curves["real_samples"].max()) - pretrain_samples if len(curves) else 0,
         wall_time_s=float(run["wall_time_s"]),
+        real_samples=real_samples,
+        learner_samples=int(learner["learner_samples"].iloc[-1]) if len(learner) else None,
+        eval_first=float(learner["eval_return_mean"].iloc[0]) if len(learner) else None,
+        eval_last=float(learner["eval_return_mean"].iloc[-1]) if len(learner) else None,
         error=None if pd.isna(run["error"]) else str(run["error"]),
     )
 

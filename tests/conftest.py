@@ -19,6 +19,14 @@ TINY: dict[str, Any] = {
     "effective_action.initial_sequences": 20,
     "effective_action.added_sequences": 5,
     "effective_action.max_replans": 4,
+    "transfer.epochs": 3,
+    "learner.timesteps": 512,
+    "learner.n_steps": 256,
+    "learner.batch_size": 64,
+    "learner.eval_every": 256,
+    "learner.eval_episodes": 2,
+    "learner.net_arch": [16, 16],
+    "learner.critic_pretrain_epochs": 2,
 }
 
 TINY_CLI_FLAGS: list[str] = [

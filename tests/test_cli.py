@@ -32,7 +32,7 @@ def test_short_end_to_end_run_through_the_console_script(tmp_path: Path) -> None
     ]
     finished = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert finished.returncode == 0, finished.stderr
-    assert "eff-planner on pothole (seed 4): reached the goal" in finished.stdout
+    assert "eff-planner on pothole (seed 4): teacher reached the goal" in finished.stdout
     assert f"results in {out}" in finished.stdout
     curves = pd.read_parquet(out / "curves")
     assert sorted(curves["step"]) == [0, 1, 2]

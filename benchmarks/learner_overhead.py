@@ -1,0 +1,101 @@
+"""Wall-time overhead of the pipeline's TRPO learner over sb3-contrib's TRPO used directly.
+
+Both train TRPO with the same settings and budget on the same task, in this one process,
+alternating repetitions so that machine noise hits both alike. The pipeline's learner adds its
+callback (training-episode bookkeeping; evaluation is switched off so that both do the same
+work). The last line of output is a JSON object with ``ratio_pipeline_over_sb3`` (target <= 1.05).
+
+    python benchmarks/learner_overhead.py [--task pothole] [--timesteps 20480] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import torch
+from sb3_contrib import TRPO
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from torch import nn
+
+from mbtrpo.config import LearnerConfig
+from mbtrpo.learner import build_trpo, train
+from mbtrpo.tasks import make_task
+
+
+def plain_sb3(task_name: str, config: LearnerConfig, seed: int) -> float:
+    """Seconds for sb3-contrib TRPO with the learner's settings, set up by hand."""
+    task = make_task(task_name)
+    env = VecNormalize(
+        DummyVecEnv([lambda: Monitor(task.make_env())]),
+        norm_obs=True,
+        norm_reward=False,
+        clip_obs=10.0,
+        gamma=config.gamma,
+    )
+    model = TRPO(
+        "MlpPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        target_kl=config.target_kl,
+        n_critic_updates=config.n_critic_updates,
+        cg_max_steps=config.cg_max_steps,
+        policy_kwargs={
+            "net_arch": {"pi": list(config.net_arch), "vf": list(config.net_arch)},
+            "activation_fn": nn.Tanh,
+            "log_std_init": config.log_std_init,
+        },
+        seed=seed,
+        device="cpu",
+    )
+    started = time.perf_counter()
+    model.learn(total_timesteps=config.timesteps)
+    return time.perf_counter() - started
+
+
+def pipeline(task_name: str, config: LearnerConfig, seed: int) -> float:
+    """Seconds for the pipeline's learner (build_trpo + train with its callback)."""
+    task = make_task(task_name)
+    model = build_trpo(task, config, seed, config.log_std_init)
+    started = time.perf_counter()
+    train(model, task, config, seed)
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", default="pothole")
+    parser.add_argument("--timesteps", type=int, default=20_480)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    config = LearnerConfig(timesteps=args.timesteps, eval_every=0)
+    sb3_times, pipeline_times = [], []
+    for repeat in range(args.repeats):
+        sb3_times.append(plain_sb3(args.task, config, seed=repeat))
+        pipeline_times.append(pipeline(args.task, config, seed=repeat))
+        print(f"repeat {repeat}: sb3 {sb3_times[-1]:.2f} s, pipeline {pipeline_times[-1]:.2f} s")
+    result = {
+        "task": args.task,
+        "timesteps": args.timesteps,
+        "repeats": args.repeats,
+        "sb3_s": min(sb3_times),
+        "pipeline_s": min(pipeline_times),
+        "sb3_steps_per_s": args.timesteps / min(sb3_times),
+        "pipeline_steps_per_s": args.timesteps / min(pipeline_times),
+        "ratio_pipeline_over_sb3": min(pipeline_times) / min(sb3_times),
+        "cpu": platform.processor() or platform.machine(),
+        "torch_threads": 1,
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
