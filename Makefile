@@ -21,12 +21,12 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check mbtrpo tests examples
-	$(BIN)/ruff format --check mbtrpo tests examples
+	$(BIN)/ruff check mbtrpo tests examples analysis benchmarks
+	$(BIN)/ruff format --check mbtrpo tests examples analysis benchmarks
 
 format: $(STAMP)
-	$(BIN)/ruff format mbtrpo tests examples
-	$(BIN)/ruff check --fix mbtrpo tests examples
+	$(BIN)/ruff format mbtrpo tests examples analysis benchmarks
+	$(BIN)/ruff check --fix mbtrpo tests examples analysis benchmarks
 
 type: $(STAMP)
 	$(BIN)/mypy mbtrpo

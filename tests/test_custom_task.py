@@ -45,9 +45,13 @@ def test_registered_task_runs_end_to_end(tmp_path: Path) -> None:
     _load_example()
     assert "pendulum" in task_names()
     store = ResultStore.open(tmp_path)
-    summary = run_experiment(tiny_config(task="pendulum", method="eff-planner"), store)
+    summary = run_experiment(tiny_config(task="pendulum", method="mbtrpo"), store)
     assert summary.status == "ok", summary.error
     curves = store.read("curves")
     assert set(curves["task"]) == {"pendulum"}
+    assert set(curves["stage"]) == {"pretrain", "teacher", "bc", "critic", "learner"}
     assert curves.loc[curves["stage"] == "teacher", "collisions"].tolist() == [0, 0]
-    assert len(store.read("episodes")) == 0  # 96 steps: no 200-step episode ended
+    learner = curves[curves["stage"] == "learner"]
+    assert learner["eval_return_mean"].lt(0).all()  # Pendulum's rewards are all negative
+    episodes = store.read("episodes")
+    assert set(episodes["stage"]) == {"learner"}  # 96 teacher steps end no 200-step episode

@@ -1,0 +1,128 @@
+"""Taylor & Stone's transfer metrics of each learner method against a baseline, from Parquet.
+
+Reads only the results directory. For every (task, method, variant) with learner curves, each
+seed's curve is compared with the baseline's curve of the same seed; the table gives mean ± std
+over seeds (and the seed count). A variant marks a run whose critic pre-training was off.
+
+    python analysis/transfer_metrics_table.py RESULTS_DIR [--baseline trpo] [--threshold 50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+
+import numpy as np
+import pandas as pd
+
+from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.transfer_metrics import LearningCurve, transfer_metrics
+
+COLUMNS = {
+    "jumpstart": "jumpstart",
+    "asymptotic_target": "asymptotic (method)",
+    "asymptotic_baseline": "asymptotic (baseline)",
+    "transfer_ratio": "transfer ratio",
+    "time_to_threshold_target": "time to threshold, all samples",
+    "time_to_threshold_target_learner": "time to threshold, TRPO samples",
+    "time_to_threshold_baseline": "baseline time to threshold",
+}
+
+
+def _variant(run: pd.Series) -> str:
+    config = json.loads(run["config"])
+    name = str(run["method"])
+    if name != "trpo" and not config.get("learner", {}).get("critic_pretraining", True):
+        name += " (no critic pre-training)"
+    return name
+
+
+def _mean_std(values: list[float]) -> str:
+    finite = np.array([v for v in values if np.isfinite(v)])
+    missed = len(values) - len(finite)
+    if len(finite) == 0:
+        return f"never ({missed}/{len(values)})"
+    text = (
+        f"{finite.mean():.1f}"
+        if len(finite) == 1
+        else f"{finite.mean():.1f} ± {finite.std(ddof=1):.1f}"
+    )
+    return text + (f" ({missed} never)" if missed else "")
+
+
+def metrics_table(
+    store: ResultStore, baseline: str, threshold: float, final_points: int
+) -> pd.DataFrame:
+    runs = store.read("runs")
+    runs = runs[runs["status"] == "ok"].copy()
+    curves = store.read("curves")
+    learner_ids = set(curves.loc[curves["stage"] == "learner", "run_id"])
+    runs = runs[runs["run_id"].isin(learner_ids)]
+    runs["variant"] = [_variant(row) for _, row in runs.iterrows()]
+    rows = []
+    for (experiment, task), group in runs.groupby(["experiment", "task"], observed=True):
+        base = group[group["variant"] == baseline].set_index("seed")
+        for variant, targets in group[group["variant"] != baseline].groupby("variant"):
+            per_seed = []
+            for _, target in targets.iterrows():
+                if target["seed"] not in base.index:
+                    continue
+                per_seed.append(
+                    transfer_metrics(
+                        LearningCurve.from_curves(curves, target["run_id"]),
+                        LearningCurve.from_curves(curves, base.loc[target["seed"], "run_id"]),
+                        threshold,
+                        final_points,
+                    )
+                )
+            if not per_seed:
+                continue
+            row = {
+                "experiment": experiment,
+                "task": task,
+                "method": variant,
+                "seeds": len(per_seed),
+            }
+            for field, label in COLUMNS.items():
+                row[label] = _mean_std([dataclasses.asdict(m)[field] for m in per_seed])
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results")
+    parser.add_argument("--baseline", default="trpo")
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=50.0,
+        help="return for time to threshold (Pothole: 50 ~ a collision-free path)",
+    )
+    parser.add_argument(
+        "--final-points",
+        type=int,
+        default=3,
+        help="evaluations averaged for asymptotic performance",
+    )
+    args = parser.parse_args()
+    try:
+        store = ResultStore.open(args.results, create=False)
+    except ResultsError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    table = metrics_table(store, args.baseline, args.threshold, args.final_points)
+    if table.empty:
+        print("no learner runs paired with the baseline by seed")
+        return 0
+    print("| " + " | ".join(table.columns) + " |")
+    print("|" + "---|" * len(table.columns))
+    for row in table.itertuples(index=False):
+        print("| " + " | ".join(str(v) for v in row) + " |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
