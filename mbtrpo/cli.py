@@ -2,7 +2,9 @@
 
     mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
+    mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo summary RESULTS_DIR
+    mbtrpo report RESULTS_DIR [--out DIR]
 
 Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
 unusable results directory) prints one line naming the problem and exits with code 2, before
@@ -15,6 +17,7 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, NoReturn
 
 from mbtrpo.config import (
@@ -69,6 +72,26 @@ def _parser() -> argparse.ArgumentParser:
         help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sweep = commands.add_parser("sweep", help="run a sweep file's experiments as Ray Tune trials")
+    sweep.add_argument("file", metavar="FILE.yaml", help="a sweep file (see sweeps/)")
+    sweep.add_argument("--out", help="results directory (default: results/<sweep name>)")
+    sweep.add_argument(
+        "--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)"
+    )
+    sweep.add_argument(
+        "--resume", action="store_true", help="finish a sweep that was started before"
+    )
+    sweep.add_argument(
+        "--shared-storage",
+        action="store_true",
+        help="--out is a mount that every cluster node reaches",
+    )
+
+    from mbtrpo.report import add_arguments as add_report_arguments
+
+    report = commands.add_parser("report", help="Table I, Figures 4-9 and the claims checklist")
+    add_report_arguments(report)
 
     summary = commands.add_parser("summary", help="print a results directory at a glance")
     summary.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
@@ -163,6 +186,20 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from mbtrpo.sweep import SweepError, print_summary, run_sweep
+    from mbtrpo.sweep_file import SweepFileError, load_sweep
+
+    try:
+        sweep = load_sweep(args.file)
+        out = args.out or f"results/{sweep.name}"
+        outcome = run_sweep(sweep, out, args.address, args.resume, args.shared_storage)
+    except (SweepFileError, SweepError) as error:
+        _fail(str(error))
+    print_summary(str(Path(out).resolve()), outcome)
+    return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
+
+
 def _summary(args: argparse.Namespace) -> int:
     from mbtrpo.summary import format_summary, summary_table
 
@@ -179,8 +216,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "run":
         return _run(args)
+    if args.command == "sweep":
+        return _sweep(args)
     if args.command == "summary":
         return _summary(args)
+    if args.command == "report":
+        from mbtrpo.report import run as run_report
+
+        return run_report(args)
     raise AssertionError(f"unhandled command {args.command}")
 
 

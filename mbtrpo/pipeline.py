@@ -125,6 +125,37 @@ def summarise(store: ResultStore, run_id: str) -> RunSummary:
     )
 
 
+def _run_row(config: ExperimentConfig, started_at: dt.datetime) -> dict[str, Any]:
+    """The ``runs`` row of ``config`` without its outcome (status, error, end, wall time)."""
+    return {
+        "run_id": config.run_id(),
+        "schema_version": SCHEMA_VERSION,
+        "experiment": config.experiment,
+        "task": config.task,
+        "method": config.method,
+        "seed": config.seed,
+        "config": config.canonical_json(),
+        "code_version": code_version(),
+        "package_versions": package_versions(),
+        "started_at": started_at,
+        "host": socket.gethostname(),
+    }
+
+
+def record_failure(
+    config: ExperimentConfig, store: ResultStore, error: str, wall_time_s: float = math.nan
+) -> None:
+    """Write a ``failed`` runs row for ``config`` (e.g. a sweep trial whose worker kept dying)."""
+    now = dt.datetime.now(dt.UTC)
+    row = _run_row(config, now) | {
+        "status": "failed",
+        "error": error,
+        "finished_at": now,
+        "wall_time_s": wall_time_s,
+    }
+    store.write_run(row)
+
+
 def run_experiment(
     config: ExperimentConfig,
     store: ResultStore,
@@ -140,33 +171,15 @@ def run_experiment(
         return dataclasses.replace(summarise(store, run_id), skipped=True)
 
     torch.set_num_threads(config.threads)
-    started_at = dt.datetime.now(dt.UTC)
+    run_row = _run_row(config, dt.datetime.now(dt.UTC))
     started = time.perf_counter()
-    run_row: dict[str, Any] = {
-        "run_id": run_id,
-        "schema_version": SCHEMA_VERSION,
-        "experiment": config.experiment,
-        "task": config.task,
-        "method": config.method,
-        "seed": config.seed,
-        "config": config.canonical_json(),
-        "code_version": code_version(),
-        "package_versions": package_versions(),
-        "started_at": started_at,
-        "host": socket.gethostname(),
-    }
     try:
         rows = run_method(make_task(config.task), config, progress)
     except Exception as error:
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
-        run_row |= {
-            "status": "failed",
-            "error": f"{type(error).__name__}: {error}{where}",
-            "finished_at": dt.datetime.now(dt.UTC),
-            "wall_time_s": time.perf_counter() - started,
-        }
-        store.write_run(run_row)
+        message = f"{type(error).__name__}: {error}{where}"
+        record_failure(config, store, message, time.perf_counter() - started)
         return summarise(store, run_id)
 
     run_row |= {

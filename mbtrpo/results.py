@@ -170,6 +170,10 @@ class ResultStore:
     def _path(self, table: str, task: str, method: str, run_id: str) -> Path:
         return self.root / table / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
 
+    def initialise(self) -> None:
+        """Create the directory and its format marker (done by the first write anyway)."""
+        self._write_marker()
+
     def _write_marker(self) -> None:
         marker = self.root / MARKER_FILE
         if marker.exists():

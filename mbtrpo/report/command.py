@@ -1,0 +1,69 @@
+"""``mbtrpo report``: the command, kept light (the report's modules load when it runs).
+
+    mbtrpo report RESULTS_DIR [--out DIR] [--threshold TASK=RETURN ...]
+
+writes the report (:func:`mbtrpo.report.build.build_report`) into DIR (default:
+RESULTS_DIR/report). An unusable results directory — missing, empty, not a results directory,
+another schema version, no runs — prints one line and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mbtrpo.results import ResultsError
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+
+
+def _threshold(text: str) -> tuple[str, float]:
+    task, separator, value = text.partition("=")
+    try:
+        if not separator or not task:
+            raise ValueError
+        return task, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected TASK=RETURN, got {text!r}") from None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``mbtrpo report`` (for a subcommand parser)."""
+    parser.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
+    parser.add_argument("--out", metavar="DIR", help="where to write (default: RESULTS_DIR/report)")
+    parser.add_argument(
+        "--threshold",
+        type=_threshold,
+        action="append",
+        default=[],
+        metavar="TASK=RETURN",
+        help="evaluation return for time to threshold, e.g. pothole=50 (repeatable)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the report for parsed ``args``; print its path, or one error line and return 2."""
+    from mbtrpo.report.build import build_report  # matplotlib and scipy load here
+
+    results = Path(args.results)
+    out = Path(args.out) if args.out else results / "report"
+    try:
+        path = build_report(results, out, dict(args.threshold))
+    except ResultsError as error:
+        print(f"mbtrpo report: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"report: {path} (and {path.with_suffix('.html').name} beside it)")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``mbtrpo report RESULTS_DIR [--out DIR]``: build the report; returns the exit code."""
+    parser = argparse.ArgumentParser(
+        prog="mbtrpo report",
+        description="Table I, Figures 4–9 and the claims checklist of a results directory",
+    )
+    add_arguments(parser)
+    return run(parser.parse_args(argv))

@@ -1,0 +1,179 @@
+"""95% bootstrap intervals over seeds: means, IQM, differences, probability of improvement.
+
+The estimators are those of rliable (Agarwal et al., 2021, "Deep RL at the edge of the
+statistical precipice"), computed with :func:`scipy.stats.bootstrap` (percentile intervals, as
+rliable's default). rliable itself cannot be used with this project's packages: rliable 1.2.0
+requires ``arch<8``, arch 7 fails at import under pandas 3 (``deprecate_kwarg`` changed), and
+arch 8 rejects the ``random_state=None`` that rliable passes to it.
+
+- **Stratified bootstrap**: runs are resampled with replacement within each stratum
+  independently. Every comparison here is on one task, so the strata are the methods: for two
+  methods, scipy's multi-sample bootstrap (``paired=False``) resamples each method's seeds on its
+  own, which is rliable's ``StratifiedBootstrap`` for one task.
+- **IQM**: the mean of the middle 50% of the values (``trim_mean(x, 0.25)``, rliable's
+  ``aggregate_iqm``); with fewer than 4 values it is the mean.
+- **Probability of improvement** P(X > Y): the mean over all pairs of runs of [x > y] + ½[x = y]
+  (rliable's ``probability_of_improvement`` for one task).
+
+With 3 seeds a bootstrap has only 10 distinct resamples per group: the intervals are crude and
+tend to be too narrow. They are reported because they are what the data allow, not as proof.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+import scipy.stats
+
+Array = np.ndarray[Any, np.dtype[np.float64]]
+T = TypeVar("T")
+
+CONFIDENCE = 0.95
+RESAMPLES = 2000
+SEED = 0
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A point estimate with its 95% bootstrap interval (NaN bounds when it cannot be had)."""
+
+    estimate: float
+    low: float
+    high: float
+    counts: tuple[int, ...]
+    """Runs (seeds) behind the estimate, one count per group."""
+
+    @property
+    def has_interval(self) -> bool:
+        return math.isfinite(self.low) and math.isfinite(self.high)
+
+    def excludes(self, value: float) -> bool:
+        """Whether the whole interval lies on one side of ``value``."""
+        return self.has_interval and (self.low > value or self.high < value)
+
+    def format(self, digits: int = 1) -> str:
+        """``12.3 [10.1, 14.5]``; ``12.3 (no CI)`` when a group has a single run."""
+        if not math.isfinite(self.estimate):
+            return "–"
+        text = f"{self.estimate:.{digits}f}"
+        if self.has_interval:
+            return f"{text} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+        return f"{text} (no CI)"
+
+
+def finite(values: Sequence[float] | Array) -> Array:
+    """The finite values of ``values`` as a float array."""
+    array: Array = np.asarray(values, dtype=float)
+    return array[np.isfinite(array)]
+
+
+def _bootstrap(
+    samples: Sequence[Array],
+    statistic: Callable[..., Any],
+    vectorized: bool,
+) -> tuple[Array, Array]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # degenerate data (all values equal) is fine here
+        result = scipy.stats.bootstrap(
+            tuple(samples),
+            statistic,
+            n_resamples=RESAMPLES,
+            vectorized=vectorized,
+            paired=False,
+            confidence_level=CONFIDENCE,
+            method="percentile",
+            rng=np.random.default_rng(SEED),
+        )
+    low = np.asarray(result.confidence_interval.low, dtype=float)
+    high = np.asarray(result.confidence_interval.high, dtype=float)
+    return low, high
+
+
+def interval(samples: Sequence[Sequence[float] | Array], statistic: Callable[..., Any]) -> Interval:
+    """``statistic(*samples)`` with its stratified bootstrap interval (each sample resampled alone).
+
+    ``statistic`` must accept an ``axis`` keyword (numpy style). Non-finite values are dropped;
+    a group with fewer than 2 values gives an estimate without an interval.
+    """
+    clean = [finite(sample) for sample in samples]
+    counts = tuple(len(sample) for sample in clean)
+    if min(counts, default=0) == 0:
+        return Interval(math.nan, math.nan, math.nan, counts)
+    estimate = float(statistic(*clean, axis=-1))
+    if min(counts) < 2:
+        return Interval(estimate, math.nan, math.nan, counts)
+    low, high = _bootstrap(clean, statistic, vectorized=True)
+    return Interval(estimate, float(low), float(high), counts)
+
+
+def interval_over_runs(groups: Sequence[Sequence[T]], statistic: Callable[..., float]) -> Interval:
+    """Like :func:`interval`, for statistics of whole runs (e.g. pooled steps to goal).
+
+    ``groups`` holds one list of per-run objects per stratum; the bootstrap resamples runs within
+    each group and calls ``statistic(runs_of_group_1, runs_of_group_2, ...)``.
+    """
+    counts = tuple(len(group) for group in groups)
+    if min(counts, default=0) == 0:
+        return Interval(math.nan, math.nan, math.nan, counts)
+    estimate = float(statistic(*[list(group) for group in groups]))
+    if min(counts) < 2:
+        return Interval(estimate, math.nan, math.nan, counts)
+
+    def on_indices(*indices: Array) -> float:
+        picked = [
+            [group[int(i)] for i in index] for group, index in zip(groups, indices, strict=True)
+        ]
+        return float(statistic(*picked))
+
+    indices = [np.arange(count, dtype=float) for count in counts]
+    low, high = _bootstrap(indices, on_indices, vectorized=False)
+    return Interval(estimate, float(low), float(high), counts)
+
+
+def mean(x: Array, axis: int = -1) -> Array:
+    return np.asarray(np.mean(x, axis=axis))
+
+
+def iqm(x: Array, axis: int = -1) -> Array:
+    """Interquartile mean: the mean of the middle 50% of the values."""
+    return np.asarray(scipy.stats.trim_mean(x, 0.25, axis=axis))
+
+
+def difference_of_means(x: Array, y: Array, axis: int = -1) -> Array:
+    return np.asarray(np.mean(x, axis=axis) - np.mean(y, axis=axis))
+
+
+def ratio_of_means(x: Array, y: Array, axis: int = -1) -> Array:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.asarray(np.mean(x, axis=axis) / np.mean(y, axis=axis))
+
+
+def probability_of_improvement(x: Array, y: Array, axis: int = -1) -> Array:
+    """P(X > Y) + ½ P(X = Y) over all pairs of a value of ``x`` and one of ``y``."""
+    x = np.moveaxis(x, axis, -1)[..., :, None]
+    y = np.moveaxis(y, axis, -1)[..., None, :]
+    return np.asarray(np.mean(x > y, axis=(-2, -1)) + 0.5 * np.mean(x == y, axis=(-2, -1)))
+
+
+@dataclass(frozen=True)
+class BandArrays:
+    """Mean over runs at each x, with the 95% bootstrap interval of that mean (NaN for 1 run)."""
+
+    mean: Array
+    low: Array
+    high: Array
+
+
+def mean_band(matrix: Array) -> BandArrays:
+    """Per column of ``matrix`` [runs, points]: the mean over runs and its bootstrap interval."""
+    centre = matrix.mean(axis=0)
+    if matrix.shape[0] < 2:
+        nan = np.full_like(centre, math.nan)
+        return BandArrays(centre, nan, nan.copy())
+    low, high = _bootstrap([matrix], mean, vectorized=True)  # resamples rows (runs)
+    return BandArrays(centre, low, high)

@@ -1,0 +1,262 @@
+"""Sweeps on Ray Tune: one trial per experiment, locally on this machine's cores or on a cluster.
+
+``run_sweep`` expands a sweep file into experiment configurations and runs each as a Ray Tune
+trial (``cpus_per_trial`` CPUs each). Every trial writes its own rows through the result store,
+atomically and under a run id derived from its configuration, so that:
+
+- a trial whose worker process dies is retried by Tune (``max_failures``) and its rows are
+  neither lost nor duplicated (nothing is written until a run is complete);
+- a sweep whose driver was killed is finished by running it again with ``resume=True``: runs
+  already in the store are not run again;
+- a trial that fails for good is recorded in ``runs`` with status ``failed`` and its error,
+  and the other trials go on.
+
+With no address (and no ``RAY_ADDRESS``, which ``ray job submit`` sets), Ray starts on this
+machine with all its cores and no dashboard; the results are the same in content either way.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.methods import Progress
+from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.sweep_file import Sweep, import_task_modules
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start (bad storage, results of it already present, ...); one line."""
+
+
+def is_uri(path: str) -> bool:
+    """Whether ``path`` names a remote filesystem (``s3://...``) rather than a local path."""
+    return "://" in path and not path.startswith("file://")
+
+
+def connect(address: str | None) -> str:
+    """Start or join Ray; returns ``"local"`` or the cluster address joined."""
+    import ray
+
+    address = address or os.environ.get("RAY_ADDRESS")
+    if ray.is_initialized():
+        return address or "local"
+    if address:
+        ray.init(address=address, log_to_driver=False)
+        return address
+    ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, log_to_driver=False)
+    return "local"
+
+
+def check_storage(out: str, local: bool) -> None:
+    """Refuse a head-local results path when trials may run on other machines."""
+    if local or is_uri(out):
+        return
+    import ray
+
+    nodes: list[dict[str, Any]] = ray.nodes()  # type: ignore[no-untyped-call]
+    hosts = {node["NodeManagerAddress"] for node in nodes if node.get("Alive")}
+    if len(hosts) > 1:
+        raise SweepError(
+            f"--out {out} is a local path but the cluster has {len(hosts)} nodes: trials on other "
+            "nodes would write where the head cannot read; use storage every node reaches "
+            "(a shared mount given with --shared-storage, or a URI such as s3://bucket/results)"
+        )
+
+
+def _trial(params: dict[str, Any]) -> None:
+    """One Tune trial: one experiment, its rows written through the result store."""
+    from ray import tune
+
+    from mbtrpo.pipeline import run_experiment
+
+    import_task_modules(params["imports"], Path("/"))
+    config = ExperimentConfig.model_validate_json(params["config"])
+    store = ResultStore.open(params["out"])
+
+    def on_epoch(metrics: Any) -> None:
+        tune.report(
+            {
+                "stage": "teacher",
+                "epoch": metrics.epoch,
+                "reward": metrics.reward,
+                "goals": metrics.goals,
+                "collisions": metrics.collisions,
+            }
+        )
+
+    def on_evaluation(evaluation: Any) -> None:
+        tune.report(
+            {
+                "stage": "learner",
+                "learner_samples": evaluation.learner_samples,
+                "eval_return": evaluation.return_mean,
+            }
+        )
+
+    summary = run_experiment(config, store, Progress(on_epoch, on_evaluation))
+    tune.report(
+        {
+            "stage": "done",
+            "status": summary.status,
+            "skipped": summary.skipped,
+            "goals_total": summary.goals,
+            "error": summary.error or "",
+        }
+    )
+
+
+def _label(config: ExperimentConfig) -> str:
+    return f"{config.experiment}/{config.task}/{config.method}/seed{config.seed}"
+
+
+def _progress_callback(total: int) -> Any:
+    """A Tune callback printing one line per trial event (the live view)."""
+    from ray import tune
+
+    class Lines(tune.Callback):
+        def __init__(self) -> None:
+            self.finished = 0
+
+        def _say(self, trial: Any, text: str) -> None:
+            config = ExperimentConfig.model_validate_json(trial.config["config"])
+            print(f"[{self.finished}/{total}] {_label(config)}: {text}", flush=True)
+
+        def on_trial_start(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            self._say(trial, "started")
+
+        def on_trial_recover(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            self._say(trial, "worker failed; retrying")
+
+        def on_trial_complete(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            self.finished += 1
+            result = trial.last_result or {}
+            status = result.get("status", "?")
+            detail = f" ({result.get('error')})" if status == "failed" else ""
+            self._say(trial, f"{status}{detail}")
+
+        def on_trial_error(
+            self, iteration: int, trials: list[Any], trial: Any, **info: Any
+        ) -> None:
+            self.finished += 1
+            self._say(trial, "failed for good (worker kept dying)")
+
+    return Lines()
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    total: int
+    ran: int
+    skipped: int
+    ok: int
+    failed: int
+
+
+def plan(sweep: Sweep, store: ResultStore, resume: bool) -> list[ExperimentConfig]:
+    """The configurations still to run; without ``resume`` the sweep must not have started."""
+    runs = store.read("runs")
+    status = dict(zip(runs["run_id"], runs["status"], strict=True))
+    present = [config for config in sweep.configs if config.run_id() in status]
+    if present and not resume:
+        raise SweepError(
+            f"{store.root} already holds {len(present)} of this sweep's {len(sweep.configs)} runs; "
+            "pass --resume to run the rest"
+        )
+    return [config for config in sweep.configs if status.get(config.run_id()) != "ok"]
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: str,
+    address: str | None = None,
+    resume: bool = False,
+    shared_storage: bool = False,
+) -> SweepOutcome:
+    """Run every unfinished experiment of ``sweep`` as a Ray Tune trial; rows go to ``out``."""
+    if is_uri(out):
+        raise SweepError(f"--out {out}: remote URIs are not supported yet; use a shared mount")
+    out = str(Path(out).resolve())
+    try:
+        store = ResultStore.open(out)
+    except ResultsError as error:
+        raise SweepError(str(error)) from None
+    todo = plan(sweep, store, resume)
+    where = connect(address)
+    check_storage(out, local=where == "local" or shared_storage)
+    skipped = len(sweep.configs) - len(todo)
+    print(
+        f"sweep {sweep.name}: {len(sweep.configs)} runs, {skipped} already finished, "
+        f"{len(todo)} to run on Ray ({where}); results in {out}",
+        flush=True,
+    )
+    if todo:
+        store.initialise()  # before Tune writes its state under out/_tune
+        _fit(sweep, todo, store, out)
+    runs = store.read("runs")
+    ids = {config.run_id() for config in sweep.configs}
+    mine = runs[runs["run_id"].isin(ids)]
+    ok = int((mine["status"] == "ok").sum())
+    return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
+
+
+def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str) -> None:
+    from ray import tune
+
+    from mbtrpo.pipeline import record_failure
+
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+    trainable = tune.with_resources(_trial, {"cpu": sweep.cpus_per_trial})
+    tuner = tune.Tuner(
+        trainable,
+        param_space={
+            "config": tune.grid_search([config.model_dump_json() for config in todo]),
+            "out": out,
+            "imports": sweep.imports,
+        },
+        tune_config=tune.TuneConfig(
+            reuse_actors=False,
+            trial_dirname_creator=lambda trial: f"trial-{trial.trial_id}",
+        ),
+        run_config=tune.RunConfig(
+            name=f"{sweep.name}-{stamp}",
+            storage_path=str(Path(out) / "_tune"),
+            failure_config=tune.FailureConfig(max_failures=sweep.max_failures),
+            verbose=0,
+            callbacks=[_progress_callback(len(todo))],
+        ),
+    )
+    grid = tuner.fit()
+    for index in range(len(grid)):
+        result = grid[index]
+        if result.error is None:
+            continue
+        assert result.config is not None
+        config = ExperimentConfig.model_validate_json(result.config["config"])
+        if not store.is_finished(config.task, config.method, config.run_id()):
+            message = str(result.error).strip().splitlines()[-1][:500]
+            record_failure(config, store, f"trial failed for good: {message}")
+
+
+def print_summary(store_root: str, outcome: SweepOutcome) -> None:
+    """The closing table: every variant's headline numbers, then the counts."""
+    from mbtrpo.summary import format_summary, summary_table
+
+    print(format_summary(summary_table(ResultStore(Path(store_root)))))
+    print(
+        f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} were already finished "
+        f"(of {outcome.total}); results in {store_root}",
+        file=sys.stdout,
+        flush=True,
+    )

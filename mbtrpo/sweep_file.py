@@ -1,0 +1,186 @@
+"""Sweep files: YAML grids of experiments (task × method × seed × overrides), validated.
+
+A sweep file looks like::
+
+    name: fig8                      # also the default experiment name of its runs
+    description: Pothole learners, 10 seeds
+    imports: []                     # modules or .py files that register extra tasks
+    base:                           # configuration values for every run (nested or dotted)
+      teacher: {epochs: 30}
+    grids:
+      - tasks: [pothole]
+        methods: [trpo, mbmf, mbtrpo]
+        seeds: [0, 1, 2]
+        set: {learner.timesteps: 100000}   # dotted overrides for this grid only
+    include: [other.yaml]           # more sweep files (paths relative to this one)
+    cpus_per_trial: 1
+    max_failures: 2                 # retries of a trial whose worker dies
+
+Every problem — a missing or unreadable file, bad YAML, an unknown key, a bad value, a config
+value that the experiment configuration rejects — raises :class:`SweepFileError` with a one-line
+message naming the file and the place.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_config
+
+
+class SweepFileError(ValueError):
+    """A sweep file that cannot be used; the message is one line and names the place."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Grid(_Strict):
+    """One block of the grid: every combination of its tasks, methods and seeds."""
+
+    tasks: list[str] = Field(min_length=1)
+    methods: list[Method] = Field(min_length=1)
+    seeds: list[int] = Field(min_length=1)
+    set: dict[str, Any] = Field(default_factory=dict)
+    """Dotted configuration overrides applied to this grid's runs."""
+
+
+class SweepSpec(_Strict):
+    """The contents of one sweep file (before includes are resolved)."""
+
+    name: str = Field(min_length=1)
+    description: str = ""
+    experiment: str | None = None
+    """Experiment name of the runs; defaults to ``name``."""
+    imports: list[str] = Field(default_factory=list)
+    include: list[str] = Field(default_factory=list)
+    base: dict[str, Any] = Field(default_factory=dict)
+    grids: list[Grid] = Field(default_factory=list)
+    cpus_per_trial: float = Field(1.0, gt=0)
+    max_failures: int = Field(2, ge=0)
+
+
+def _location(error: ValidationError) -> str:
+    first = error.errors()[0]
+    where = ".".join(str(part) for part in first["loc"]) or "file"
+    message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+    return f"{where}: {message}"
+
+
+def read_yaml_mapping(path: Path, what: str) -> dict[str, Any]:
+    """A YAML file's top-level mapping; any problem is a one-line :class:`SweepFileError`."""
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise SweepFileError(f"{what} {path}: cannot read ({error.strerror})") from None
+    try:
+        values = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise SweepFileError(f"{what} {path}: not valid YAML{where}") from None
+    if not isinstance(values, dict):
+        raise SweepFileError(f"{what} {path}: expected a mapping of keys to values")
+    return values
+
+
+def import_task_modules(imports: list[str], relative_to: Path) -> None:
+    """Import modules (``package.module``) or files (``path/to/file.py``) that register tasks."""
+    for entry in imports:
+        if entry.endswith(".py"):
+            path = (relative_to / entry).resolve()
+            name = f"mbtrpo_user_{path.stem}"
+            if name in sys.modules:
+                continue
+            spec = importlib.util.spec_from_file_location(name, path)
+            if spec is None or spec.loader is None or not path.exists():
+                raise SweepFileError(f"imports: cannot load {entry} ({path})")
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+        else:
+            try:
+                importlib.import_module(entry)
+            except ImportError as error:
+                raise SweepFileError(f"imports: cannot import {entry} ({error})") from None
+
+
+class Sweep:
+    """A resolved sweep: the experiment configurations to run, in order, without duplicates."""
+
+    def __init__(
+        self,
+        name: str,
+        configs: list[ExperimentConfig],
+        imports: list[str],
+        cpus_per_trial: float,
+        max_failures: int,
+    ) -> None:
+        self.name = name
+        self.configs = configs
+        self.imports = imports
+        """Absolute paths or module names to import in every worker."""
+        self.cpus_per_trial = cpus_per_trial
+        self.max_failures = max_failures
+
+
+def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:
+    nested = {key: value for key, value in spec.base.items() if "." not in key}
+    dotted = {key: value for key, value in spec.base.items() if "." in key}
+    configs = []
+    for index, grid in enumerate(spec.grids):
+        for task in grid.tasks:
+            for method in grid.methods:
+                for seed in grid.seeds:
+                    overrides = {
+                        **dotted,
+                        "experiment": spec.experiment or spec.name,
+                        "task": task,
+                        "method": method,
+                        "seed": seed,
+                    }
+                    try:
+                        config = build_config(nested, overrides, list(grid.set.items()))
+                    except ConfigError as error:
+                        raise SweepFileError(
+                            f"sweep file {path}: grids[{index}]: {error}"
+                        ) from None
+                    configs.append(config)
+    return configs
+
+
+def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
+    """Read, validate and expand a sweep file and the files it includes."""
+    path = Path(path)
+    resolved = path.resolve()
+    if resolved in _seen:
+        raise SweepFileError(f"sweep file {path}: includes itself")
+    values = read_yaml_mapping(path, "sweep file")
+    try:
+        spec = SweepSpec.model_validate(values)
+    except ValidationError as error:
+        raise SweepFileError(f"sweep file {path}: {_location(error)}") from None
+    imports = [
+        str((path.parent / entry).resolve()) if entry.endswith(".py") else entry
+        for entry in spec.imports
+    ]
+    import_task_modules(imports, path.parent)
+    configs = _expand(spec, path)
+    for included in spec.include:
+        child = load_sweep(path.parent / included, _seen | {resolved})
+        configs += child.configs
+        imports += [entry for entry in child.imports if entry not in imports]
+    if not configs:
+        raise SweepFileError(f"sweep file {path}: no experiments (add grids or include)")
+    unique: dict[str, ExperimentConfig] = {}
+    for config in configs:
+        unique.setdefault(config.run_id(), config)
+    return Sweep(spec.name, list(unique.values()), imports, spec.cpus_per_trial, spec.max_failures)
