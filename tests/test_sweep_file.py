@@ -1,0 +1,93 @@
+"""Sweep files: expansion, includes, validation with one-line errors and exit code 2."""
+
+from pathlib import Path
+
+import pytest
+
+from mbtrpo.cli import main
+from mbtrpo.sweep_file import SweepFileError, load_sweep
+from tests.sweep_helpers import REPO, write_sweep
+
+
+def test_grid_expands_task_method_seed_and_overrides(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path / "s.yaml",
+        [
+            {"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"], "seeds": [0, 1, 2]},
+            {
+                "tasks": ["pothole"],
+                "methods": ["eff-planner"],
+                "seeds": [0],
+                "set": {"teacher.aggregation": False},
+            },
+        ],
+    )
+    sweep = load_sweep(path)
+    assert len(sweep.configs) == 7
+    assert {c.experiment for c in sweep.configs} == {"s"}
+    assert sum(not c.teacher.aggregation for c in sweep.configs) == 1
+    assert all(c.teacher.epochs == 2 for c in sweep.configs)  # base applied
+
+
+def test_duplicates_across_grids_run_once(tmp_path: Path) -> None:
+    grid = {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]}
+    assert len(load_sweep(write_sweep(tmp_path / "s.yaml", [grid, grid])).configs) == 1
+
+
+def test_paper_sweep_includes_every_artefact() -> None:
+    paper = load_sweep(REPO / "sweeps" / "paper.yaml")
+    parts = ["table1_fig4_fig6_fig7.yaml", "fig5.yaml", "fig8.yaml", "fig9.yaml"]
+    total = sum(len(load_sweep(REPO / "sweeps" / part).configs) for part in parts)
+    assert len(paper.configs) == total
+    fig8 = load_sweep(REPO / "sweeps" / "fig8.yaml")
+    assert {c.method for c in fig8.configs} == {"trpo", "mbmf", "mbtrpo"}
+    assert len({c.seed for c in fig8.configs}) == 10
+
+
+@pytest.mark.parametrize("name", ["smoke", "table1_fig4_fig6_fig7", "fig5", "fig8", "fig9"])
+def test_shipped_sweep_files_are_valid(name: str) -> None:
+    assert load_sweep(REPO / "sweeps" / f"{name}.yaml").configs
+
+
+BAD = [
+    ("name: x\ngrids: []\ncolour: red\n", "colour: unknown key"),
+    ("name: x\ngrids:\n  - {tasks: [pothole], methods: [magic], seeds: [0]}\n", "grids.0.methods"),
+    ("name: x\ngrids:\n  - {tasks: [pothole], methods: [trpo], seeds: []}\n", "grids.0.seeds"),
+    ("name: x\ngrids:\n  - {tasks: [mars], methods: [trpo], seeds: [0]}\n", "unknown task 'mars'"),
+    (
+        "name: x\ngrids:\n  - {tasks: [pothole], methods: [trpo], seeds: [0],"
+        " set: {learner.timesteps: -5}}\n",
+        "grids[0]: learner.timesteps",
+    ),
+    (
+        "name: x\nbase: {teacher: {epochs: many}}\ngrids:\n"
+        "  - {tasks: [pothole], methods: [trpo], seeds: [0]}\n",
+        "teacher.epochs",
+    ),
+    ("name: x\ngrids: []\n", "no experiments"),
+    ("name: x\ninclude: [missing.yaml]\n", "cannot read"),
+    ("name: [unclosed\n", "not valid YAML at line"),
+    ("- a list\n", "expected a mapping"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), BAD)
+def test_bad_sweep_files(text: str, message: str, tmp_path: Path, capsys) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(SweepFileError, match=None) as error:
+        load_sweep(path)
+    assert message in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(path), "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_sweep_file_exits_2(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(tmp_path / "nope.yaml")])
+    assert exit_info.value.code == 2
+    assert "cannot read" in capsys.readouterr().err

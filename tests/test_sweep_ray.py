@@ -1,0 +1,234 @@
+"""Sweeps on a real Ray: local mode, `ray job submit` against a head on 127.0.0.1, faults.
+
+These start real Ray processes (a local Ray per sweep, one head for the job test) and stop them.
+"""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import psutil
+import pytest
+
+from tests.sweep_helpers import REPO, table_counts, write_sweep
+
+PYTHON = sys.executable
+RAY = str(Path(sys.executable).parent / "ray")
+PLANNERS = {"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"]}
+
+
+def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [PYTHON, "-m", "mbtrpo", "sweep", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO,
+    )
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
+    counts = table_counts(out)
+    assert len(counts["runs"]) == run_count and (counts["runs"] == 1).all()
+    runs = pd.read_parquet(out / "runs")
+    assert (runs["status"] == "ok").all(), runs[["method", "seed", "error"]]
+    curves = pd.read_parquet(out / "curves")
+    teacher = curves[curves["stage"] == "teacher"]
+    per_run = teacher.groupby("run_id").size()
+    assert (per_run == epochs).all()  # every epoch once: nothing lost, nothing duplicated
+    assert not teacher.duplicated(["run_id", "step"]).any()
+
+
+def _kill_ray_leftovers() -> None:
+    subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
+
+
+def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
+    path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
+    out = tmp_path / "out"
+    finished = _sweep(str(path), "--out", str(out))
+    assert finished.returncode == 0, finished.stdout + finished.stderr
+    assert "4 ok, 0 failed" in finished.stdout
+    assert finished.stdout.count(": started") == 4  # a line per trial
+    _assert_complete(out, 4)
+
+    again = _sweep(str(path), "--out", str(out))
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
+    _assert_complete(out, 4)
+
+
+def test_job_submit_to_a_local_head(tmp_path: Path) -> None:
+    port, dashboard = _free_port(), _free_port()
+    started = subprocess.run(
+        [
+            RAY,
+            "start",
+            "--head",
+            "--node-ip-address",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--dashboard-host",
+            "127.0.0.1",
+            "--dashboard-port",
+            str(dashboard),
+            "--num-cpus",
+            "2",
+            "--include-dashboard",
+            "true",
+            "--disable-usage-stats",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
+    assert started.returncode == 0, started.stderr
+    try:
+        out = tmp_path / "submitted"
+        job = subprocess.run(
+            [
+                RAY,
+                "job",
+                "submit",
+                "--address",
+                f"http://127.0.0.1:{dashboard}",
+                "--working-dir",
+                str(REPO),
+                "--",
+                PYTHON,
+                "-m",
+                "mbtrpo",
+                "sweep",
+                "sweeps/smoke.yaml",
+                "--out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            cwd=REPO,
+        )
+        assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-3000:]
+        assert "6 ok, 0 failed" in job.stdout
+        assert f"on Ray (127.0.0.1:{port})" in job.stdout or "on Ray (" in job.stdout
+        _assert_complete(out, 6)
+    finally:
+        subprocess.run([RAY, "stop"], capture_output=True, timeout=120)
+
+
+def _trial_workers() -> list[psutil.Process]:
+    found = []
+    for process in psutil.process_iter(["cmdline"]):
+        command = " ".join(process.info["cmdline"] or [])
+        if "ImplicitFunc" in command:
+            found.append(process)
+    return found
+
+
+def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
+    base_epochs = 6
+    path = write_sweep(
+        tmp_path / "kill.yaml",
+        [
+            {
+                **PLANNERS,
+                "seeds": [0],
+                "set": {"teacher.epochs": base_epochs, "teacher.steps_per_epoch": 128},
+            }
+        ],
+    )
+    out = tmp_path / "out"
+    driver = subprocess.Popen(
+        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 240
+        victims: list[psutil.Process] = []
+        while time.time() < deadline and not victims:
+            victims = _trial_workers()
+            time.sleep(0.2)
+        assert victims, "no trial worker appeared"
+        time.sleep(2.0)  # let it get into its run
+        victims[0].kill()
+        stdout, stderr = driver.communicate(timeout=480)
+    finally:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+    assert driver.returncode == 0, stdout[-2000:] + stderr[-2000:]
+    assert "worker failed; retrying" in stdout
+    _assert_complete(out, 2, epochs=base_epochs)
+
+
+def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
+    path = write_sweep(tmp_path / "driver.yaml", [{**PLANNERS, "seeds": [0, 1, 2]}])
+    out = tmp_path / "out"
+    driver = subprocess.Popen(
+        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 300
+        while time.time() < deadline:
+            finished = list((out / "runs").rglob("*.parquet")) if (out / "runs").exists() else []
+            if finished:
+                break
+            time.sleep(0.2)
+        assert finished, "no run finished before the deadline"
+        os.killpg(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=30)
+    finally:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+        _kill_ray_leftovers()
+    done_before = len(table_counts(out)["runs"])
+    assert 1 <= done_before < 6
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    assert f"{done_before} already finished, {6 - done_before} to run" in resumed.stdout
+    _assert_complete(out, 6)
+
+
+def test_a_trial_that_fails_for_good_is_recorded_and_the_others_go_on(tmp_path: Path) -> None:
+    path = write_sweep(
+        tmp_path / "broken.yaml",
+        [
+            {"tasks": ["broken"], "methods": ["rs-planner"], "seeds": [0]},
+            {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]},
+        ],
+        imports=[str(REPO / "tests" / "fixtures" / "broken_task.py")],
+    )
+    out = tmp_path / "out"
+    finished = _sweep(str(path), "--out", str(out))
+    assert finished.returncode == 1, finished.stdout + finished.stderr
+    assert "1 ok, 1 failed" in finished.stdout
+    runs = pd.read_parquet(out / "runs").set_index("task")
+    assert runs.loc["pothole", "status"] == "ok"
+    assert runs.loc["broken", "status"] == "failed"
+    assert "DoesNotExist" in runs.loc["broken", "error"]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_ray_left_behind():
+    yield
+    _kill_ray_leftovers()
