@@ -3,6 +3,7 @@
     mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
+    mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume]
     mbtrpo summary RESULTS_DIR
     mbtrpo report RESULTS_DIR [--out DIR]
 
@@ -87,6 +88,12 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="--out is a mount that every cluster node reaches",
     )
+
+    tune = commands.add_parser("tune", help="search constants with Ray Tune + Optuna (TPE)")
+    tune.add_argument("file", metavar="FILE.yaml", help="a tune file (see sweeps/tune_*.yaml)")
+    tune.add_argument("--out", help="output directory (default: results/<search name>)")
+    tune.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else local)")
+    tune.add_argument("--resume", action="store_true", help="continue an interrupted search")
 
     from mbtrpo.report import add_arguments as add_report_arguments
 
@@ -200,6 +207,23 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from mbtrpo.sweep import SweepError
+    from mbtrpo.sweep_file import SweepFileError
+    from mbtrpo.tune_search import run_tune
+
+    try:
+        root = run_tune(args.file, args.out, args.address, args.resume)
+    except (SweepFileError, SweepError) as error:
+        _fail(str(error))
+    best = root / "best_config.yaml"
+    print(
+        f"search finished: trials in {root / 'trials.parquet'}; "
+        + (f"best configuration in {best}" if best.exists() else "no trial finished")
+    )
+    return EXIT_OK
+
+
 def _summary(args: argparse.Namespace) -> int:
     from mbtrpo.summary import format_summary, summary_table
 
@@ -220,6 +244,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _sweep(args)
     if args.command == "summary":
         return _summary(args)
+    if args.command == "tune":
+        return _tune(args)
     if args.command == "report":
         from mbtrpo.report import run as run_report
 

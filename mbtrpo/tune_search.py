@@ -1,0 +1,308 @@
+"""Searching constants with Ray Tune + Optuna (TPE): ``mbtrpo tune FILE``.
+
+A tune file names an experiment (task, method, seed, base configuration), a search space over
+dotted configuration keys, an objective and a budget::
+
+    name: tune_planner
+    task: pothole
+    method: eff-planner
+    base: {teacher: {epochs: 6}}
+    search_space:
+      effective_action.initial_sequences: {type: int, low: 20, high: 400, log: true}
+      effective_action.horizon: {type: int, low: 3, high: 20}
+    objective: {metric: teacher_goals, mode: max}
+    budget: {trials: 12, max_concurrent: 2}
+    scheduler: {type: asha, grace_period: 2, reduction_factor: 2}
+
+Objectives: ``teacher_goals`` (goals reached so far), ``teacher_reward`` (mean summed reward per
+epoch so far), reported after every teacher epoch; ``eval_return`` (latest evaluation return)
+and ``eval_return_mean`` (mean of the evaluations so far: rewards learning fast), reported after
+every learner evaluation. The scheduler (ASHA or median stopping) stops poor trials on those
+reports. The Optuna study lives in ``OUT/optuna.journal`` (``optuna.storages.JournalStorage``:
+open it with ``optuna-dashboard OUT/optuna.journal``); a search started again with ``--resume``
+continues it. At the end ``OUT/best_config.yaml`` (ready for ``mbtrpo run --config``) and
+``OUT/trials.parquet`` (every trial: parameters, objective, state) are written. Finished trials
+also write their runs to the result store in ``OUT``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+import pandas as pd
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_config
+from mbtrpo.methods import Progress
+from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
+from mbtrpo.sweep import SweepError, connect
+from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_yaml_mapping
+
+TEACHER_METRICS = ("teacher_goals", "teacher_reward")
+LEARNER_METRICS = ("eval_return", "eval_return_mean")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Distribution(_Strict):
+    type: Literal["int", "float", "categorical"]
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    choices: list[Any] | None = None
+
+    def to_optuna(self) -> Any:
+        import optuna
+
+        if self.type == "categorical":
+            if not self.choices:
+                raise ValueError("a categorical distribution needs choices")
+            return optuna.distributions.CategoricalDistribution(self.choices)
+        if self.low is None or self.high is None or self.low >= self.high:
+            raise ValueError("needs low < high")
+        if self.type == "int":
+            return optuna.distributions.IntDistribution(int(self.low), int(self.high), log=self.log)
+        return optuna.distributions.FloatDistribution(self.low, self.high, log=self.log)
+
+
+class Objective(_Strict):
+    metric: Literal["teacher_goals", "teacher_reward", "eval_return", "eval_return_mean"]
+    mode: Literal["max", "min"] = "max"
+
+
+class Budget(_Strict):
+    trials: int = Field(gt=0)
+    max_concurrent: int = Field(2, gt=0)
+
+
+class Scheduler(_Strict):
+    type: Literal["asha", "median", "none"] = "asha"
+    grace_period: int = Field(2, gt=0)
+    reduction_factor: int = Field(2, gt=1)
+
+
+class TuneSpec(_Strict):
+    name: str = Field(min_length=1)
+    description: str = ""
+    task: str = "pothole"
+    method: Method
+    seed: int = Field(0, ge=0)
+    imports: list[str] = Field(default_factory=list)
+    base: dict[str, Any] = Field(default_factory=dict)
+    search_space: dict[str, Distribution] = Field(min_length=1)
+    objective: Objective
+    budget: Budget
+    scheduler: Scheduler = Scheduler()
+    cpus_per_trial: float = Field(1.0, gt=0)
+
+
+def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
+    nested = {key: value for key, value in spec.base.items() if "." not in key}
+    dotted = {key: value for key, value in spec.base.items() if "." in key}
+    overrides = {
+        **dotted,
+        "experiment": spec.name,
+        "task": spec.task,
+        "method": spec.method,
+        "seed": spec.seed,
+    }
+    return build_config(nested, overrides, list(values.items()))
+
+
+def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
+    """Read and check a tune file; returns the spec and its Optuna search space."""
+    path = Path(path)
+    values = read_yaml_mapping(path, "tune file")
+    try:
+        spec = TuneSpec.model_validate(values)
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(part) for part in first["loc"])
+        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+        raise SweepFileError(f"tune file {path}: {where}: {message}") from None
+    import_task_modules(spec.imports, path.parent)
+    space = {}
+    for key, distribution in spec.search_space.items():
+        try:
+            space[key] = distribution.to_optuna()
+        except ValueError as error:
+            raise SweepFileError(f"tune file {path}: search_space.{key}: {error}") from None
+    try:
+        config = _config(spec, {})
+        # Every searched key must be a real setting: try its lower end (or first choice).
+        for key, distribution in spec.search_space.items():
+            probe = distribution.choices[0] if distribution.choices else distribution.low
+            if distribution.type == "int" and probe is not None:
+                probe = int(probe)
+            _config(spec, {key: probe})
+    except ConfigError as error:
+        raise SweepFileError(f"tune file {path}: {error}") from None
+    learner_metric = spec.objective.metric in LEARNER_METRICS
+    if learner_metric and config.method not in ("trpo", "mbmf", "mbtrpo"):
+        raise SweepFileError(
+            f"tune file {path}: objective.metric {spec.objective.metric} needs a learner method"
+        )
+    return spec, space
+
+
+def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[str]) -> None:
+    """One search trial: the base experiment with the sampled constants, reporting the objective."""
+    from ray import tune
+
+    from mbtrpo.pipeline import run_experiment
+
+    import_task_modules(imports, Path("/"))
+    spec = TuneSpec.model_validate_json(spec_json)
+    metric = spec.objective.metric
+    try:
+        config = _config(spec, params)
+    except ConfigError as error:
+        raise ValueError(f"sampled constants rejected: {error}") from None
+    state: dict[str, float] = {
+        "goals": 0.0,
+        "reward": 0.0,
+        "epochs": 0.0,
+        "evals": 0.0,
+        "eval_sum": 0.0,
+    }
+    last: dict[str, float] = {}
+
+    def report(objective: float) -> None:
+        last["objective"] = objective
+        tune.report({"objective": objective})
+
+    def on_epoch(metrics: Any) -> None:
+        state["goals"] += metrics.goals
+        state["reward"] += metrics.reward
+        state["epochs"] += 1
+        if metric == "teacher_goals":
+            report(state["goals"])
+        elif metric == "teacher_reward":
+            report(state["reward"] / state["epochs"])
+
+    def on_evaluation(evaluation: Any) -> None:
+        state["evals"] += 1
+        state["eval_sum"] += evaluation.return_mean
+        if metric == "eval_return":
+            report(evaluation.return_mean)
+        elif metric == "eval_return_mean":
+            report(state["eval_sum"] / state["evals"])
+
+    summary = run_experiment(config, ResultStore.open(out), Progress(on_epoch, on_evaluation))
+    if summary.status != "ok":
+        raise RuntimeError(f"run failed: {summary.error}")
+    # A last report once the run's rows are written (the scheduler's max_t counts it).
+    report(last.get("objective", math.nan))
+
+
+def run_tune(path: str | Path, out: str | None, address: str | None, resume: bool) -> Path:
+    """Run (or, with ``resume``, continue) the search of a tune file; returns the output dir."""
+    import optuna
+    from optuna.storages.journal import JournalFileBackend
+    from ray import tune
+    from ray.tune.schedulers import ASHAScheduler, MedianStoppingRule
+    from ray.tune.search import ConcurrencyLimiter
+    from ray.tune.search.optuna import OptunaSearch
+
+    spec, space = load_tune_file(path)
+    root = Path(out or f"results/{spec.name}").resolve()
+    try:
+        store = ResultStore.open(root)
+    except ResultsError as error:
+        raise SweepError(str(error)) from None
+    experiment_dir = root / "_tune" / spec.name
+    if experiment_dir.exists() and not resume:
+        raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
+    store.initialise()
+    connect(address)
+    storage = optuna.storages.JournalStorage(JournalFileBackend(str(root / "optuna.journal")))
+    searcher = ConcurrencyLimiter(
+        OptunaSearch(
+            space,
+            metric="objective",
+            mode=spec.objective.mode,
+            study_name=spec.name,
+            storage=storage,
+            seed=spec.seed,
+        ),
+        max_concurrent=spec.budget.max_concurrent,
+    )
+    base = _config(spec, {})
+    reports = (
+        base.teacher.epochs
+        if spec.objective.metric in TEACHER_METRICS
+        else base.learner.timesteps // max(1, base.learner.eval_every) + 2
+    )
+    scheduler: Any = None
+    if spec.scheduler.type == "asha":
+        scheduler = ASHAScheduler(
+            time_attr="training_iteration",
+            max_t=reports + 1,
+            grace_period=spec.scheduler.grace_period,
+            reduction_factor=spec.scheduler.reduction_factor,
+        )
+    elif spec.scheduler.type == "median":
+        scheduler = MedianStoppingRule(
+            time_attr="training_iteration", grace_period=spec.scheduler.grace_period
+        )
+    trainable = tune.with_resources(
+        tune.with_parameters(
+            _tune_trial, spec_json=spec.model_dump_json(), out=str(root), imports=spec.imports
+        ),
+        {"cpu": spec.cpus_per_trial},
+    )
+    if resume and experiment_dir.exists():
+        tuner = tune.Tuner.restore(str(experiment_dir), trainable, resume_errored=True)
+    else:
+        tuner = tune.Tuner(
+            trainable,
+            tune_config=tune.TuneConfig(
+                metric="objective",
+                mode=spec.objective.mode,
+                search_alg=searcher,
+                scheduler=scheduler,
+                num_samples=spec.budget.trials,
+            ),
+            run_config=tune.RunConfig(name=spec.name, storage_path=str(root / "_tune"), verbose=1),
+        )
+    grid = tuner.fit()
+    _write_outcome(root, spec, grid)
+    return root
+
+
+def _write_outcome(root: Path, spec: TuneSpec, grid: Any) -> None:
+    import pyarrow as pa
+
+    frame = grid.get_dataframe()
+    keep = [
+        c
+        for c in frame.columns
+        if c.startswith("config/")
+        or c in ("trial_id", "objective", "training_iteration", "time_total_s", "done")
+    ]
+    trials = frame[keep].rename(columns=lambda c: c.removeprefix("config/"))
+    trials["state"] = ["ERROR" if grid[i].error else "TERMINATED" for i in range(len(grid))]
+    trials = trials.astype({c: "string" for c in trials.columns if trials[c].dtype == object})
+    atomic_write_table(pa.Table.from_pandas(trials, preserve_index=False), root / "trials.parquet")
+    finite = trials[pd.to_numeric(trials["objective"], errors="coerce").notna()]
+    if finite.empty:
+        return
+    best_row = finite.sort_values("objective", ascending=spec.objective.mode == "min").iloc[0]
+    best = {key: best_row[key] for key in spec.search_space}
+    best = {k: (v.item() if hasattr(v, "item") else v) for k, v in best.items()}
+    config = _config(spec, best)
+    text = (
+        f"# Best of search {spec.name}: objective {spec.objective.metric} = "
+        f"{best_row['objective']} ({spec.objective.mode})\n"
+        + yaml.safe_dump(json.loads(config.canonical_json()), sort_keys=True)
+    )
+    temporary = root / ".best_config.yaml.tmp"
+    temporary.write_text(text)
+    os.replace(temporary, root / "best_config.yaml")

@@ -1,0 +1,97 @@
+"""`mbtrpo tune`: a real Ray Tune + Optuna search at a tiny budget, its outputs, resuming."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+import yaml
+
+from mbtrpo.config import build_config, read_config_file
+from mbtrpo.sweep_file import SweepFileError
+from mbtrpo.tune_search import load_tune_file
+from tests.sweep_helpers import REPO, TINY_BASE
+
+SEARCH = {
+    "name": "tiny_search",
+    "task": "pothole",
+    "method": "eff-planner",
+    "base": {key: TINY_BASE[key] for key in ("teacher", "dynamics")},
+    "search_space": {
+        "effective_action.initial_sequences": {"type": "int", "low": 10, "high": 100, "log": True},
+        "effective_action.max_replans": {"type": "int", "low": 0, "high": 8},
+    },
+    "objective": {"metric": "teacher_goals", "mode": "max"},
+    "budget": {"trials": 3, "max_concurrent": 2},
+    "scheduler": {"type": "asha", "grace_period": 1, "reduction_factor": 2},
+}
+
+
+def _tune(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "mbtrpo", "tune", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=REPO,
+    )
+
+
+def test_search_writes_best_config_trials_and_study_and_resumes(tmp_path: Path) -> None:
+    path = tmp_path / "search.yaml"
+    path.write_text(yaml.safe_dump(SEARCH))
+    out = tmp_path / "out"
+    finished = _tune(str(path), "--out", str(out))
+    assert finished.returncode == 0, finished.stdout[-2000:] + finished.stderr[-2000:]
+
+    trials = pd.read_parquet(out / "trials.parquet")
+    assert len(trials) == 3
+    assert set(SEARCH["search_space"]) <= set(trials.columns)
+    best = build_config(read_config_file(out / "best_config.yaml"))  # ready for --config
+    assert 10 <= best.effective_action.initial_sequences <= 100
+    assert best.method == "eff-planner"
+    study = optuna.load_study(
+        study_name="tiny_search",
+        storage=optuna.storages.JournalStorage(
+            optuna.storages.journal.JournalFileBackend(str(out / "optuna.journal"))
+        ),
+    )
+    assert len(study.trials) == 3
+    assert len(pd.read_parquet(out / "runs")) >= 1  # finished trials are runs in the store
+
+    again = _tune(str(path), "--out", str(out))
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+    resumed = _tune(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert len(pd.read_parquet(out / "trials.parquet")) == 3
+
+
+@pytest.mark.parametrize("name", ["tune_planner", "tune_transfer"])
+def test_shipped_tune_files_are_valid(name: str) -> None:
+    spec, space = load_tune_file(REPO / "sweeps" / f"{name}.yaml")
+    assert spec.budget.trials > 0 and space
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            {"search_space": {"effective_action.colour": {"type": "int", "low": 1, "high": 2}}},
+            "colour: unknown key",
+        ),
+        (
+            {"search_space": {"effective_action.horizon": {"type": "int", "low": 5, "high": 1}}},
+            "needs low < high",
+        ),
+        ({"objective": {"metric": "eval_return"}}, "needs a learner method"),
+        ({"budget": {"trials": 0}}, "budget.trials"),
+    ],
+)
+def test_bad_tune_files(change: dict, message: str, tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({**SEARCH, **change}))
+    with pytest.raises(SweepFileError) as error:
+        load_tune_file(path)
+    assert message in str(error.value) and "\n" not in str(error.value)
