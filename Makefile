@@ -31,12 +31,14 @@ format: $(STAMP)
 type: $(STAMP)
 	$(BIN)/mypy mbtrpo
 
-# A small but real comparison of both planners on Pothole (about 2-3 minutes on two cores).
+# A small but real comparison of both planners on Pothole, then its report (~3 minutes, 2 cores).
 demo: $(STAMP)
 	$(BIN)/mbtrpo run --task pothole --method rs-planner --epochs 4 --out results/demo
 	$(BIN)/mbtrpo run --task pothole --method eff-planner --epochs 4 --out results/demo
 	$(BIN)/mbtrpo summary results/demo
+	$(BIN)/mbtrpo report results/demo --out results/demo/report
 	@echo "Demo results: $(CURDIR)/results/demo (pandas.read_parquet('results/demo/curves'))"
+	@echo "Demo report: $(CURDIR)/results/demo/report/report.md (and report.html)"
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -137,7 +137,7 @@ class LearnerConfig(_Section):
     normalize_observations: bool = True
     """Normalise observations with running statistics (sb3 VecNormalize); warm starts begin
     from the statistics of the cloned states."""
-    critic_pretraining: bool = True
+    critic_pretraining: bool = False
     """Before TRPO, fit the value function to the discounted returns of the planner's
     episodes, so that a random critic does not spoil the first updates of a warm start."""
     critic_pretrain_epochs: int = Field(20, ge=0)
