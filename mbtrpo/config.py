@@ -245,24 +245,32 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping of configuration values; problems raise :class:`ConfigError`."""
+def read_yaml_mapping(path: str | Path, what: str = "config file") -> dict[str, Any]:
+    """Read a YAML file holding a mapping; any problem raises a one-line :class:`ConfigError`.
+
+    ``what`` names the kind of file in the message (``config file``, ``sweep file``, ...).
+    """
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as error:
-        raise ConfigError(f"config file {path}: cannot read ({error.strerror})") from None
+        raise ConfigError(f"{what} {path}: cannot read ({error.strerror})") from None
     try:
         values = yaml.safe_load(text)
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"config file {path}: not valid YAML{where}") from None
+        raise ConfigError(f"{what} {path}: not valid YAML{where}") from None
     if values is None:
         return {}
     if not isinstance(values, dict):
-        raise ConfigError(f"config file {path}: expected a mapping of keys to values")
+        raise ConfigError(f"{what} {path}: expected a mapping of keys to values")
     return values
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping of configuration values; problems raise :class:`ConfigError`."""
+    return read_yaml_mapping(path, "config file")
 
 
 def build_config(
@@ -280,3 +288,17 @@ def build_config(
         return ExperimentConfig.model_validate(values)
     except ValidationError as error:
         raise ConfigError(_describe(error)) from None
+
+
+def build_from_base(
+    base: dict[str, Any],
+    overrides: dict[str, Any],
+    assignments: list[tuple[str, Any]] | None = None,
+) -> ExperimentConfig:
+    """:func:`build_config` where ``base`` may mix nested sections and dotted keys.
+
+    Precedence: nested values of ``base`` < its dotted keys < ``overrides`` < ``assignments``.
+    """
+    nested = {key: value for key, value in base.items() if "." not in key}
+    dotted = {key: value for key, value in base.items() if "." in key}
+    return build_config(nested, {**dotted, **overrides}, assignments)

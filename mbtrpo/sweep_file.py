@@ -29,10 +29,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_config
+from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_from_base
+from mbtrpo.config import read_yaml_mapping as read_config_mapping
 
 
 class SweepFileError(ValueError):
@@ -78,17 +78,11 @@ def _location(error: ValidationError) -> str:
 def read_yaml_mapping(path: Path, what: str) -> dict[str, Any]:
     """A YAML file's top-level mapping; any problem is a one-line :class:`SweepFileError`."""
     try:
-        text = path.read_text()
-    except OSError as error:
-        raise SweepFileError(f"{what} {path}: cannot read ({error.strerror})") from None
-    try:
-        values = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise SweepFileError(f"{what} {path}: not valid YAML{where}") from None
-    if not isinstance(values, dict):
-        raise SweepFileError(f"{what} {path}: expected a mapping of keys to values")
+        values = read_config_mapping(path, what)
+    except ConfigError as error:
+        raise SweepFileError(str(error)) from None
+    if not values:
+        raise SweepFileError(f"{what} {path}: empty")
     return values
 
 
@@ -133,22 +127,19 @@ class Sweep:
 
 
 def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:
-    nested = {key: value for key, value in spec.base.items() if "." not in key}
-    dotted = {key: value for key, value in spec.base.items() if "." in key}
     configs = []
     for index, grid in enumerate(spec.grids):
         for task in grid.tasks:
             for method in grid.methods:
                 for seed in grid.seeds:
                     overrides = {
-                        **dotted,
                         "experiment": spec.experiment or spec.name,
                         "task": task,
                         "method": method,
                         "seed": seed,
                     }
                     try:
-                        config = build_config(nested, overrides, list(grid.set.items()))
+                        config = build_from_base(spec.base, overrides, list(grid.set.items()))
                     except ConfigError as error:
                         raise SweepFileError(
                             f"sweep file {path}: grids[{index}]: {error}"

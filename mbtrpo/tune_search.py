@@ -37,7 +37,7 @@ import pandas as pd
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_config
+from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_from_base
 from mbtrpo.methods import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
 from mbtrpo.sweep import SweepError, connect
@@ -104,16 +104,13 @@ class TuneSpec(_Strict):
 
 
 def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
-    nested = {key: value for key, value in spec.base.items() if "." not in key}
-    dotted = {key: value for key, value in spec.base.items() if "." in key}
     overrides = {
-        **dotted,
         "experiment": spec.name,
         "task": spec.task,
         "method": spec.method,
         "seed": spec.seed,
     }
-    return build_config(nested, overrides, list(values.items()))
+    return build_from_base(spec.base, overrides, list(values.items()))
 
 
 def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
