@@ -32,9 +32,12 @@ COLUMNS = {
 
 
 def _variant(run: pd.Series) -> str:
-    config = json.loads(run["config"])
+    """The method, marked with the settings that tell its runs apart in our studies."""
+    learner = json.loads(run["config"]).get("learner", {})
     name = str(run["method"])
-    if name != "trpo" and not config.get("learner", {}).get("critic_pretraining", True):
+    if name == "trpo":
+        return f"{name} (log std {learner.get('log_std_init', 0.0):g})"
+    if not learner.get("critic_pretraining", True):
         name += " (no critic pre-training)"
     return name
 
@@ -64,7 +67,8 @@ def metrics_table(
     rows = []
     for (experiment, task), group in runs.groupby(["experiment", "task"], observed=True):
         base = group[group["variant"] == baseline].set_index("seed")
-        for variant, targets in group[group["variant"] != baseline].groupby("variant"):
+        others = group[~group["variant"].str.startswith("trpo")]
+        for variant, targets in others.groupby("variant"):
             per_seed = []
             for _, target in targets.iterrows():
                 if target["seed"] not in base.index:
@@ -94,7 +98,9 @@ def metrics_table(
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results")
-    parser.add_argument("--baseline", default="trpo")
+    parser.add_argument(
+        "--baseline", default="trpo (log std -1)", help="baseline variant, e.g. 'trpo (log std 0)'"
+    )
     parser.add_argument(
         "--threshold",
         type=float,

@@ -132,8 +132,10 @@ class LearnerConfig(_Section):
     cg_max_steps: int = Field(15, gt=0)
     net_arch: tuple[int, ...] = Field((64, 64), min_length=1)
     """Hidden widths (tanh) of the policy and of the value network; BC clones into the policy."""
-    log_std_init: float = 0.0
-    """Initial log std of TRPO from scratch (warm starts use ``transfer.log_std``)."""
+    log_std_init: float = -1.0
+    """Initial log std of TRPO from scratch (warm starts use ``transfer.log_std``). The default
+    equals ``transfer.log_std`` so that TRPO from scratch explores as much as a warm start:
+    on HalfCheetah the initial std alone separates the curves (README)."""
     normalize_observations: bool = True
     """Normalise observations with running statistics (sb3 VecNormalize); warm starts begin
     from the statistics of the cloned states."""

@@ -1,0 +1,142 @@
+"""Cost of planning against the hardware floor, on the default 2x500 dynamics model, H=10.
+
+In one process and one run:
+  (a) floor: H chained batched forward passes of the bare model on K=400 inputs;
+  (b) one random-shooting plan at K=400 through the real planner;
+  (c) the effective-action planner's mean cost per real step over a 512-step epoch on a
+      trained Pothole model, with its mean re-plans per step;
+  (d) the same states planned by a naive effective-action planner that re-evaluates the whole
+      pool K + v*i at every re-plan.
+The last line is a JSON object with floor_ms, rs_plan_ms, eff_ms_per_step,
+eff_replans_per_step, naive_eff_ms_per_step and the ratios ratio_rs_over_floor (b/a),
+ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c).
+
+    python benchmarks/planner.py [--repeats 200] [--threads 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from mbtrpo.config import DynamicsConfig, EffectiveActionConfig, RandomShootingConfig
+from mbtrpo.data import collect_random
+from mbtrpo.dynamics import DeltaDynamicsModel, fit
+from mbtrpo.planners import (
+    EffectiveActionPlanner,
+    Plan,
+    RandomShootingPlanner,
+    evaluate_sequences,
+)
+from mbtrpo.tasks import make_task
+
+
+class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
+    """Algorithm 1 read naively: every re-plan evaluates the whole grown pool again."""
+
+    def plan(self, state: torch.Tensor) -> Plan:
+        config = self.config
+        pool = torch.rand((self.pool_size, config.horizon, 2), generator=self.generator)
+        pool = self.low + pool * (self.high - self.low)
+        replans = 0
+        while True:
+            size = config.initial_sequences + replans * config.added_sequences
+            returns, first = evaluate_sequences(self.model, self.reward, state, pool[:size])
+            best = int(returns.argmax())
+            if float(first[best]) > 0.0 or replans == config.max_replans:
+                return Plan(pool[best, 0], float(returns[best]), float(first[best]), replans)
+            replans += 1
+
+
+def _ms(seconds: float, count: int) -> float:
+    return 1000.0 * seconds / count
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--steps", type=int, default=512)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    task = make_task("pothole")
+    env = task.make_env()
+    data = collect_random(env, 3000, seed=0)
+    torch.manual_seed(0)
+    model = DeltaDynamicsModel(2, 2, (500, 500))
+    fit(model, data, DynamicsConfig(), epochs=60, generator=torch.Generator().manual_seed(0))
+    low, high = -torch.ones(2), torch.ones(2)
+    horizon, count = 10, 400
+
+    # (a) the floor: the bare network, H chained calls on K inputs.
+    inputs = torch.randn(count, 4)
+    with torch.inference_mode():
+        for _ in range(20):
+            model.network(inputs)
+        started = time.perf_counter()
+        for _ in range(args.repeats):
+            x = inputs
+            for _ in range(horizon):
+                x = torch.cat((model.network(x), x[:, 2:]), dim=1)
+        floor_ms = _ms(time.perf_counter() - started, args.repeats)
+
+    # (b) one random-shooting plan.
+    rs = RandomShootingPlanner(
+        model, task.reward, low, high, RandomShootingConfig(), torch.Generator().manual_seed(1)
+    )
+    state = torch.tensor([5.0, 5.0])
+    for _ in range(20):
+        rs.plan(state)
+    started = time.perf_counter()
+    for _ in range(args.repeats):
+        rs.plan(state)
+    rs_ms = _ms(time.perf_counter() - started, args.repeats)
+
+    # (c) the effective-action planner over an epoch of real steps; the states are kept for (d).
+    eff = EffectiveActionPlanner(
+        model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
+    )
+    observation, _ = env.reset(seed=0)
+    states, replans, planning = [], [], 0.0
+    for _ in range(args.steps):
+        state = torch.as_tensor(observation, dtype=torch.float32)
+        started = time.perf_counter()
+        plan = eff.plan(state)
+        planning += time.perf_counter() - started
+        states.append(state)
+        replans.append(plan.replans)
+        observation, _, terminated, truncated, _ = env.step(plan.action.numpy())
+        if terminated or truncated:
+            observation, _ = env.reset()
+    eff_ms = _ms(planning, args.steps)
+
+    # (d) the naive reading on the same states, drawing the same pools.
+    naive = NaiveEffectiveActionPlanner(
+        model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
+    )
+    started = time.perf_counter()
+    naive_replans = [naive.plan(state).replans for state in states]
+    naive_ms = _ms(time.perf_counter() - started, args.steps)
+
+    result = {
+        "threads": args.threads,
+        "floor_ms": floor_ms,
+        "rs_plan_ms": rs_ms,
+        "eff_ms_per_step": eff_ms,
+        "eff_replans_per_step": float(np.mean(replans)),
+        "naive_eff_ms_per_step": naive_ms,
+        "naive_same_replans": naive_replans == replans,
+        "ratio_rs_over_floor": rs_ms / floor_ms,
+        "ratio_eff_over_rs": eff_ms / rs_ms,
+        "ratio_naive_over_eff": naive_ms / eff_ms,
+    }
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
