@@ -16,7 +16,7 @@ matplotlib.use("Agg")  # files only, no display; before pyplot is imported
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mbtrpo.report.load import LABELS, NO_CRITIC, ReportData, Selection, learner_selections, select
+from mbtrpo.report.load import LABELS, VARIANT, ReportData, Selection, learner_selections, select
 from mbtrpo.report.series import (
     Band,
     align,
@@ -190,7 +190,7 @@ def learning_curves(data: ReportData, task: str, key: str, out: Path) -> FigureR
         table = align({r: (c.real_samples, c.returns) for r, c in curves.items()})
         b = band(selection.label, table)
         if b is not None:
-            dashed = key_of_method.endswith(NO_CRITIC)
+            dashed = key_of_method.endswith(VARIANT)
             lines.append(_Line(b, COLOURS[selection.method], dashed))
     selections = list(chosen.values())
     title = f"Fig. {key[3:]} — {name}: learning curves"

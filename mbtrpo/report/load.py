@@ -33,8 +33,8 @@ LABELS = {
     "mbmf": "MB-MF (Nagabandi et al.)",
 }
 """How the report names each method (the paper's names)."""
-NO_CRITIC = "-no-critic"
-"""Suffix of the keys of learner variants whose critic pre-training was off."""
+VARIANT = "-critic"
+"""Suffix of the keys of learner variants run with critic pre-training (off by default)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ def _derived(runs: pd.DataFrame) -> pd.DataFrame:
     learner = [config.get("learner", {}) for config in configs]
     return runs.assign(
         aggregation=[bool(t.get("aggregation", True)) for t in teacher],
-        critic_pretraining=[bool(x.get("critic_pretraining", True)) for x in learner],
+        critic_pretraining=[bool(x.get("critic_pretraining", False)) for x in learner],
         setting=[setting_id(config) for config in configs],
         epochs=[t.get("epochs") for t in teacher],
         steps_per_epoch=[t.get("steps_per_epoch", 512) for t in teacher],
@@ -144,7 +144,7 @@ def select(
     method: str,
     label: str,
     aggregation: bool = True,
-    critic_pretraining: bool = True,
+    critic_pretraining: bool = False,
 ) -> Selection:
     """The runs of ``method`` on ``task`` with the given variant flags.
 
@@ -178,12 +178,12 @@ def select(
 
 
 def learner_selections(data: ReportData, task: str) -> dict[str, Selection]:
-    """MB-TRPO, MB-MF and TRPO on ``task``, and the variants without critic pre-training that
-    have runs (keys ``mbtrpo-no-critic``, ``mbmf-no-critic``)."""
+    """MB-TRPO, MB-MF and TRPO on ``task`` as configured by default (no critic pre-training),
+    and the variants with critic pre-training that have runs (keys ``mbtrpo-critic``, ...)."""
     chosen = {m: select(data, task, m, LABELS[m]) for m in ("mbtrpo", "mbmf", "trpo")}
     for method in ("mbtrpo", "mbmf"):
-        label = f"{LABELS[method]}, no critic pre-training"
-        variant = select(data, task, method, label, critic_pretraining=False)
+        label = f"{LABELS[method]}, critic pre-training"
+        variant = select(data, task, method, label, critic_pretraining=True)
         if not variant.empty:
-            chosen[method + NO_CRITIC] = variant
+            chosen[method + VARIANT] = variant
     return chosen
