@@ -4,7 +4,8 @@ In one process and one run:
   (a) floor: H chained batched forward passes of the bare model on K=400 inputs;
   (b) one random-shooting plan at K=400 through the real planner;
   (c) the effective-action planner's mean cost per real step over a 512-step epoch on a
-      trained Pothole model, with its mean re-plans per step;
+      trained Pothole model, with its mean re-plans per step (default chunked evaluation; the
+      literal incremental evaluation is measured on the same states too);
   (d) the same states planned by a naive effective-action planner that re-evaluates the whole
       pool K + v*i at every re-plan.
 The last line is a JSON object with floor_ms, rs_plan_ms, eff_ms_per_step,
@@ -115,6 +116,20 @@ def main() -> None:
             observation, _ = env.reset()
     eff_ms = _ms(planning, args.steps)
 
+    # The literal incremental evaluation (v new sequences per re-plan) on the same states.
+    incremental = EffectiveActionPlanner(
+        model,
+        task.reward,
+        low,
+        high,
+        EffectiveActionConfig(),
+        torch.Generator().manual_seed(2),
+        evaluation="incremental",
+    )
+    started = time.perf_counter()
+    incremental_replans = [incremental.plan(state).replans for state in states]
+    incremental_ms = _ms(time.perf_counter() - started, args.steps)
+
     # (d) the naive reading on the same states, drawing the same pools.
     naive = NaiveEffectiveActionPlanner(
         model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
@@ -129,8 +144,9 @@ def main() -> None:
         "rs_plan_ms": rs_ms,
         "eff_ms_per_step": eff_ms,
         "eff_replans_per_step": float(np.mean(replans)),
+        "incremental_eff_ms_per_step": incremental_ms,
         "naive_eff_ms_per_step": naive_ms,
-        "naive_same_replans": naive_replans == replans,
+        "same_replans": naive_replans == replans == incremental_replans,
         "ratio_rs_over_floor": rs_ms / floor_ms,
         "ratio_eff_over_rs": eff_ms / rs_ms,
         "ratio_naive_over_eff": naive_ms / eff_ms,

@@ -14,7 +14,7 @@ per horizon step for all sequences) and summing the task's reward on the predict
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol
 
 import torch
 from torch import Tensor
@@ -127,14 +127,24 @@ def choose_from_evaluated_pool(
     return int(returns[: initial + max_replans * added].argmax()), max_replans
 
 
+Evaluation = Literal["incremental", "chunked", "whole"]
+"""How the effective-action planner evaluates its pool (the choice is the same for all three)."""
+
+
 class EffectiveActionPlanner:
-    """The paper's effective-action planner (Algorithm 1), evaluated incrementally.
+    """The paper's effective-action planner (Algorithm 1).
 
     The whole pool of K + Y·v sequences of a state is drawn up front, so that the random
-    numbers consumed do not depend on how many re-plans happen; the sequences are *evaluated*
-    lazily, the first K at once and then v per re-plan, keeping the running best. With
-    ``incremental=False`` the whole pool is evaluated in one call and the choice is made by
-    :func:`choose_from_evaluated_pool`; both give the same action and re-plan count.
+    numbers consumed do not depend on how many re-plans happen. Re-plan i chooses the best of the
+    pool's first K + i·v sequences; its choice and re-plan count are those of
+    :func:`choose_from_evaluated_pool`, however the pool is evaluated:
+
+    - ``"incremental"``: the first K at once, then exactly the v new sequences per re-plan
+      (Algorithm 1 read literally: H model calls per re-plan);
+    - ``"chunked"`` (default): the first K, then, when re-planning is needed, chunks that double
+      (v, v, 2v, 4v, ... new sequences), so that Y re-plans cost about log2(Y) rounds of H calls
+      while at most twice the needed sequences are evaluated;
+    - ``"whole"``: the whole pool in one call, then the prefix scan.
     """
 
     def __init__(
@@ -145,7 +155,7 @@ class EffectiveActionPlanner:
         action_high: Tensor,
         config: EffectiveActionConfig,
         generator: torch.Generator,
-        incremental: bool = True,
+        evaluation: Evaluation = "chunked",
     ) -> None:
         self.model = model
         self.reward = reward
@@ -153,40 +163,46 @@ class EffectiveActionPlanner:
         self.high = action_high
         self.config = config
         self.generator = generator
-        self.incremental = incremental
+        self.evaluation = evaluation
         self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
 
     def plan(self, state: Tensor) -> Plan:
         config = self.config
+        initial, added = config.initial_sequences, config.added_sequences
         pool = sample_sequences(self.pool_size, config.horizon, self.low, self.high, self.generator)
-        if not self.incremental:
+        if self.evaluation == "whole":
             returns, first_rewards = evaluate_sequences(self.model, self.reward, state, pool)
             best, replans = choose_from_evaluated_pool(
-                returns,
-                first_rewards,
-                config.initial_sequences,
-                config.added_sequences,
-                config.max_replans,
+                returns, first_rewards, initial, added, config.max_replans
             )
             return Plan(pool[best, 0], float(returns[best]), float(first_rewards[best]), replans)
 
-        returns, first_rewards = evaluate_sequences(
-            self.model, self.reward, state, pool[: config.initial_sequences]
+        returns = torch.empty(self.pool_size, dtype=state.dtype)
+        first_rewards = torch.empty(self.pool_size, dtype=state.dtype)
+        returns[:initial], first_rewards[:initial] = evaluate_sequences(
+            self.model, self.reward, state, pool[:initial]
         )
-        best = int(returns.argmax())
+        evaluated = initial
+        best = int(returns[:initial].argmax())
         best_return, best_first = float(returns[best]), float(first_rewards[best])
         replans = 0
         while not best_first > 0.0 and replans < config.max_replans:
-            start = config.initial_sequences + replans * config.added_sequences
-            new_returns, new_first = evaluate_sequences(
-                self.model, self.reward, state, pool[start : start + config.added_sequences]
-            )
-            candidate = int(new_returns.argmax())
+            start = initial + replans * added
+            if start + added > evaluated:
+                chunk = (
+                    added if self.evaluation == "incremental" else max(added, evaluated - initial)
+                )
+                stop = min(self.pool_size, evaluated + chunk)
+                returns[evaluated:stop], first_rewards[evaluated:stop] = evaluate_sequences(
+                    self.model, self.reward, state, pool[evaluated:stop]
+                )
+                evaluated = stop
+            candidate = start + int(returns[start : start + added].argmax())
             # Strictly greater: on a tie the earlier sequence stays best, as argmax over the
             # whole prefix would choose.
-            if float(new_returns[candidate]) > best_return:
-                best = start + candidate
-                best_return, best_first = float(new_returns[candidate]), float(new_first[candidate])
+            if float(returns[candidate]) > best_return:
+                best = candidate
+                best_return, best_first = float(returns[best]), float(first_rewards[best])
             replans += 1
         return Plan(pool[best, 0], best_return, best_first, replans)
 

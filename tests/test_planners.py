@@ -102,11 +102,22 @@ def test_effective_planner_never_replans_more_than_y_times() -> None:
     for max_replans in (0, 3, 30):
         config = EffectiveActionConfig(max_replans=max_replans)
         model = CountingModel()
-        planner = EffectiveActionPlanner(model, _never_effective, LOW, HIGH, config, _generator())
+        planner = EffectiveActionPlanner(
+            model, _never_effective, LOW, HIGH, config, _generator(), evaluation="incremental"
+        )
         plan = planner.plan(torch.tensor([10.0, 10.0]))
         assert plan.replans == max_replans
         # Only the new sequences are evaluated at each re-plan: K once, then v per re-plan.
         assert model.calls == [100] * 10 + [10] * 10 * max_replans
+
+
+def test_chunked_evaluation_doubles_its_chunks() -> None:
+    model = CountingModel()
+    config = EffectiveActionConfig(max_replans=30)
+    planner = EffectiveActionPlanner(model, _never_effective, LOW, HIGH, config, _generator())
+    assert planner.plan(torch.tensor([10.0, 10.0])).replans == 30
+    chunks = [100, 10, 10, 20, 40, 80, 140]  # K, then v, v, 2v, 4v, 8v, and the rest (14v)
+    assert model.calls == [size for size in chunks for _ in range(10)]
 
 
 def test_after_y_replans_the_best_sequence_seen_is_executed() -> None:
@@ -133,8 +144,9 @@ def test_k_starts_again_at_its_initial_value_in_the_next_state() -> None:
     assert model.calls[0] == 100
 
 
+@pytest.mark.parametrize("evaluation", ["incremental", "chunked"])
 @pytest.mark.parametrize("seed", range(40))
-def test_incremental_replanning_chooses_what_the_whole_pool_would(seed: int) -> None:
+def test_lazy_replanning_chooses_what_the_whole_pool_would(seed: int, evaluation: str) -> None:
     # A layout where the best first action is often not effective: the goal is behind a wall
     # of potholes, so many states need re-plans and some exhaust Y.
     layout = PotholeLayout(
@@ -146,7 +158,13 @@ def test_incremental_replanning_chooses_what_the_whole_pool_would(seed: int) -> 
     config = EffectiveActionConfig(max_replans=8)
     state = torch.tensor([25.0, 5.0]) + torch.rand(2, generator=_generator(1000 + seed)) * 3
     lazy = EffectiveActionPlanner(
-        ExactPotholeDynamics(), rules.reward, LOW, HIGH, config, _generator(seed)
+        ExactPotholeDynamics(),
+        rules.reward,
+        LOW,
+        HIGH,
+        config,
+        _generator(seed),
+        evaluation=evaluation,
     )
     whole = EffectiveActionPlanner(
         ExactPotholeDynamics(),
@@ -155,7 +173,7 @@ def test_incremental_replanning_chooses_what_the_whole_pool_would(seed: int) -> 
         HIGH,
         config,
         _generator(seed),
-        incremental=False,
+        evaluation="whole",
     )
     a, b = lazy.plan(state), whole.plan(state)
     torch.testing.assert_close(a.action, b.action, rtol=0, atol=0)
