@@ -49,7 +49,7 @@ def test_registered_task_runs_end_to_end(tmp_path: Path) -> None:
     assert summary.status == "ok", summary.error
     curves = store.read("curves")
     assert set(curves["task"]) == {"pendulum"}
-    assert set(curves["stage"]) == {"pretrain", "teacher", "bc", "critic", "learner"}
+    assert set(curves["stage"]) == {"pretrain", "teacher", "bc", "learner"}
     assert curves.loc[curves["stage"] == "teacher", "collisions"].tolist() == [0, 0]
     learner = curves[curves["stage"] == "learner"]
     assert learner["eval_return_mean"].lt(0).all()  # Pendulum's rewards are all negative

@@ -9,9 +9,12 @@ from mbtrpo.cli import main
 from tests.conftest import TINY_CLI_FLAGS
 
 
-@pytest.mark.parametrize("method", ["trpo", "mbmf", "mbtrpo"])
-def test_learner_methods_run_end_to_end(method: str, tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize(
+    ("method", "critic"), [("trpo", False), ("mbmf", False), ("mbtrpo", False), ("mbtrpo", True)]
+)
+def test_learner_methods_run_end_to_end(method: str, critic: bool, tmp_path: Path, capsys) -> None:
     out = tmp_path / "r"
+    flags = [*TINY_CLI_FLAGS, "--set", f"learner.critic_pretraining={str(critic).lower()}"]
     code = main(
         [
             "run",
@@ -24,7 +27,7 @@ def test_learner_methods_run_end_to_end(method: str, tmp_path: Path, capsys) -> 
             "--out",
             str(out),
             "--quiet",
-            *TINY_CLI_FLAGS,
+            *flags,
         ]
     )
     assert code == 0
@@ -40,7 +43,8 @@ def test_learner_methods_run_end_to_end(method: str, tmp_path: Path, capsys) -> 
     if method == "trpo":
         assert stages == {"learner"}
     else:
-        assert stages == {"pretrain", "teacher", "bc", "critic", "learner"}
+        expected = {"pretrain", "teacher", "bc", "learner"} | ({"critic"} if critic else set())
+        assert stages == expected
         bc = curves[curves["stage"] == "bc"]
         assert len(bc) == 3 and bc["bc_validation_loss"].notna().all()
     episodes = pd.read_parquet(out / "episodes")
