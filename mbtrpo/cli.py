@@ -176,11 +176,18 @@ def _run(args: argparse.Namespace) -> int:
     prefix = "already finished, nothing run: " if summary.skipped else ""
     parts = []
     if summary.planner_steps > 0:
-        goals = _format_goals(summary.goals, summary.steps_to_goal_mean, summary.steps_to_goal_std)
-        parts.append(
-            f"teacher {goals}, {summary.collisions} collision steps in "
-            f"{summary.planner_steps} planner steps"
-        )
+        from mbtrpo.tasks import make_task
+
+        task = make_task(config.task)
+        teacher = []  # only the metrics the task defines (HalfCheetah has no goal, no collisions)
+        if task.goal is not None:
+            teacher.append(
+                _format_goals(summary.goals, summary.steps_to_goal_mean, summary.steps_to_goal_std)
+            )
+        if task.collision is not None:
+            teacher.append(f"{summary.collisions} collision steps")
+        teacher.append(f"{summary.planner_steps} planner steps")
+        parts.append("teacher " + ", ".join(teacher))
     if summary.eval_first is not None and summary.eval_last is not None:
         parts.append(
             f"learner eval return {summary.eval_first:.1f} -> {summary.eval_last:.1f} "

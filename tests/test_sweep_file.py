@@ -91,3 +91,20 @@ def test_missing_sweep_file_exits_2(tmp_path: Path, capsys) -> None:
         main(["sweep", str(tmp_path / "nope.yaml")])
     assert exit_info.value.code == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_a_head_local_path_is_refused_when_the_cluster_has_other_nodes(monkeypatch) -> None:
+    import ray
+
+    from mbtrpo.sweep import SweepError, check_storage
+
+    nodes = [
+        {"NodeManagerAddress": "10.0.0.1", "Alive": True},
+        {"NodeManagerAddress": "10.0.0.2", "Alive": True},
+    ]
+    monkeypatch.setattr(ray, "nodes", lambda: nodes)
+    with pytest.raises(SweepError, match="local path but the cluster has 2 nodes"):
+        check_storage("/home/me/results", local=False)
+    check_storage("/home/me/results", local=True)  # --shared-storage or a local Ray
+    monkeypatch.setattr(ray, "nodes", lambda: nodes[:1])
+    check_storage("/home/me/results", local=False)  # a one-node cluster is fine
