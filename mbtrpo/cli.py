@@ -48,7 +48,11 @@ class _OneLineParser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     from mbtrpo import __version__
 
-    parser = _OneLineParser(prog="mbtrpo", description=__doc__.splitlines()[0] if __doc__ else "")
+    parser = _OneLineParser(
+        prog="mbtrpo",
+        description="MB-TRPO: a model-based teacher (effective-action MPC on a learned model) "
+        "transferred by behaviour cloning into a TRPO learner; experiments, sweeps and reports.",
+    )
     parser.add_argument("--version", action="version", version=f"mbtrpo {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
 
