@@ -20,11 +20,15 @@ from mbtrpo.data import Transitions
 MIN_STD = 1e-6
 
 
-def _mean_and_std(values: Tensor) -> tuple[Tensor, Tensor]:
-    """Column mean and std of ``values[N, D]``; constant columns get std 1."""
+def _mean_and_std(values: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Column mean, std and constancy of ``values[N, D]``; constant columns get std 1.
+
+    Returns ``(mean[D], std[D], constant[D] bool)``. A single row counts as constant.
+    """
     mean = values.mean(dim=0)
-    std = values.std(dim=0, correction=0) if values.shape[0] > 1 else torch.ones_like(mean)
-    return mean, torch.where(std < MIN_STD, torch.ones_like(std), std)
+    std = values.std(dim=0, correction=0)
+    constant = std < MIN_STD
+    return mean, torch.where(constant, torch.ones_like(std), std), constant
 
 
 class DeltaDynamicsModel(nn.Module):
@@ -63,11 +67,9 @@ class DeltaDynamicsModel(nn.Module):
 
     def set_normalisation(self, data: Transitions) -> None:
         """Set input and target statistics from ``data``."""
-        self.input_mean, self.input_std = _mean_and_std(data.inputs())
-        deltas = data.deltas()
-        self.delta_mean, self.delta_std = _mean_and_std(deltas)
-        varies = deltas.std(dim=0, correction=0) >= MIN_STD if len(deltas) > 1 else None
-        self.delta_scale = self.delta_std if varies is None else self.delta_std * varies
+        self.input_mean, self.input_std, _ = _mean_and_std(data.inputs())
+        self.delta_mean, self.delta_std, constant = _mean_and_std(data.deltas())
+        self.delta_scale = torch.where(constant, torch.zeros_like(self.delta_std), self.delta_std)
 
     def forward(self, normalised_input: Tensor) -> Tensor:
         """Normalised (s, a) of shape [B, S + A] -> normalised state change [B, S]."""

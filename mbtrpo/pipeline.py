@@ -94,18 +94,17 @@ def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64
     return episodes.loc[episodes["reached_goal"].astype(bool), "length"].to_numpy(float)
 
 
-def summarise(store: ResultStore, run_id: str) -> RunSummary:
-    """Headline numbers of ``run_id`` from the store's tables."""
-    runs = store.read("runs")
-    run = runs[runs["run_id"] == run_id].iloc[0]
-    curves = store.read("curves")
-    curves = curves[curves["run_id"] == run_id]
+def summarise(store: ResultStore, config: ExperimentConfig) -> RunSummary:
+    """Headline numbers of ``config``'s run, read from that run's own files in the store."""
+    run_id = config.run_id()
+    key = (config.task, config.method, run_id)
+    run = store.read_run("runs", *key).iloc[0]
+    curves = store.read_run("curves", *key)
     pretrain_samples = int(curves.loc[curves["stage"] == "pretrain", "real_samples"].sum())
     learner = curves[curves["stage"] == "learner"].sort_values("step")
     real_samples = int(curves["real_samples"].max()) if len(curves) else 0
     curves = curves[curves["stage"] == "teacher"]
-    episodes = store.read("episodes")
-    episodes = episodes[episodes["run_id"] == run_id]
+    episodes = store.read_run("episodes", *key)
     to_goal = steps_to_goal(episodes)
     return RunSummary(
         run_id=run_id,
@@ -143,11 +142,15 @@ def _run_row(config: ExperimentConfig, started_at: dt.datetime) -> dict[str, Any
 
 
 def record_failure(
-    config: ExperimentConfig, store: ResultStore, error: str, wall_time_s: float = math.nan
+    config: ExperimentConfig,
+    store: ResultStore,
+    error: str,
+    started_at: dt.datetime | None = None,
+    wall_time_s: float = math.nan,
 ) -> None:
     """Write a ``failed`` runs row for ``config`` (e.g. a sweep trial whose worker kept dying)."""
     now = dt.datetime.now(dt.UTC)
-    row = _run_row(config, now) | {
+    row = _run_row(config, started_at or now) | {
         "status": "failed",
         "error": error,
         "finished_at": now,
@@ -168,7 +171,7 @@ def run_experiment(
     """
     run_id = config.run_id()
     if store.is_finished(config.task, config.method, run_id):
-        return dataclasses.replace(summarise(store, run_id), skipped=True)
+        return dataclasses.replace(summarise(store, config), skipped=True)
 
     torch.set_num_threads(config.threads)
     run_row = _run_row(config, dt.datetime.now(dt.UTC))
@@ -179,8 +182,8 @@ def run_experiment(
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
         message = f"{type(error).__name__}: {error}{where}"
-        record_failure(config, store, message, time.perf_counter() - started)
-        return summarise(store, run_id)
+        record_failure(config, store, message, run_row["started_at"], time.perf_counter() - started)
+        return summarise(store, config)
 
     run_row |= {
         "status": "ok",
@@ -188,4 +191,4 @@ def run_experiment(
         "wall_time_s": time.perf_counter() - started,
     }
     store.write_run(run_row, rows.curves, rows.episodes)
-    return summarise(store, run_id)
+    return summarise(store, config)

@@ -213,6 +213,15 @@ class ResultStore:
         run_row = {k: v for k, v in run.items() if k not in PARTITION_SCHEMA.names}
         atomic_write_table(_to_table("runs", [run_row]), self._path("runs", task, method, run_id))
 
+    def read_run(self, table: str, task: str, method: str, run_id: str) -> pd.DataFrame:
+        """One run's rows of ``table`` (its own file only; empty if it has none)."""
+        path = self._path(table, task, method, run_id)
+        if not path.exists():
+            empty: pd.DataFrame = SCHEMAS[table].empty_table().to_pandas()
+            return empty
+        frame: pd.DataFrame = pq.read_table(path, schema=SCHEMAS[table]).to_pandas()
+        return frame
+
     def read(self, table: str) -> pd.DataFrame:
         """One table as a DataFrame, partition columns included (empty if nothing is written)."""
         return read_table(self.root, table)
