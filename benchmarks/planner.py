@@ -8,9 +8,12 @@ In one process and one run:
       literal incremental evaluation is measured on the same states too);
   (d) the same states planned by a naive effective-action planner that re-evaluates the whole
       pool K + v*i at every re-plan.
+The planners call the model's planning form (mbtrpo.planning_model: normalisation folded into
+the layers), as the teacher does; (b) is also measured through the unfolded module, and (b) and
+(c) with int8 hidden layers, with the share of states where int8 picks float32's sequence.
 The last line is a JSON object with floor_ms, rs_plan_ms, eff_ms_per_step,
 eff_replans_per_step, naive_eff_ms_per_step and the ratios ratio_rs_over_floor (b/a),
-ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c).
+ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c), plus the int8 figures.
 
     python benchmarks/planner.py [--repeats 200] [--threads 1]
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -29,11 +33,15 @@ from mbtrpo.data import collect_random
 from mbtrpo.dynamics import DeltaDynamicsModel, fit
 from mbtrpo.planners import (
     EffectiveActionPlanner,
+    NextStateModel,
     Plan,
     RandomShootingPlanner,
     evaluate_sequences,
+    sample_sequences,
 )
+from mbtrpo.planning_model import PlanningModel
 from mbtrpo.tasks import make_task
+from mbtrpo.tasks.base import BatchedReward as RewardFn
 
 
 class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
@@ -55,6 +63,63 @@ class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
 
 def _ms(seconds: float, count: int) -> float:
     return 1000.0 * seconds / count
+
+
+def _rs_plan_ms(model: NextStateModel, reward: RewardFn, repeats: int) -> float:
+    """Mean ms of one random-shooting plan (K=400, H=10) from a fixed state."""
+    low, high = -torch.ones(2), torch.ones(2)
+    planner = RandomShootingPlanner(
+        model, reward, low, high, RandomShootingConfig(), torch.Generator().manual_seed(1)
+    )
+    state = torch.tensor([5.0, 5.0])
+    for _ in range(20):
+        planner.plan(state)
+    started = time.perf_counter()
+    for _ in range(repeats):
+        planner.plan(state)
+    return _ms(time.perf_counter() - started, repeats)
+
+
+def _eff_epoch(
+    model: NextStateModel, reward: RewardFn, env: Any, steps: int
+) -> tuple[float, list[int], list[torch.Tensor]]:
+    """(ms per step, re-plans per step, states) of the effective-action planner over an epoch."""
+    planner = EffectiveActionPlanner(
+        model,
+        reward,
+        -torch.ones(2),
+        torch.ones(2),
+        EffectiveActionConfig(),
+        torch.Generator().manual_seed(2),
+    )
+    observation, _ = env.reset(seed=0)
+    states, replans, planning = [], [], 0.0
+    for _ in range(steps):
+        state = torch.as_tensor(observation, dtype=torch.float32)
+        started = time.perf_counter()
+        plan = planner.plan(state)
+        planning += time.perf_counter() - started
+        states.append(state)
+        replans.append(plan.replans)
+        observation, _, terminated, truncated, _ = env.step(plan.action.numpy())
+        if terminated or truncated:
+            observation, _ = env.reset()
+    return _ms(planning, steps), replans, states
+
+
+def _same_choice(
+    exact: NextStateModel, approximate: NextStateModel, reward: RewardFn, states: list[torch.Tensor]
+) -> float:
+    """Share of ``states`` where both models pick the same of the same 400 sequences."""
+    generator = torch.Generator().manual_seed(4)
+    low, high = -torch.ones(2), torch.ones(2)
+    same = 0
+    for state in states:
+        sequences = sample_sequences(400, 10, low, high, generator)
+        exact_returns, _ = evaluate_sequences(exact, reward, state, sequences)
+        approximate_returns, _ = evaluate_sequences(approximate, reward, state, sequences)
+        same += int(exact_returns.argmax()) == int(approximate_returns.argmax())
+    return same / len(states)
 
 
 def main() -> None:
@@ -86,39 +151,21 @@ def main() -> None:
                 x = torch.cat((model.network(x), x[:, 2:]), dim=1)
         floor_ms = _ms(time.perf_counter() - started, args.repeats)
 
-    # (b) one random-shooting plan.
-    rs = RandomShootingPlanner(
-        model, task.reward, low, high, RandomShootingConfig(), torch.Generator().manual_seed(1)
-    )
-    state = torch.tensor([5.0, 5.0])
-    for _ in range(20):
-        rs.plan(state)
-    started = time.perf_counter()
-    for _ in range(args.repeats):
-        rs.plan(state)
-    rs_ms = _ms(time.perf_counter() - started, args.repeats)
+    # (b) one random-shooting plan, through the planning form and through the bare module.
+    planning = PlanningModel(model)
+    int8 = PlanningModel(model, "int8")
+    rs_ms = _rs_plan_ms(planning, task.reward, args.repeats)
+    module_rs_ms = _rs_plan_ms(model, task.reward, args.repeats)
+    int8_rs_ms = _rs_plan_ms(int8, task.reward, args.repeats)
 
     # (c) the effective-action planner over an epoch of real steps; the states are kept for (d).
-    eff = EffectiveActionPlanner(
-        model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
-    )
-    observation, _ = env.reset(seed=0)
-    states, replans, planning = [], [], 0.0
-    for _ in range(args.steps):
-        state = torch.as_tensor(observation, dtype=torch.float32)
-        started = time.perf_counter()
-        plan = eff.plan(state)
-        planning += time.perf_counter() - started
-        states.append(state)
-        replans.append(plan.replans)
-        observation, _, terminated, truncated, _ = env.step(plan.action.numpy())
-        if terminated or truncated:
-            observation, _ = env.reset()
-    eff_ms = _ms(planning, args.steps)
+    eff_ms, replans, states = _eff_epoch(planning, task.reward, env, args.steps)
+    int8_eff_ms, int8_replans, _ = _eff_epoch(int8, task.reward, env, args.steps)
+    same_choice = _same_choice(planning, int8, task.reward, states)
 
     # The literal incremental evaluation (v new sequences per re-plan) on the same states.
     incremental = EffectiveActionPlanner(
-        model,
+        planning,
         task.reward,
         low,
         high,
@@ -132,7 +179,7 @@ def main() -> None:
 
     # (d) the naive reading on the same states, drawing the same pools.
     naive = NaiveEffectiveActionPlanner(
-        model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
+        planning, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
     )
     started = time.perf_counter()
     naive_replans = [naive.plan(state).replans for state in states]
@@ -150,6 +197,13 @@ def main() -> None:
         "ratio_rs_over_floor": rs_ms / floor_ms,
         "ratio_eff_over_rs": eff_ms / rs_ms,
         "ratio_naive_over_eff": naive_ms / eff_ms,
+        "module_rs_plan_ms": module_rs_ms,
+        "int8_rs_plan_ms": int8_rs_ms,
+        "int8_eff_ms_per_step": int8_eff_ms,
+        "int8_eff_replans_per_step": float(np.mean(int8_replans)),
+        "int8_same_rs_choice": same_choice,
+        "ratio_int8_rs_over_floor": int8_rs_ms / floor_ms,
+        "ratio_int8_eff_over_rs": int8_eff_ms / rs_ms,
     }
     print(json.dumps(result))
 

@@ -130,6 +130,7 @@ def _progress_total(config: ExperimentConfig) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from mbtrpo.devices import resolve_device
     from mbtrpo.methods import Progress
     from mbtrpo.pipeline import run_experiment
 
@@ -145,6 +146,7 @@ def _run(args: argparse.Namespace) -> int:
         file_values = read_config_file(args.config) if args.config else {}
         assignments = [parse_assignment(text) for text in args.assignments]
         config = build_config(file_values, overrides, assignments)
+        resolve_device(config)  # a device this machine lacks is bad input, before any write
         store = ResultStore.open(args.out)
     except (ConfigError, ResultsError) as error:
         _fail(str(error))

@@ -13,7 +13,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 Method = Literal["rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo"]
 METHODS: tuple[str, ...] = ("rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo")
@@ -54,6 +61,10 @@ class DynamicsConfig(_Section):
     """Passes over D_rand before the first planning epoch."""
     finetune_epochs: int = Field(5, ge=0)
     """Passes over the fine-tuning data after every planning epoch."""
+    planning_precision: Literal["float32", "int8"] = "float32"
+    """Arithmetic of the model inside the planners: ``float32``, or ``int8`` hidden-to-hidden
+    layers (CPU only; about twice as fast here, an approximation: see
+    :mod:`mbtrpo.planning_model` and BENCHMARKS.md). Training is always float32."""
 
     @field_validator("hidden_sizes")
     @classmethod
@@ -164,12 +175,24 @@ class ExperimentConfig(_Section):
     """Seeds the environment, the random data, the model initialisation and the planner."""
     threads: int = Field(1, gt=0)
     """torch CPU threads of this run (1 suits one-CPU sweep trials)."""
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    """Where the dynamics model trains and the planners run: ``auto`` takes CUDA when torch sees
+    a GPU (and the CPU for int8 planning). The TRPO learner always runs on the CPU, which suits
+    its small MLPs. Not part of the run id: it changes float rounding, not the experiment."""
     dynamics: DynamicsConfig = DynamicsConfig()
     random_shooting: RandomShootingConfig = RandomShootingConfig()
     effective_action: EffectiveActionConfig = EffectiveActionConfig()
     teacher: TeacherConfig = TeacherConfig()
     transfer: TransferConfig = TransferConfig()
     learner: LearnerConfig = LearnerConfig()
+
+    @model_validator(mode="after")
+    def _int8_on_the_cpu(self) -> ExperimentConfig:
+        if self.device == "cuda" and self.dynamics.planning_precision == "int8":
+            raise ValueError(
+                "dynamics.planning_precision int8 runs on the CPU only; use device cpu or auto"
+            )
+        return self
 
     @field_validator("task")
     @classmethod
@@ -205,8 +228,19 @@ class ExperimentConfig(_Section):
         used = {
             k: v for k, v in self.model_dump(mode="json").items() if k not in self.unused_sections()
         }
+        used.pop("device")  # where a run executes, not what it computes
+        for section, key, default in _HASHED_WHEN_CHANGED:
+            if used.get(section, {}).get(key) == default:
+                del used[section][key]
         canonical = json.dumps(used, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+_HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
+    ("dynamics", "planning_precision", "float32"),
+)
+"""Settings added after results were first stored: hashed into the run id only when set away
+from their default, so that run ids of earlier results stay valid."""
 
 
 def _describe(error: ValidationError) -> str:
@@ -218,6 +252,8 @@ def _describe(error: ValidationError) -> str:
         message = "unknown key"
     elif first["type"] == "literal_error" and location == "method":
         message = f"unknown method; choose one of {', '.join(METHODS)}"
+    if not first["loc"]:  # a check across fields: its message names them
+        return str(message).removeprefix("Value error, ")
     if "input" in first and first["type"] not in ("extra_forbidden", "missing"):
         return f"{location}: {message} (got {first['input']!r})"
     return f"{location}: {message}"

@@ -66,9 +66,10 @@ class DeltaDynamicsModel(nn.Module):
         self.register_buffer("delta_scale", torch.ones(state_dim))
 
     def set_normalisation(self, data: Transitions) -> None:
-        """Set input and target statistics from ``data``."""
-        self.input_mean, self.input_std, _ = _mean_and_std(data.inputs())
-        self.delta_mean, self.delta_std, constant = _mean_and_std(data.deltas())
+        """Set input and target statistics from ``data`` (kept on the model's device)."""
+        device = self.input_mean.device
+        self.input_mean, self.input_std, _ = _mean_and_std(data.inputs().to(device))
+        self.delta_mean, self.delta_std, constant = _mean_and_std(data.deltas().to(device))
         self.delta_scale = torch.where(constant, torch.zeros_like(self.delta_std), self.delta_std)
 
     def forward(self, normalised_input: Tensor) -> Tensor:
@@ -96,7 +97,7 @@ class DeltaDynamicsModel(nn.Module):
     @classmethod
     def load(cls, path: str | Path) -> DeltaDynamicsModel:
         """Read a model written by :meth:`save`."""
-        saved = torch.load(path, weights_only=True)
+        saved = torch.load(path, weights_only=True, map_location="cpu")
         model = cls(saved["state_dim"], saved["action_dim"], tuple(saved["hidden_sizes"]))
         model.load_state_dict(saved["state_dict"])
         return model
@@ -124,15 +125,18 @@ def fit(
     Normalisation is recomputed from ``data`` first. Zero-mean Gaussian noise of std
     ``config.noise_std`` (in normalised units, i.e. a fraction of the data's std) is added to
     inputs and targets, as in the paper's preprocessing. Passing the same ``optimizer`` across
-    calls keeps Adam's moments when fine-tuning.
+    calls keeps Adam's moments when fine-tuning. Training runs on the model's device; the
+    shuffling and the noise are drawn from the CPU ``generator`` whatever the device, so that a
+    seed draws the same numbers everywhere.
     """
     if len(data) == 0:
         raise ValueError("cannot fit the dynamics model on an empty data set")
     if epochs == 0:
         return FitResult(epochs=0, final_loss=float("nan"))
     model.set_normalisation(data)
-    inputs = (data.inputs() - model.input_mean) / model.input_std
-    targets = (data.deltas() - model.delta_mean) / model.delta_std
+    device = model.input_mean.device
+    inputs = (data.inputs().to(device) - model.input_mean) / model.input_std
+    targets = (data.deltas().to(device) - model.delta_mean) / model.delta_std
     if optimizer is None:
         optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     model.train()
@@ -141,11 +145,11 @@ def fit(
         order = torch.randperm(len(data), generator=generator)
         total, count = 0.0, 0
         for start in range(0, len(data), config.batch_size):
-            batch = order[start : start + config.batch_size]
+            batch = order[start : start + config.batch_size].to(device)
             x, y = inputs[batch], targets[batch]
             if config.noise_std > 0:
-                x = x + config.noise_std * torch.randn(x.shape, generator=generator)
-                y = y + config.noise_std * torch.randn(y.shape, generator=generator)
+                x = x + config.noise_std * torch.randn(x.shape, generator=generator).to(device)
+                y = y + config.noise_std * torch.randn(y.shape, generator=generator).to(device)
             loss = nn.functional.mse_loss(model(x), y)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()  # type: ignore[no-untyped-call]
@@ -160,5 +164,7 @@ def fit(
 @torch.inference_mode()
 def prediction_error(model: DeltaDynamicsModel, data: Transitions) -> float:
     """Mean Euclidean distance between predicted and real next states (state units)."""
-    predicted = model.predict_next(data.states, data.actions)
-    return float(torch.linalg.vector_norm(predicted - data.next_states, dim=-1).mean())
+    device = model.input_mean.device
+    predicted = model.predict_next(data.states.to(device), data.actions.to(device))
+    error = torch.linalg.vector_norm(predicted - data.next_states.to(device), dim=-1)
+    return float(error.mean())

@@ -52,9 +52,12 @@ class Planner(Protocol):
 def sample_sequences(
     count: int, horizon: int, low: Tensor, high: Tensor, generator: torch.Generator
 ) -> Tensor:
-    """``count`` action sequences uniform in the box [low, high]: shape [count, horizon, A]."""
-    unit = torch.rand((count, horizon, low.shape[0]), generator=generator)
-    return low + unit * (high - low)
+    """``count`` action sequences uniform in the box [low, high]: shape [count, horizon, A].
+
+    Drawn on ``low``'s device, from ``generator`` (which must live on that device).
+    """
+    unit = torch.rand((count, horizon, low.shape[0]), generator=generator, device=low.device)
+    return unit.mul_(high - low).add_(low)
 
 
 @torch.inference_mode()
@@ -69,7 +72,7 @@ def evaluate_sequences(
     count, horizon, _ = sequences.shape
     states = state.expand(count, -1)
     first_rewards = torch.empty(0)
-    returns = torch.zeros(count, dtype=state.dtype)
+    returns = torch.zeros(count, dtype=state.dtype, device=state.device)
     for step in range(horizon):
         actions = sequences[:, step]
         next_states = model.predict_next(states, actions)
@@ -165,6 +168,9 @@ class EffectiveActionPlanner:
         self.generator = generator
         self.evaluation = evaluation
         self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
+        # Preallocated once: the pool's predicted returns and first rewards, refilled per plan.
+        self._returns = torch.empty(self.pool_size, device=action_low.device)
+        self._first_rewards = torch.empty(self.pool_size, device=action_low.device)
 
     def plan(self, state: Tensor) -> Plan:
         config = self.config
@@ -177,8 +183,7 @@ class EffectiveActionPlanner:
             )
             return Plan(pool[best, 0], float(returns[best]), float(first_rewards[best]), replans)
 
-        returns = torch.empty(self.pool_size, dtype=state.dtype)
-        first_rewards = torch.empty(self.pool_size, dtype=state.dtype)
+        returns, first_rewards = self._returns, self._first_rewards
         returns[:initial], first_rewards[:initial] = evaluate_sequences(
             self.model, self.reward, state, pool[:initial]
         )

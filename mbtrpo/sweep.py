@@ -217,7 +217,9 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
     from mbtrpo.pipeline import record_failure
 
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
-    trainable = tune.with_resources(_trial, {"cpu": sweep.cpus_per_trial})
+    trainable = tune.with_resources(
+        _trial, {"cpu": sweep.cpus_per_trial, "gpu": sweep.gpus_per_trial}
+    )
     tuner = tune.Tuner(
         trainable,
         param_space={

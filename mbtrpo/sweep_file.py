@@ -14,6 +14,7 @@ A sweep file looks like::
         set: {learner.timesteps: 100000}   # dotted overrides for this grid only
     include: [other.yaml]           # more sweep files (paths relative to this one)
     cpus_per_trial: 1
+    gpus_per_trial: 0               # e.g. 0.25: four trials share a GPU (with device auto/cuda)
     max_failures: 2                 # retries of a trial whose worker dies
 
 Every problem — a missing or unreadable file, bad YAML, an unknown key, a bad value, a config
@@ -65,6 +66,8 @@ class SweepSpec(_Strict):
     base: dict[str, Any] = Field(default_factory=dict)
     grids: list[Grid] = Field(default_factory=list)
     cpus_per_trial: float = Field(1.0, gt=0)
+    gpus_per_trial: float = Field(0.0, ge=0)
+    """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
     max_failures: int = Field(2, ge=0)
 
 
@@ -117,12 +120,14 @@ class Sweep:
         imports: list[str],
         cpus_per_trial: float,
         max_failures: int,
+        gpus_per_trial: float = 0.0,
     ) -> None:
         self.name = name
         self.configs = configs
         self.imports = imports
         """Absolute paths or module names to import in every worker."""
         self.cpus_per_trial = cpus_per_trial
+        self.gpus_per_trial = gpus_per_trial
         self.max_failures = max_failures
 
 
@@ -174,4 +179,11 @@ def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
     unique: dict[str, ExperimentConfig] = {}
     for config in configs:
         unique.setdefault(config.run_id(), config)
-    return Sweep(spec.name, list(unique.values()), imports, spec.cpus_per_trial, spec.max_failures)
+    return Sweep(
+        spec.name,
+        list(unique.values()),
+        imports,
+        spec.cpus_per_trial,
+        spec.max_failures,
+        spec.gpus_per_trial,
+    )

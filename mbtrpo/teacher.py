@@ -21,8 +21,10 @@ import torch
 
 from mbtrpo.config import PLANNER_OF_METHOD, ExperimentConfig
 from mbtrpo.data import Transitions, collect_random
+from mbtrpo.devices import resolve_device
 from mbtrpo.dynamics import DeltaDynamicsModel, FitResult, fit, prediction_error
 from mbtrpo.planners import Planner, make_planner
+from mbtrpo.planning_model import PlanningModel
 from mbtrpo.tasks.base import Task
 
 
@@ -86,6 +88,7 @@ class TeacherResult:
     planner_episode_ends: torch.Tensor
     """Whether each transition of D_RL ended its episode (terminated or truncated), [N] bool."""
     model: DeltaDynamicsModel
+    """The trained model (on the run's device)."""
     replans_per_step: list[int] = field(default_factory=list)
 
 
@@ -119,6 +122,7 @@ def run_teacher(
     if planner_method is None:
         raise ValueError(f"method {config.method!r} has no teacher")
     seed = config.seed
+    device = resolve_device(config)
     env = task.make_env()
     state_dim = int(np.prod(env.observation_space.shape or ()))
     action_low, action_high = _box_bounds(env)
@@ -130,6 +134,7 @@ def run_teacher(
 
     torch.manual_seed(seed)  # model initialisation
     model = DeltaDynamicsModel(state_dim, action_low.shape[0], config.dynamics.hidden_sizes)
+    model.to(device)
     training_generator = torch.Generator().manual_seed(seed + 1)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.dynamics.learning_rate)
     if len(random_data) > 0:
@@ -144,15 +149,17 @@ def run_teacher(
     else:
         pretrain = FitResult(epochs=0, final_loss=math.nan)
 
+    # The planners call the model's planning form, re-derived after every fit.
+    planning_model = PlanningModel(model, config.dynamics.planning_precision)
     planner: Planner = make_planner(
         planner_method,
-        model,
+        planning_model,
         task.reward,
-        action_low,
-        action_high,
+        action_low.to(device),
+        action_high.to(device),
         config.random_shooting,
         config.effective_action,
-        torch.Generator().manual_seed(seed + 2),
+        torch.Generator(device=device).manual_seed(seed + 2),
     )
 
     planner_data = Transitions.empty(state_dim, action_low.shape[0])
@@ -171,8 +178,8 @@ def run_teacher(
         endings: list[tuple[bool, bool]] = []  # per step: (episode ended, truncated)
         epoch_replans, effective = 0, 0
         for _ in range(config.teacher.steps_per_epoch):
-            plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32))
-            action = plan.action.numpy()
+            plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
+            action = plan.action.cpu().numpy()
             next_observation, reward, terminated, truncated, _ = env.step(action)
             states.append(observation)
             actions.append(action)
@@ -230,6 +237,7 @@ def run_teacher(
             training_generator,
             optimizer,
         )
+        planning_model.refresh()
         metrics = EpochMetrics(
             epoch=epoch,
             real_samples=real_samples,

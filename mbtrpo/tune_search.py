@@ -101,6 +101,8 @@ class TuneSpec(_Strict):
     budget: Budget
     scheduler: Scheduler = Scheduler()
     cpus_per_trial: float = Field(1.0, gt=0)
+    gpus_per_trial: float = Field(0.0, ge=0)
+    """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
 
 
 def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
@@ -253,7 +255,7 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
         tune.with_parameters(
             _tune_trial, spec_json=spec.model_dump_json(), out=str(root), imports=spec.imports
         ),
-        {"cpu": spec.cpus_per_trial},
+        {"cpu": spec.cpus_per_trial, "gpu": spec.gpus_per_trial},
     )
     if resume and experiment_dir.exists():
         tuner = tune.Tuner.restore(str(experiment_dir), trainable, resume_errored=True)
