@@ -3,9 +3,13 @@
 Both train TRPO with the same settings and budget on the same task, in this one process,
 alternating repetitions so that machine noise hits both alike. The pipeline's learner adds its
 callback (training-episode bookkeeping; evaluation is switched off so that both do the same
-work). The last line of output is a JSON object with ``ratio_pipeline_over_sb3`` (target <= 1.05).
+work). The pipeline's learner is also measured with ``--n-envs`` vectorised environments
+(``learner.n_envs``) and ``n_steps / n_envs`` steps each, i.e. the same 2048-step rollouts.
+The last line of output is a JSON object with ``ratio_pipeline_over_sb3`` (target <= 1.05) and
+``ratio_vectorised_over_single`` (seconds with n_envs over seconds with one environment).
 
     python benchmarks/learner_overhead.py [--task pothole] [--timesteps 20480] [--repeats 3]
+                                          [--n-envs 8]
 """
 
 from __future__ import annotations
@@ -74,14 +78,22 @@ def main() -> None:
     parser.add_argument("--task", default="pothole")
     parser.add_argument("--timesteps", type=int, default=20_480)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--n-envs", type=int, default=8)
     args = parser.parse_args()
     torch.set_num_threads(1)
     config = LearnerConfig(timesteps=args.timesteps, eval_every=0)
-    sb3_times, pipeline_times = [], []
+    vectorised = config.model_copy(
+        update={"n_envs": args.n_envs, "n_steps": config.n_steps // args.n_envs}
+    )
+    sb3_times, pipeline_times, vectorised_times = [], [], []
     for repeat in range(args.repeats):
         sb3_times.append(plain_sb3(args.task, config, seed=repeat))
         pipeline_times.append(pipeline(args.task, config, seed=repeat))
-        print(f"repeat {repeat}: sb3 {sb3_times[-1]:.2f} s, pipeline {pipeline_times[-1]:.2f} s")
+        vectorised_times.append(pipeline(args.task, vectorised, seed=repeat))
+        print(
+            f"repeat {repeat}: sb3 {sb3_times[-1]:.2f} s, pipeline {pipeline_times[-1]:.2f} s, "
+            f"pipeline with {args.n_envs} envs {vectorised_times[-1]:.2f} s"
+        )
     result = {
         "task": args.task,
         "timesteps": args.timesteps,
@@ -91,6 +103,10 @@ def main() -> None:
         "sb3_steps_per_s": args.timesteps / min(sb3_times),
         "pipeline_steps_per_s": args.timesteps / min(pipeline_times),
         "ratio_pipeline_over_sb3": min(pipeline_times) / min(sb3_times),
+        "n_envs": args.n_envs,
+        "vectorised_s": min(vectorised_times),
+        "vectorised_steps_per_s": args.timesteps / min(vectorised_times),
+        "ratio_vectorised_over_single": min(vectorised_times) / min(pipeline_times),
         "cpu": platform.processor() or platform.machine(),
         "torch_threads": 1,
     }

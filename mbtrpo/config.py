@@ -131,7 +131,10 @@ class LearnerConfig(_Section):
     timesteps: int = Field(100_000, ge=0)
     """Real environment steps of TRPO training (the learner's own counter)."""
     n_steps: int = Field(2048, gt=1)
-    """Rollout length per TRPO update."""
+    """Rollout length per TRPO update and per environment (a rollout is n_steps × n_envs)."""
+    n_envs: int = Field(1, gt=0)
+    """Environments stepped together (sb3 ``DummyVecEnv``), so that the policy runs on batches
+    of observations; env i is seeded ``seed + i``."""
     batch_size: int = Field(128, gt=0)
     """Minibatch size of the critic updates."""
     gamma: float = Field(0.99, gt=0, le=1)
@@ -238,6 +241,7 @@ class ExperimentConfig(_Section):
 
 _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("dynamics", "planning_precision", "float32"),
+    ("learner", "n_envs", 1),
 )
 """Settings added after results were first stored: hashed into the run id only when set away
 from their default, so that run ids of earlier results stay valid."""

@@ -40,7 +40,7 @@ def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float
     def make_env() -> gym.Env[Any, Any]:
         return Monitor(task.make_env())
 
-    env: VecEnv = DummyVecEnv([make_env])
+    env: VecEnv = DummyVecEnv([make_env] * config.n_envs)
     if config.normalize_observations:
         env = VecNormalize(
             env,
@@ -259,7 +259,7 @@ def train(
     """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
 
     sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to
-    a multiple of ``n_steps``.
+    a multiple of ``n_steps × n_envs``.
     """
     result = LearnerResult()
     callback = _Progress(task, config, seed, result, on_evaluation)

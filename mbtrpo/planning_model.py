@@ -48,7 +48,7 @@ def _int8_linear(weight: Tensor, bias: Tensor) -> Callable[[Tensor], Tensor]:
         # fbgemm's dynamic int8 Linear in the pinned torch 2.13 (tests/test_planning_model.py
         # fails loudly if a torch upgrade removes it).
         warnings.simplefilter("ignore")
-        quantised: Callable[[Tensor], Tensor] = quantization.quantize_dynamic(
+        quantised: Callable[[Tensor], Tensor] = quantization.quantize_dynamic(  # type: ignore[no-untyped-call]
             nn.Sequential(layer).eval(), {nn.Linear: quantization.per_channel_dynamic_qconfig}
         )
     return quantised

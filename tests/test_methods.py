@@ -86,3 +86,23 @@ def test_mbmf_and_mbtrpo_are_taught_by_different_planners(tmp_path: Path, monkey
     assert requested == ["rs-planner", "eff-planner"]
     learner = pd.read_parquet(out / "curves").query("stage == 'learner'")
     assert learner["learner_samples"].tolist() == [0, 0]  # one evaluation each, no training
+
+
+def test_the_learner_steps_several_environments_together(tmp_path: Path) -> None:
+    from mbtrpo.config import LearnerConfig
+    from mbtrpo.learner import build_trpo
+    from mbtrpo.tasks import make_task
+
+    model = build_trpo(make_task("pothole"), LearnerConfig(n_envs=3), seed=0, log_std_init=-1.0)
+    assert model.get_env().num_envs == 3
+
+    out = tmp_path / "r"
+    flags = [*TINY_CLI_FLAGS, "--set", "learner.n_envs=2", "--set", "learner.n_steps=128"]
+    flags += ["--set", "learner.timesteps=1024"]  # 512 steps per env: past the 400-step limit
+    assert main(["run", "--method", "trpo", "--out", str(out), "--quiet", *flags]) == 0
+    curves = pd.read_parquet(out / "curves")
+    learner = curves[curves["stage"] == "learner"].sort_values("step")
+    # 2 environments x 128 steps: the same 256-step rollouts as one environment x 256.
+    assert learner["learner_samples"].tolist() == [0, 256, 512, 768, 1024]
+    episodes = pd.read_parquet(out / "episodes")
+    assert len(episodes[episodes["stage"] == "learner"]) >= 2  # each env's first episode ended

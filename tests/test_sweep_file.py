@@ -44,9 +44,39 @@ def test_paper_sweep_includes_every_artefact() -> None:
     assert len({c.seed for c in fig8.configs}) == 10
 
 
-@pytest.mark.parametrize("name", ["smoke", "table1_fig4_fig6_fig7", "fig5", "fig8", "fig9"])
+@pytest.mark.parametrize(
+    "name",
+    ["smoke", "table1_planners", "table1_fig4_fig6_fig7", "table1_int8", "fig5", "fig8", "fig9"],
+)
 def test_shipped_sweep_files_are_valid(name: str) -> None:
     assert load_sweep(REPO / "sweeps" / f"{name}.yaml").configs
+
+
+def test_the_int8_table1_sweep_is_the_float32_one_with_int8_planning() -> None:
+    float32 = load_sweep(REPO / "sweeps" / "table1_fig4_fig6_fig7.yaml").configs
+    int8 = load_sweep(REPO / "sweeps" / "table1_int8.yaml").configs
+    planners = [c for c in float32 if c.method != "trpo"]
+    assert len(int8) == len(planners) == 9
+    assert {c.dynamics.planning_precision for c in int8} == {"int8"}
+    as_float32 = {
+        c.model_copy(
+            update={
+                "experiment": "x",
+                "dynamics": c.dynamics.model_copy(update={"planning_precision": "float32"}),
+            }
+        ).run_id()
+        for c in int8
+    }
+    assert as_float32 == {c.model_copy(update={"experiment": "x"}).run_id() for c in planners}
+
+
+def test_gpus_per_trial_is_read(tmp_path: Path) -> None:
+    path = tmp_path / "gpu.yaml"
+    path.write_text(
+        "name: g\ngpus_per_trial: 0.25\n"
+        "grids:\n  - {tasks: [pothole], methods: [trpo], seeds: [0]}\n"
+    )
+    assert load_sweep(path).gpus_per_trial == 0.25
 
 
 BAD = [
@@ -65,6 +95,7 @@ BAD = [
         "teacher.epochs",
     ),
     ("name: x\ngrids: []\n", "no experiments"),
+    ("name: x\ngpus_per_trial: -1\ngrids: []\n", "gpus_per_trial"),
     ("name: x\ninclude: [missing.yaml]\n", "cannot read"),
     ("name: [unclosed\n", "not valid YAML at line"),
     ("- a list\n", "expected a mapping"),

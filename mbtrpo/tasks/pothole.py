@@ -19,20 +19,21 @@ class PotholeRules:
     """Reward, collision and goal of a Pothole layout, as batched torch functions.
 
     All take ``state[B, 2]``, ``action[B, 2]``, ``next_state[B, 2]`` (position units) and return
-    a tensor of shape ``[B]``. Tensors of the layout are cached per device and dtype.
+    a tensor of shape ``[B]``. The planners call :meth:`reward` H times per plan, so the layout's
+    tensors are cached per device and dtype and each call is a short chain of batched ops.
     """
 
     def __init__(self, layout: PotholeLayout) -> None:
         self.layout = layout
-        self._cache: dict[tuple[torch.device, torch.dtype], tuple[Tensor, Tensor]] = {}
+        self._cache: dict[tuple[torch.device, torch.dtype], tuple[Tensor, Tensor, Tensor]] = {}
 
-    def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor]:
-        """(goal[2], potholes[P, 3]) on ``like``'s device and dtype."""
+    def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(goal[2], pothole centres[P, 2], squared radii[P]) on ``like``'s device and dtype."""
         key = (like.device, like.dtype)
         if key not in self._cache:
             goal = torch.tensor(self.layout.goal, device=like.device, dtype=like.dtype)
             holes = torch.tensor(self.layout.pothole_array(), device=like.device, dtype=like.dtype)
-            self._cache[key] = (goal, holes)
+            self._cache[key] = (goal, holes[:, :2].contiguous(), holes[:, 2] ** 2)
         return self._cache[key]
 
     def wall_contact(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
@@ -42,9 +43,9 @@ class PotholeRules:
 
     def pothole(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """True where the next position lies strictly inside a pothole."""
-        _, holes = self._tensors(next_state)
-        offsets = next_state.unsqueeze(-2) - holes[:, :2]  # [B, P, 2]
-        inside: Tensor = (offsets**2).sum(dim=-1) < holes[:, 2] ** 2
+        _, centres, squared_radii = self._tensors(next_state)
+        offsets = next_state.unsqueeze(-2) - centres  # [B, P, 2]
+        inside: Tensor = offsets.square().sum(dim=-1) < squared_radii
         return inside.any(dim=-1)
 
     def collision(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
@@ -55,18 +56,18 @@ class PotholeRules:
 
     def goal(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """True where the next position lies within the goal disc."""
-        goal, _ = self._tensors(next_state)
+        goal, _, _ = self._tensors(next_state)
         distance: Tensor = torch.linalg.vector_norm(next_state - goal, dim=-1)
         return distance <= self.layout.goal_radius
 
     def reward(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """Progress toward the goal minus 100 per wall contact and per pothole entry."""
-        goal, _ = self._tensors(next_state)
+        goal, _, _ = self._tensors(next_state)
         before = torch.linalg.vector_norm(state - goal, dim=-1)
         after = torch.linalg.vector_norm(next_state - goal, dim=-1)
-        walls = self.wall_contact(state, action, next_state).to(after.dtype)
-        holes = self.pothole(state, action, next_state).to(after.dtype)
-        reward: Tensor = (before - after) - COLLISION_PENALTY * (walls + holes)
+        penalties = self.wall_contact(state, action, next_state).to(after.dtype)
+        penalties.add_(self.pothole(state, action, next_state))  # 0, 1 or 2 per row
+        reward: Tensor = (before - after).sub_(penalties, alpha=COLLISION_PENALTY)
         return reward
 
 
