@@ -2,7 +2,9 @@
 
 Both planners score action sequences by rolling them through the model (one batched model call
 per horizon step for all sequences) and summing the task's reward on the predicted transitions
-(paper Equation 3). Only the first action of the chosen sequence is executed (MPC).
+(paper Equation 3). Only the first action of the chosen sequence is executed (MPC). The teacher
+hands them the model's planning form (:mod:`mbtrpo.planning_model`); sequences are drawn on the
+device of the action bounds, so that sampling happens where the model runs.
 
 - :class:`RandomShootingPlanner`: Nagabandi et al. (2017), K=400, H=10.
 - :class:`EffectiveActionPlanner`: the paper's Algorithm 1. K=100 sequences first; while the best

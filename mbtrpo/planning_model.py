@@ -10,8 +10,9 @@ everything but the arithmetic from :meth:`DeltaDynamicsModel.predict_next`:
 - ``precision="int8"`` quantises the hidden-to-hidden layers (the 500×500 ones, which hold almost
   all of the arithmetic) to int8 weights (per output channel) with dynamic int8 activations, run
   by torch's fbgemm kernels (AVX-512 VNNI on this machine). First and last layers stay float32:
-  they are thin, and quantising them costs more than it saves. int8 approximates the float32
-  model; ``benchmarks/planner.py`` measures how often it changes the planner's choice.
+  they are thin, and quantising them costs more than it saves (so with a single hidden layer
+  int8 changes nothing). int8 approximates the float32 model; ``benchmarks/planner.py``
+  measures how often it changes the planner's choice.
 
 The planning form is a copy: :meth:`PlanningModel.refresh` re-derives it after every fit. It lives
 on the model's device (int8 is CPU only).
