@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 import torch
 
-from mbtrpo.config import ExperimentConfig
+from mbtrpo.config import ConfigError, ExperimentConfig
+from mbtrpo.devices import resolve_device
 from mbtrpo.methods import Progress, run_method
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 from mbtrpo.tasks import make_task
@@ -138,7 +139,19 @@ def _run_row(config: ExperimentConfig, started_at: dt.datetime) -> dict[str, Any
         "package_versions": package_versions(),
         "started_at": started_at,
         "host": socket.gethostname(),
+        "device": _device_label(config),
     }
+
+
+def _device_label(config: ExperimentConfig) -> str:
+    """The device the run's model and planners use, by name (the learner is always the CPU)."""
+    try:
+        device = resolve_device(config)
+    except ConfigError:
+        return f"{config.device} (unavailable)"
+    if device.type == "cuda":
+        return f"cuda ({torch.cuda.get_device_name(device)})"
+    return device.type
 
 
 def record_failure(

@@ -55,6 +55,7 @@ RUNS_SCHEMA = pa.schema(
         ("finished_at", pa.timestamp("us", tz="UTC")),
         ("wall_time_s", pa.float64()),
         ("host", pa.string()),
+        ("device", pa.string()),  # where the model and planners ran: "cpu", "cuda (<GPU name>)"
     ]
 )
 

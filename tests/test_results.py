@@ -172,3 +172,20 @@ def test_unusable_directories_are_refused(tmp_path: Path) -> None:
         ResultStore.open(tmp_path / "old")
     with pytest.raises(ResultsError, match="does not exist"):
         ResultStore.open(tmp_path / "missing", create=False)
+
+
+def test_runs_record_their_device_and_older_files_read_it_as_null(tmp_path: Path) -> None:
+    store = ResultStore.open(tmp_path / "r")
+    summary = run_experiment(tiny_config(method="rs-planner", **{"teacher.epochs": 1}), store)
+    runs = store.read("runs")
+    assert runs.set_index("run_id").loc[summary.run_id, "device"] == "cpu"
+
+    # A runs file written before the column existed (same schema version): device reads null.
+    older = pa.schema([field for field in RUNS_SCHEMA if field.name != "device"])
+    row = {k: v for k, v in _run_row("old").items() if k not in ("task", "method")}
+    path = tmp_path / "r/runs/task=pothole/method=eff-planner/old.parquet"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.Table.from_pylist([row], schema=older), path)
+    read = store.read("runs").set_index("run_id")
+    assert pd.isna(read.loc["old", "device"])
+    assert store.read_run("runs", "pothole", "eff-planner", "old")["device"].isna().all()
