@@ -154,8 +154,14 @@ def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     label = f"{config.method} on {config.task} (seed {config.seed})"
+    # No bar for a run that is already finished: it would only flash before the summary line.
+    finished = store.is_finished(config.task, config.method, config.run_id())
     with tqdm(
-        total=_progress_total(config), desc=label, unit="stage", disable=args.quiet, leave=False
+        total=_progress_total(config),
+        desc=label,
+        unit="stage",
+        disable=args.quiet or finished,
+        leave=False,
     ) as bar:
 
         def on_epoch(metrics: Any) -> None:

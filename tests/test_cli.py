@@ -39,9 +39,12 @@ def test_short_end_to_end_run_through_the_console_script(tmp_path: Path) -> None
     assert pd.read_parquet(out / "runs")["seed"].tolist() == [4]
     assert "episode_return" in pd.read_parquet(out / "episodes").columns
 
+    assert "eff-planner on pothole (seed 4)" in finished.stderr  # the progress bar
+
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "already finished" in again.stdout
     assert len(pd.read_parquet(out / "curves")) == 3
+    assert "eff-planner on pothole (seed 4)" not in again.stderr  # no bar for a skipped run
 
 
 def test_no_aggregation_and_config_file_reach_the_run(tmp_path: Path, capsys) -> None:
