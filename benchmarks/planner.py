@@ -49,8 +49,7 @@ class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
 
     def plan(self, state: torch.Tensor) -> Plan:
         config = self.config
-        pool = torch.rand((self.pool_size, config.horizon, 2), generator=self.generator)
-        pool = self.low + pool * (self.high - self.low)
+        pool = sample_sequences(self.pool_size, config.horizon, self.low, self.high, self.generator)
         replans = 0
         while True:
             size = config.initial_sequences + replans * config.added_sequences

@@ -112,6 +112,8 @@ def test_device_setting_resolves_on_this_machine(monkeypatch: pytest.MonkeyPatch
     assert resolve_device(build_config({"device": "cpu"})).type == "cpu"
     with pytest.raises(ConfigError, match="torch sees no GPU"):
         resolve_device(build_config({"device": "cuda"}))
+    # TRPO from scratch has no model: it runs on the CPU whatever `device` says.
+    assert resolve_device(build_config({"method": "trpo", "device": "cuda"})).type == "cpu"
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     assert resolve_device(build_config({"device": "auto"})).type == "cuda"
