@@ -129,17 +129,27 @@ def test_job_submit_to_a_local_head(tmp_path: Path) -> None:
         subprocess.run([RAY, "stop"], capture_output=True, timeout=120)
 
 
-def _trial_workers() -> list[psutil.Process]:
+def _trial_workers(driver_pid: int) -> list[psutil.Process]:
+    """The Tune trial workers this sweep's driver started.
+
+    Only the driver's own descendants count: a worker another Ray left behind (the job test's
+    head, shutting down) also names itself ImplicitFunc, and killing it would prove nothing.
+    """
     found = []
-    for process in psutil.process_iter(["cmdline"]):
-        command = " ".join(process.info["cmdline"] or [])
-        if "ImplicitFunc" in command:
+    for process in psutil.Process(driver_pid).children(recursive=True):
+        try:
+            command = " ".join(process.cmdline())
+        except psutil.NoSuchProcess:
+            continue
+        if "ImplicitFunc.train" in command:  # inside its run, not starting up or idle
             found.append(process)
     return found
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
-    base_epochs = 6
+    # Long enough (about 15 s a trial here) that the kill lands well inside a run: the tiny
+    # planner runs one epoch in a third of a second.
+    base_epochs = 40
     path = write_sweep(
         tmp_path / "kill.yaml",
         [
@@ -163,10 +173,10 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
         deadline = time.time() + 240
         victims: list[psutil.Process] = []
         while time.time() < deadline and not victims:
-            victims = _trial_workers()
+            victims = _trial_workers(driver.pid)
             time.sleep(0.2)
         assert victims, "no trial worker appeared"
-        time.sleep(2.0)  # let it get into its run
+        time.sleep(1.0)  # let it get into its run
         victims[0].kill()
         stdout, stderr = driver.communicate(timeout=480)
     finally:
