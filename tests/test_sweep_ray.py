@@ -147,7 +147,7 @@ def _trial_workers(driver_pid: int) -> list[psutil.Process]:
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
-    # Long enough (about 15 s a trial here) that the kill lands well inside a run: the tiny
+    # Long enough (about 13 s a trial here) that the kill lands well inside a run: the tiny
     # planner runs one epoch in a third of a second.
     base_epochs = 40
     path = write_sweep(
