@@ -2,7 +2,8 @@
 
 Reads only the results directory. For every (task, method, variant) with learner curves, each
 seed's curve is compared with the baseline's curve of the same seed; the table gives mean ± std
-over seeds (and the seed count). A variant marks a run whose critic pre-training was off.
+over seeds (and the seed count). Variants are :class:`mbtrpo.variants.Variant`'s labels: the
+method, with each compared switch away from its default in brackets.
 
     python analysis/transfer_metrics_table.py RESULTS_DIR [--baseline trpo] [--threshold 50]
 """
@@ -11,14 +12,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 
 import numpy as np
 import pandas as pd
 
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.method_table import method_named
 from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.transfer_metrics import LearningCurve, transfer_metrics
+from mbtrpo.variants import Variant
 
 COLUMNS = {
     "jumpstart": "jumpstart",
@@ -31,15 +34,9 @@ COLUMNS = {
 }
 
 
-def _variant(run: pd.Series) -> str:
-    """The method, marked with the settings that tell its runs apart in our studies."""
-    learner = json.loads(run["config"]).get("learner", {})
-    name = str(run["method"])
-    if name == "trpo":
-        return f"{name} (log std {learner.get('log_std_init', 0.0):g})"
-    if not learner.get("critic_pretraining", True):
-        name += " (no critic pre-training)"
-    return name
+def _variant(run: pd.Series) -> Variant:
+    """The run's variant (:class:`mbtrpo.variants.Variant`: the switches our studies compare)."""
+    return Variant.of(ExperimentConfig.from_stored(str(run["config"])))
 
 
 def _mean_std(values: list[float]) -> str:
@@ -63,11 +60,13 @@ def metrics_table(
     curves = store.read("curves")
     learner_ids = set(curves.loc[curves["stage"] == "learner", "run_id"])
     runs = runs[runs["run_id"].isin(learner_ids)]
-    runs["variant"] = [_variant(row) for _, row in runs.iterrows()]
+    variants = [_variant(row) for _, row in runs.iterrows()]
+    runs["variant"] = [variant.label for variant in variants]
+    runs["transfers"] = [method_named(variant.method).transfers for variant in variants]
     rows = []
     for (experiment, task), group in runs.groupby(["experiment", "task"], observed=True):
         base = group[group["variant"] == baseline].set_index("seed")
-        others = group[~group["variant"].str.startswith("trpo")]
+        others = group[group["transfers"]]
         for variant, targets in others.groupby("variant"):
             per_seed = []
             for _, target in targets.iterrows():
@@ -99,7 +98,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("results")
     parser.add_argument(
-        "--baseline", default="trpo (log std -1)", help="baseline variant, e.g. 'trpo (log std 0)'"
+        "--baseline", default="trpo", help="baseline variant, e.g. 'trpo (log std 0)'"
     )
     parser.add_argument(
         "--threshold",

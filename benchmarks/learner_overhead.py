@@ -27,6 +27,7 @@ from torch import nn
 
 from mbtrpo.config import LearnerConfig
 from mbtrpo.learner import build_trpo, train
+from mbtrpo.methods import Seeds
 from mbtrpo.tasks import make_task
 
 
@@ -69,7 +70,7 @@ def pipeline(task_name: str, config: LearnerConfig, seed: int) -> float:
     task = make_task(task_name)
     model = build_trpo(task, config, seed, config.log_std_init)
     started = time.perf_counter()
-    train(model, task, config, seed)
+    train(model, task, config, Seeds.of(seed).evaluation)
     return time.perf_counter() - started
 
 

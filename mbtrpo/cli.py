@@ -19,19 +19,21 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from mbtrpo.config import (
-    LEARNER_METHODS,
-    METHODS,
-    PLANNER_OF_METHOD,
     ConfigError,
     ExperimentConfig,
     build_config,
     parse_assignment,
     read_config_file,
 )
+from mbtrpo.method_table import METHODS
 from mbtrpo.results import ResultsError, ResultStore
+
+if TYPE_CHECKING:
+    from mbtrpo.learner import Evaluation
+    from mbtrpo.teacher import EpochMetrics
 
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1
@@ -123,15 +125,15 @@ def _format_goals(goals: int, mean: float, std: float) -> str:
 
 def _progress_total(config: ExperimentConfig) -> int:
     """Progress-bar steps: one per teacher epoch and one per learner evaluation."""
-    total = config.teacher.epochs if PLANNER_OF_METHOD[config.method] is not None else 0
-    if config.method in LEARNER_METHODS and config.learner.eval_every > 0:
-        total += config.learner.timesteps // config.learner.eval_every + 2
+    method = config.method_record
+    total = config.teacher.epochs if method.planner is not None else 0
+    if method.learner:
+        total += config.learner.max_evaluations()
     return total
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mbtrpo.devices import resolve_device
-    from mbtrpo.methods import Progress
+    from mbtrpo.methods import Progress, device_of
     from mbtrpo.pipeline import run_experiment
 
     overrides: dict[str, Any] = {}
@@ -146,7 +148,7 @@ def _run(args: argparse.Namespace) -> int:
         file_values = read_config_file(args.config) if args.config else {}
         assignments = [parse_assignment(text) for text in args.assignments]
         config = build_config(file_values, overrides, assignments)
-        resolve_device(config)  # a device this machine lacks is bad input, before any write
+        device_of(config)  # a device this machine lacks is bad input, before any write
         store = ResultStore.open(args.out)
     except (ConfigError, ResultsError) as error:
         _fail(str(error))
@@ -164,7 +166,7 @@ def _run(args: argparse.Namespace) -> int:
         leave=False,
     ) as bar:
 
-        def on_epoch(metrics: Any) -> None:
+        def on_epoch(metrics: EpochMetrics) -> None:
             bar.set_postfix(
                 epoch=metrics.epoch,
                 reward=f"{metrics.reward:.0f}",
@@ -173,7 +175,7 @@ def _run(args: argparse.Namespace) -> int:
             )
             bar.update()
 
-        def on_evaluation(evaluation: Any) -> None:
+        def on_evaluation(evaluation: Evaluation) -> None:
             bar.set_postfix(
                 learner_samples=evaluation.learner_samples,
                 eval_return=f"{evaluation.return_mean:.1f}",

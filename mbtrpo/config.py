@@ -2,7 +2,8 @@
 
 A configuration is built from defaults, then a YAML file (``--config``), then CLI flags, then
 ``--set section.key=value`` overrides. Every field is checked (unknown keys are errors), and any
-problem surfaces as a :class:`ConfigError` whose message names the field in one line.
+problem surfaces as a :class:`ConfigError` whose message names the field in one line. What each
+method reads is :mod:`mbtrpo.method_table`'s; files are read by :mod:`mbtrpo.strict_yaml`.
 """
 
 from __future__ import annotations
@@ -13,40 +14,21 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    ValidationError,
-    field_validator,
-    model_validator,
-)
+from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-Method = Literal["rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo"]
-METHODS: tuple[str, ...] = ("rs-planner", "eff-planner", "trpo", "mbmf", "mbtrpo")
+from mbtrpo.method_table import CONFIG_SECTIONS, Method, MethodName, method_named
+from mbtrpo.strict_yaml import InputError, StrictModel, describe, read_yaml_mapping
 
-PLANNER_OF_METHOD: dict[str, str | None] = {
-    "rs-planner": "rs-planner",  # the random-shooting teacher alone
-    "eff-planner": "eff-planner",  # the effective-action teacher alone
-    "trpo": None,  # TRPO from scratch: no teacher
-    "mbmf": "rs-planner",  # random-shooting teacher -> BC -> TRPO (Nagabandi et al.)
-    "mbtrpo": "eff-planner",  # effective-action teacher -> BC -> TRPO (the paper)
-}
-"""Which planner teaches each method (None: no teacher)."""
-
-LEARNER_METHODS: frozenset[str] = frozenset({"trpo", "mbmf", "mbtrpo"})
-"""Methods that end with a TRPO learner."""
+STORED = "stored"
+"""Validation context of a configuration read back from the result store (see
+:meth:`ExperimentConfig.from_stored`)."""
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration problem, with a one-line message that names the offending field."""
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-
-class DynamicsConfig(_Section):
+class DynamicsConfig(StrictModel):
     """The dynamics model f(s, a) = s' − s and its training (Nagabandi et al. 2017)."""
 
     hidden_sizes: tuple[int, ...] = Field((500, 500), min_length=1)
@@ -74,7 +56,7 @@ class DynamicsConfig(_Section):
         return value
 
 
-class RandomShootingConfig(_Section):
+class RandomShootingConfig(StrictModel):
     """The random-shooting MPC planner of Nagabandi et al. (2017)."""
 
     num_sequences: int = Field(400, gt=0)
@@ -83,7 +65,7 @@ class RandomShootingConfig(_Section):
     """H: length of each action sequence."""
 
 
-class EffectiveActionConfig(_Section):
+class EffectiveActionConfig(StrictModel):
     """The effective-action planner (the paper's Algorithm 1)."""
 
     initial_sequences: int = Field(100, gt=0)
@@ -96,7 +78,7 @@ class EffectiveActionConfig(_Section):
     """H: length of each action sequence."""
 
 
-class TeacherConfig(_Section):
+class TeacherConfig(StrictModel):
     """The model-based teacher loop."""
 
     epochs: int = Field(30, ge=0)
@@ -109,7 +91,7 @@ class TeacherConfig(_Section):
     """Fine-tune on D_rand ∪ D_RL (True) or on D_RL alone (False, the paper's ablation)."""
 
 
-class TransferConfig(_Section):
+class TransferConfig(StrictModel):
     """Behaviour cloning of the planner's transitions into a Gaussian policy (Equation 4)."""
 
     samples: int | None = Field(None, gt=0)
@@ -125,7 +107,7 @@ class TransferConfig(_Section):
     """Fixed log standard deviation of the cloned Gaussian policy (per action dimension)."""
 
 
-class LearnerConfig(_Section):
+class LearnerConfig(StrictModel):
     """The model-free TRPO learner (sb3-contrib), its warm start and its evaluation."""
 
     timesteps: int = Field(100_000, ge=0)
@@ -162,15 +144,22 @@ class LearnerConfig(_Section):
     eval_episodes: int = Field(5, gt=0)
     """Episodes per evaluation."""
 
+    def max_evaluations(self) -> int:
+        """Evaluations a training run makes at most: at step 0, every ``eval_every`` steps (sb3
+        rounds the last rollout up) and at the end; 0 when evaluation is off."""
+        if self.eval_every == 0:
+            return 0
+        return self.timesteps // self.eval_every + 2
 
-class ExperimentConfig(_Section):
+
+class ExperimentConfig(StrictModel):
     """One experiment: a task, a method and a seed, with every stage's settings."""
 
     experiment: str = Field("default", min_length=1)
     """Free-form name grouping runs in the result store."""
     task: str = "pothole"
     """Registered task name (see ``mbtrpo.tasks.task_names()``)."""
-    method: Method = "eff-planner"
+    method: MethodName = "eff-planner"
     """A teacher alone (``rs-planner``, ``eff-planner``) or a learner (``trpo`` from scratch,
     ``mbmf``: random-shooting teacher -> BC -> TRPO, ``mbtrpo``: effective-action teacher ->
     BC -> TRPO)."""
@@ -199,12 +188,31 @@ class ExperimentConfig(_Section):
 
     @field_validator("task")
     @classmethod
-    def _known_task(cls, value: str) -> str:
+    def _known_task(cls, value: str, info: ValidationInfo) -> str:
         from mbtrpo.tasks import task_names
 
-        if value not in task_names():
+        # A stored run may be of a task registered by a module this process has not imported.
+        stored = isinstance(info.context, dict) and info.context.get(STORED, False)
+        if not stored and value not in task_names():
             raise ValueError(f"unknown task {value!r}; known tasks: {', '.join(task_names())}")
         return value
+
+    @classmethod
+    def from_stored(cls, text: str) -> ExperimentConfig:
+        """A configuration read back from the ``config`` column of the result store.
+
+        Settings added since the run was stored take their defaults; the task need not be
+        registered in this process. Raises :class:`ConfigError` when ``text`` does not validate.
+        """
+        try:
+            return cls.model_validate_json(text, context={STORED: True})
+        except ValidationError as error:
+            raise ConfigError(f"stored configuration: {describe(error)}") from None
+
+    @property
+    def method_record(self) -> Method:
+        """The :class:`~mbtrpo.method_table.Method` of ``method``."""
+        return method_named(self.method)
 
     def canonical_json(self) -> str:
         """The full configuration as JSON with sorted keys (stable across runs)."""
@@ -212,15 +220,7 @@ class ExperimentConfig(_Section):
 
     def unused_sections(self) -> set[str]:
         """Sections that ``method`` never reads (e.g. the learner of a teacher-only method)."""
-        planner = PLANNER_OF_METHOD[self.method]
-        unused = set() if self.method in LEARNER_METHODS else {"transfer", "learner"}
-        if planner != "rs-planner":
-            unused.add("random_shooting")
-        if planner != "eff-planner":
-            unused.add("effective_action")
-        if planner is None:
-            unused |= {"teacher", "dynamics", "transfer"}
-        return unused
+        return set(CONFIG_SECTIONS - self.method_record.sections)
 
     def run_id(self) -> str:
         """A short id derived from every setting the method uses: same settings, same id.
@@ -247,22 +247,6 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
 from their default, so that run ids of earlier results stay valid."""
 
 
-def _describe(error: ValidationError) -> str:
-    """The first validation problem as ``field.path: message (got value)``."""
-    first = error.errors()[0]
-    location = ".".join(str(part) for part in first["loc"]) or "config"
-    message = first["msg"]
-    if first["type"] == "extra_forbidden":
-        message = "unknown key"
-    elif first["type"] == "literal_error" and location == "method":
-        message = f"unknown method; choose one of {', '.join(METHODS)}"
-    if not first["loc"]:  # a check across fields: its message names them
-        return str(message).removeprefix("Value error, ")
-    if "input" in first and first["type"] not in ("extra_forbidden", "missing"):
-        return f"{location}: {message} (got {first['input']!r})"
-    return f"{location}: {message}"
-
-
 def _set_nested(values: dict[str, Any], dotted_key: str, value: Any) -> None:
     """Set ``values[a][b] = value`` for ``dotted_key == "a.b"``, creating sections."""
     *sections, key = dotted_key.split(".")
@@ -287,32 +271,9 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     return key.strip(), value
 
 
-def read_yaml_mapping(path: str | Path, what: str = "config file") -> dict[str, Any]:
-    """Read a YAML file holding a mapping; any problem raises a one-line :class:`ConfigError`.
-
-    ``what`` names the kind of file in the message (``config file``, ``sweep file``, ...).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ConfigError(f"{what} {path}: cannot read ({error.strerror})") from None
-    try:
-        values = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{what} {path}: not valid YAML{where}") from None
-    if values is None:
-        return {}
-    if not isinstance(values, dict):
-        raise ConfigError(f"{what} {path}: expected a mapping of keys to values")
-    return values
-
-
 def read_config_file(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping of configuration values; problems raise :class:`ConfigError`."""
-    return read_yaml_mapping(path, "config file")
+    return read_yaml_mapping(path, "config file", ConfigError)
 
 
 def build_config(
@@ -329,7 +290,7 @@ def build_config(
     try:
         return ExperimentConfig.model_validate(values)
     except ValidationError as error:
-        raise ConfigError(_describe(error)) from None
+        raise ConfigError(describe(error)) from None
 
 
 def build_from_base(

@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from mbtrpo.config import DynamicsConfig
 from mbtrpo.data import Transitions
+from mbtrpo.minibatches import minibatch_epochs
 
 # Columns whose std is below this are treated as constant: dividing by ~0 would blow them up.
 MIN_STD = 1e-6
@@ -139,24 +140,21 @@ def fit(
     targets = (data.deltas().to(device) - model.delta_mean) / model.delta_std
     if optimizer is None:
         optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    noise_std = config.noise_std
+
+    def loss_of(batch: Tensor) -> Tensor:
+        on_device = batch.to(device)
+        x, y = inputs[on_device], targets[on_device]
+        if noise_std > 0:
+            x = x + noise_std * torch.randn(x.shape, generator=generator).to(device)
+            y = y + noise_std * torch.randn(y.shape, generator=generator).to(device)
+        return nn.functional.mse_loss(model(x), y)
+
     model.train()
-    last_epoch_loss = float("nan")
-    for _ in range(epochs):
-        order = torch.randperm(len(data), generator=generator)
-        total, count = 0.0, 0
-        for start in range(0, len(data), config.batch_size):
-            batch = order[start : start + config.batch_size].to(device)
-            x, y = inputs[batch], targets[batch]
-            if config.noise_std > 0:
-                x = x + config.noise_std * torch.randn(x.shape, generator=generator).to(device)
-                y = y + config.noise_std * torch.randn(y.shape, generator=generator).to(device)
-            loss = nn.functional.mse_loss(model(x), y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()  # type: ignore[no-untyped-call]
-            optimizer.step()
-            total += loss.item() * len(batch)
-            count += len(batch)
-        last_epoch_loss = total / count
+    losses = list(
+        minibatch_epochs(len(data), config.batch_size, epochs, generator, optimizer, loss_of)
+    )
+    last_epoch_loss = losses[-1]
     model.eval()
     return FitResult(epochs=epochs, final_loss=last_epoch_loss)
 

@@ -30,6 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from torch import Tensor, nn
 
 from mbtrpo.config import LearnerConfig
+from mbtrpo.minibatches import minibatch_epochs
 from mbtrpo.tasks.base import Task
 from mbtrpo.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
 
@@ -128,19 +129,12 @@ def pretrain_critic(
     targets = returns.float()
     parameters = [*policy.mlp_extractor.value_net.parameters(), *policy.value_net.parameters()]
     optimizer = torch.optim.Adam(parameters, lr=learning_rate)
-    losses = []
-    for _ in range(epochs):
-        order = torch.randperm(len(inputs), generator=generator)
-        total = 0.0
-        for start in range(0, len(order), batch_size):
-            batch = order[start : start + batch_size]
-            values = policy.predict_values(inputs[batch]).squeeze(-1)
-            loss = nn.functional.mse_loss(values, targets[batch])
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()  # type: ignore[no-untyped-call]
-            optimizer.step()
-            total += loss.item() * len(batch)
-        losses.append(total / len(inputs))
+
+    def loss_of(batch: Tensor) -> Tensor:
+        values = policy.predict_values(inputs[batch]).squeeze(-1)
+        return nn.functional.mse_loss(values, targets[batch])
+
+    losses = list(minibatch_epochs(len(inputs), batch_size, epochs, generator, optimizer, loss_of))
     return losses
 
 
@@ -196,7 +190,7 @@ class _Progress(BaseCallback):
         self,
         task: Task,
         config: LearnerConfig,
-        seed: int,
+        eval_seed: int,
         result: LearnerResult,
         on_evaluation: Callable[[Evaluation], None] | None,
     ) -> None:
@@ -204,7 +198,7 @@ class _Progress(BaseCallback):
         self.on_evaluation = on_evaluation
         self.config = config
         self.eval_env = task.make_env() if config.eval_every > 0 else None
-        self.eval_seed = seed + 10_000
+        self.eval_seed = eval_seed
         self.result = result
         self.next_eval = 0
         self.started = time.perf_counter()
@@ -253,15 +247,18 @@ def train(
     model: TRPO,
     task: Task,
     config: LearnerConfig,
-    seed: int,
+    eval_seed: int,
     on_evaluation: Callable[[Evaluation], None] | None = None,
 ) -> LearnerResult:
     """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
+
+    The evaluation environment is reset with ``eval_seed`` before each evaluation's first
+    episode, so that every evaluation sees the same starts.
 
     sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to
     a multiple of ``n_steps × n_envs``.
     """
     result = LearnerResult()
-    callback = _Progress(task, config, seed, result, on_evaluation)
+    callback = _Progress(task, config, eval_seed, result, on_evaluation)
     model.learn(total_timesteps=config.timesteps, callback=callback)
     return result

@@ -4,6 +4,10 @@
     trpo                      learner
     mbmf, mbtrpo              teacher -> behaviour cloning -> (critic pre-training) -> learner
 
+This module is the only one that translates an :class:`ExperimentConfig` into stage arguments:
+the sections each stage needs, the resolved device, the planner factory and the named random
+streams (:class:`Seeds`). The stages themselves never see the whole experiment.
+
 Sample counting is honest: ``real_samples`` of every row counts all real environment steps the
 method has cost so far — random pretraining data, planner steps and TRPO steps — while
 ``learner_samples`` keeps TRPO's own counter. Evaluation episodes are not counted (they do not
@@ -12,32 +16,81 @@ train anything).
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import torch
+from sb3_contrib import TRPO
+from torch import Tensor
 
-from mbtrpo.config import LEARNER_METHODS, PLANNER_OF_METHOD, ExperimentConfig
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.devices import resolve_device
 from mbtrpo.learner import (
     Evaluation,
+    LearnerResult,
     build_trpo,
     discounted_returns,
     pretrain_critic,
     train,
     warm_start,
 )
+from mbtrpo.method_table import PlannerKind
+from mbtrpo.planners import EffectiveActionPlanner, NextStateModel, Planner, RandomShootingPlanner
+from mbtrpo.records import CurveRow, EpisodeRow, Stage
 from mbtrpo.tasks.base import Task
-from mbtrpo.teacher import EpochMetrics, TeacherResult, run_teacher
-from mbtrpo.transfer import clone_behaviour
+from mbtrpo.teacher import EpochMetrics, PlannerFactory, TeacherResult, TeacherSeeds, run_teacher
+from mbtrpo.transfer import ClonedPolicy, clone_behaviour
 
-Row = dict[str, Any]
+
+@dataclass(frozen=True)
+class Seeds:
+    """Which random stream feeds what: every stream of a run derives from its one ``seed``.
+
+    The offsets are part of the results (same seed, same curves), so they never change.
+    """
+
+    random_data: int
+    """D_rand: the random policy's actions and its environment's first reset."""
+    model_init: int
+    """torch's global RNG right before the dynamics model is built (its initial weights)."""
+    model_training: int
+    """Shuffling and noise of every fit of the dynamics model."""
+    planner: int
+    """The planner's action sequences (a generator on the model's device)."""
+    teacher_environment: int
+    """First reset of the environment the planner acts in."""
+    cloning: int
+    """Behaviour cloning: the clone's initial weights, the validation split, the shuffling."""
+    critic: int
+    """Shuffling of critic pre-training."""
+    learner: int
+    """sb3's TRPO seed (its networks, sampling and environments: env i is reset with it + i)."""
+    evaluation: int
+    """Reset of the evaluation environment before each evaluation."""
+
+    @staticmethod
+    def of(seed: int) -> Seeds:
+        return Seeds(
+            random_data=seed,
+            model_init=seed,
+            model_training=seed + 1,
+            planner=seed + 2,
+            teacher_environment=seed + 3,
+            cloning=seed + 4,
+            critic=seed + 5,
+            learner=seed,
+            evaluation=seed + 10_000,
+        )
+
+    def teacher(self) -> TeacherSeeds:
+        return TeacherSeeds(
+            self.random_data, self.model_init, self.model_training, self.teacher_environment
+        )
 
 
 @dataclass
 class Progress:
-    """Optional callbacks for long runs (the CLI's progress bar)."""
+    """Optional callbacks for long runs (the CLI's progress bar, a sweep's reports)."""
 
     on_epoch: Callable[[EpochMetrics], None] | None = None
     on_evaluation: Callable[[Evaluation], None] | None = None
@@ -47,28 +100,108 @@ class Progress:
 class MethodRows:
     """What a method produced, as table rows (``run_id`` is added by the store)."""
 
-    curves: list[Row] = field(default_factory=list)
-    episodes: list[Row] = field(default_factory=list)
+    curves: list[CurveRow] = field(default_factory=list)
+    episodes: list[EpisodeRow] = field(default_factory=list)
 
 
-def teacher_rows(result: TeacherResult, rows: MethodRows) -> None:
-    """The teacher's pretraining row, one row per epoch, one per finished episode."""
-    rows.curves.append(
-        {
-            "stage": "pretrain",
-            "step": 0,
-            "real_samples": result.pretrain_samples,
-            "model_loss": result.pretrain.final_loss,
-        }
+def device_of(config: ExperimentConfig) -> torch.device:
+    """Where ``config``'s model trains and its planners run (:class:`ConfigError` if absent)."""
+    return resolve_device(
+        config.device,
+        has_model=config.method_record.planner is not None,
+        planning_precision=config.dynamics.planning_precision,
     )
-    for metrics in result.epochs:
-        row = dataclasses.asdict(metrics)
-        row["step"] = row.pop("epoch")
-        rows.curves.append({"stage": "teacher", **row})
-    for episode in result.episodes:
-        row = dataclasses.asdict(episode)
-        row["episode"] = row.pop("index")
-        rows.episodes.append({"stage": "teacher", **row})
+
+
+def make_planner(
+    kind: PlannerKind, config: ExperimentConfig, task: Task, seed: int, device: torch.device
+) -> PlannerFactory:
+    """The factory of the ``kind`` planner with ``config``'s constants and ``task``'s reward."""
+
+    def build(model: NextStateModel, low: Tensor, high: Tensor) -> Planner:
+        generator = torch.Generator(device=device).manual_seed(seed)
+        if kind is PlannerKind.RANDOM_SHOOTING:
+            return RandomShootingPlanner(
+                model, task.reward, low, high, config.random_shooting, generator
+            )
+        return EffectiveActionPlanner(
+            model, task.reward, low, high, config.effective_action, generator
+        )
+
+    return build
+
+
+def teacher_of(
+    task: Task,
+    config: ExperimentConfig,
+    device: torch.device | None = None,
+    on_epoch: Callable[[EpochMetrics], None] | None = None,
+) -> TeacherResult:
+    """Run ``config.method``'s teacher on ``task`` (the method must have one); ``device``
+    defaults to :func:`device_of` ``config``."""
+    kind = config.method_record.planner
+    if kind is None:
+        raise ValueError(f"method {config.method!r} has no teacher")
+    device = device if device is not None else device_of(config)
+    seeds = Seeds.of(config.seed)
+    pretrain_samples = config.teacher.pretrain_samples
+    if pretrain_samples is None:
+        pretrain_samples = task.pretrain_samples
+    return run_teacher(
+        task,
+        config.teacher,
+        pretrain_samples,
+        config.dynamics,
+        make_planner(kind, config, task, seeds.planner, device),
+        device,
+        seeds.teacher(),
+        on_epoch,
+    )
+
+
+def teacher_rows(result: TeacherResult) -> MethodRows:
+    """The teacher's pretraining row, one row per epoch, one per finished episode."""
+    rows = MethodRows()
+    rows.curves.append(
+        CurveRow(
+            Stage.PRETRAIN,
+            step=0,
+            real_samples=result.pretrain_samples,
+            model_loss=result.pretrain.final_loss,
+        )
+    )
+    for m in result.epochs:
+        rows.curves.append(
+            CurveRow(
+                Stage.TEACHER,
+                step=m.epoch,
+                real_samples=m.real_samples,
+                reward=m.reward,
+                collisions=m.collisions,
+                goals=m.goals,
+                steps_to_goal_mean=m.steps_to_goal_mean,
+                replans=m.replans,
+                effective_fraction=m.effective_fraction,
+                model_error=m.model_error,
+                model_loss=m.model_loss,
+                wall_time_s=m.wall_time_s,
+            )
+        )
+    for e in result.episodes:
+        rows.episodes.append(
+            EpisodeRow(
+                Stage.TEACHER,
+                episode=e.index,
+                real_samples=e.real_samples,
+                episode_return=e.episode_return,
+                length=e.length,
+                epoch=e.epoch,
+                reached_goal=e.reached_goal,
+                collisions=e.collisions,
+                truncated=e.truncated,
+            )
+        )
+    return rows
 
 
 def transfer_samples(task: Task, config: ExperimentConfig, available: int) -> int:
@@ -79,95 +212,112 @@ def transfer_samples(task: Task, config: ExperimentConfig, available: int) -> in
     return min(wanted, available)
 
 
-def run_method(
-    task: Task, config: ExperimentConfig, progress: Progress | None = None
-) -> MethodRows:
-    """Run every stage of ``config.method`` on ``task`` and return the rows."""
-    progress = progress or Progress()
-    rows = MethodRows()
-    if PLANNER_OF_METHOD[config.method] is None:
-        teacher = None
-    else:
-        teacher = run_teacher(task, config, on_epoch=progress.on_epoch)
-        teacher_rows(teacher, rows)
-    if config.method not in LEARNER_METHODS:
-        return rows
-
+def _warm_started_trpo(
+    task: Task, config: ExperimentConfig, teacher: TeacherResult, seeds: Seeds, rows: MethodRows
+) -> TRPO:
+    """Clone the planner's latest transitions, warm-start TRPO from the clone and (when asked)
+    pre-train its critic; the BC and critic curves go to ``rows``."""
     learner = config.learner
-    seed = config.seed
-    teacher_samples = 0 if teacher is None else teacher.pretrain_samples + len(teacher.planner_data)
-    if teacher is None:
-        model = build_trpo(task, learner, seed, learner.log_std_init)
-    else:
-        count = transfer_samples(task, config, len(teacher.planner_data))
-        states = teacher.planner_data.states[-count:]
-        cloned = clone_behaviour(
-            states,
-            teacher.planner_data.actions[-count:],
-            learner.net_arch,
-            config.transfer,
-            torch.Generator().manual_seed(seed + 4),
-            normalise_states=learner.normalize_observations,
+    spent = teacher.pretrain_samples + len(teacher.planner_data)
+    count = transfer_samples(task, config, len(teacher.planner_data))
+    states = teacher.planner_data.states[-count:]
+    cloned: ClonedPolicy = clone_behaviour(
+        states,
+        teacher.planner_data.actions[-count:],
+        learner.net_arch,
+        config.transfer,
+        torch.Generator().manual_seed(seeds.cloning),
+        normalise_states=learner.normalize_observations,
+    )
+    for epoch in cloned.history:
+        rows.curves.append(
+            CurveRow(
+                Stage.BC,
+                step=epoch.epoch,
+                real_samples=spent,
+                bc_train_loss=epoch.train_loss,
+                bc_validation_loss=epoch.validation_loss,
+            )
         )
-        for epoch in cloned.history:
+    model = build_trpo(task, learner, seeds.learner, config.transfer.log_std)
+    warm_start(model, cloned)
+    if learner.critic_pretraining and learner.critic_pretrain_epochs > 0:
+        returns = discounted_returns(
+            teacher.planner_rewards, teacher.planner_episode_ends, learner.gamma
+        )[-count:]
+        losses = pretrain_critic(
+            model,
+            states,
+            returns,
+            learner.critic_pretrain_epochs,
+            learner.batch_size,
+            learner.learning_rate,
+            torch.Generator().manual_seed(seeds.critic),
+        )
+        for critic_epoch, loss in enumerate(losses, start=1):
             rows.curves.append(
-                {
-                    "stage": "bc",
-                    "step": epoch.epoch,
-                    "real_samples": teacher_samples,
-                    "bc_train_loss": epoch.train_loss,
-                    "bc_validation_loss": epoch.validation_loss,
-                }
+                CurveRow(Stage.CRITIC, step=critic_epoch, real_samples=spent, critic_loss=loss)
             )
-        model = build_trpo(task, learner, seed, config.transfer.log_std)
-        warm_start(model, cloned)
-        if learner.critic_pretraining and learner.critic_pretrain_epochs > 0:
-            returns = discounted_returns(
-                teacher.planner_rewards, teacher.planner_episode_ends, learner.gamma
-            )[-count:]
-            losses = pretrain_critic(
-                model,
-                states,
-                returns,
-                learner.critic_pretrain_epochs,
-                learner.batch_size,
-                learner.learning_rate,
-                torch.Generator().manual_seed(seed + 5),
-            )
-            for critic_epoch, loss in enumerate(losses, start=1):
-                rows.curves.append(
-                    {
-                        "stage": "critic",
-                        "step": critic_epoch,
-                        "real_samples": teacher_samples,
-                        "critic_loss": loss,
-                    }
-                )
+    return model
 
-    result = train(model, task, learner, seed, on_evaluation=progress.on_evaluation)
+
+def learner_rows(result: LearnerResult, spent: int, rows: MethodRows) -> None:
+    """The learner's evaluations and training episodes; ``spent``: real samples before TRPO."""
     for index, evaluation in enumerate(result.evaluations):
         rows.curves.append(
-            {
-                "stage": "learner",
-                "step": index,
-                "real_samples": teacher_samples + evaluation.learner_samples,
-                "learner_samples": evaluation.learner_samples,
-                "eval_return_mean": evaluation.return_mean,
-                "eval_return_std": evaluation.return_std,
-                "eval_episodes": evaluation.episodes,
-                "wall_time_s": evaluation.wall_time_s,
-            }
+            CurveRow(
+                Stage.LEARNER,
+                step=index,
+                real_samples=spent + evaluation.learner_samples,
+                learner_samples=evaluation.learner_samples,
+                eval_return_mean=evaluation.return_mean,
+                eval_return_std=evaluation.return_std,
+                eval_episodes=evaluation.episodes,
+                wall_time_s=evaluation.wall_time_s,
+            )
         )
     for index, episode in enumerate(result.episodes):
         rows.episodes.append(
-            {
-                "stage": "learner",
-                "episode": index,
-                "real_samples": teacher_samples + episode.learner_samples,
-                "episode_return": episode.episode_return,
-                "length": episode.length,
-            }
+            EpisodeRow(
+                Stage.LEARNER,
+                episode=index,
+                real_samples=spent + episode.learner_samples,
+                episode_return=episode.episode_return,
+                length=episode.length,
+            )
         )
+
+
+def run_method(
+    task: Task,
+    config: ExperimentConfig,
+    device: torch.device,
+    progress: Progress | None = None,
+) -> MethodRows:
+    """Run every stage of ``config.method`` on ``task`` and return the rows.
+
+    ``device`` is where the model trains and the planners run (:func:`device_of`); the TRPO
+    learner always runs on the CPU.
+    """
+    progress = progress or Progress()
+    method = config.method_record
+    seeds = Seeds.of(config.seed)
+    teacher = None
+    rows = MethodRows()
+    if method.planner is not None:
+        teacher = teacher_of(task, config, device, progress.on_epoch)
+        rows = teacher_rows(teacher)
+    if not method.learner:
+        return rows
+
+    if teacher is None:
+        spent = 0
+        model = build_trpo(task, config.learner, seeds.learner, config.learner.log_std_init)
+    else:
+        spent = teacher.pretrain_samples + len(teacher.planner_data)
+        model = _warm_started_trpo(task, config, teacher, seeds, rows)
+    result = train(model, task, config.learner, seeds.evaluation, progress.on_evaluation)
+    learner_rows(result, spent, rows)
     env = model.get_env()
     if env is not None:
         env.close()

@@ -26,8 +26,9 @@ import pandas as pd
 import torch
 
 from mbtrpo.config import ConfigError, ExperimentConfig
-from mbtrpo.devices import resolve_device
-from mbtrpo.methods import Progress, run_method
+from mbtrpo.devices import device_label
+from mbtrpo.methods import Progress, device_of, run_method
+from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 from mbtrpo.tasks import make_task
 
@@ -95,16 +96,15 @@ def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64
     return episodes.loc[episodes["reached_goal"].astype(bool), "length"].to_numpy(float)
 
 
-def summarise(store: ResultStore, config: ExperimentConfig) -> RunSummary:
-    """Headline numbers of ``config``'s run, read from that run's own files in the store."""
-    run_id = config.run_id()
+def summarise(store: ResultStore, config: ExperimentConfig, run_id: str) -> RunSummary:
+    """Headline numbers of ``config``'s run ``run_id``, read from its own files in the store."""
     key = (config.task, config.method, run_id)
     run = store.read_run("runs", *key).iloc[0]
     curves = store.read_run("curves", *key)
-    pretrain_samples = int(curves.loc[curves["stage"] == "pretrain", "real_samples"].sum())
-    learner = curves[curves["stage"] == "learner"].sort_values("step")
+    pretrain_samples = int(curves.loc[curves["stage"] == Stage.PRETRAIN, "real_samples"].sum())
+    learner = curves[curves["stage"] == Stage.LEARNER].sort_values("step")
     real_samples = int(curves["real_samples"].max()) if len(curves) else 0
-    curves = curves[curves["stage"] == "teacher"]
+    curves = curves[curves["stage"] == Stage.TEACHER]
     episodes = store.read_run("episodes", *key)
     to_goal = steps_to_goal(episodes)
     return RunSummary(
@@ -125,10 +125,12 @@ def summarise(store: ResultStore, config: ExperimentConfig) -> RunSummary:
     )
 
 
-def _run_row(config: ExperimentConfig, started_at: dt.datetime) -> dict[str, Any]:
+def _run_row(
+    config: ExperimentConfig, run_id: str, device: str, started_at: dt.datetime
+) -> dict[str, Any]:
     """The ``runs`` row of ``config`` without its outcome (status, error, end, wall time)."""
     return {
-        "run_id": config.run_id(),
+        "run_id": run_id,
         "schema_version": SCHEMA_VERSION,
         "experiment": config.experiment,
         "task": config.task,
@@ -139,19 +141,18 @@ def _run_row(config: ExperimentConfig, started_at: dt.datetime) -> dict[str, Any
         "package_versions": package_versions(),
         "started_at": started_at,
         "host": socket.gethostname(),
-        "device": _device_label(config),
+        "device": device,
     }
 
 
-def _device_label(config: ExperimentConfig) -> str:
-    """The device the run's model and planners use, by name (the learner is always the CPU)."""
+def _device(config: ExperimentConfig) -> tuple[torch.device | ConfigError, str]:
+    """The device of the run's model and planners and its label (the learner is the CPU);
+    the problem instead when the configured device is absent here (the run then fails)."""
     try:
-        device = resolve_device(config)
-    except ConfigError:
-        return f"{config.device} (unavailable)"
-    if device.type == "cuda":
-        return f"cuda ({torch.cuda.get_device_name(device)})"
-    return device.type
+        device = device_of(config)
+    except ConfigError as problem:
+        return problem, f"{config.device} (unavailable)"
+    return device, device_label(device)
 
 
 def record_failure(
@@ -163,7 +164,8 @@ def record_failure(
 ) -> None:
     """Write a ``failed`` runs row for ``config`` (e.g. a sweep trial whose worker kept dying)."""
     now = dt.datetime.now(dt.UTC)
-    row = _run_row(config, started_at or now) | {
+    _, device = _device(config)
+    row = _run_row(config, config.run_id(), device, started_at or now) | {
         "status": "failed",
         "error": error,
         "finished_at": now,
@@ -184,24 +186,35 @@ def run_experiment(
     """
     run_id = config.run_id()
     if store.is_finished(config.task, config.method, run_id):
-        return dataclasses.replace(summarise(store, config), skipped=True)
+        return dataclasses.replace(summarise(store, config, run_id), skipped=True)
 
     torch.set_num_threads(config.threads)
-    run_row = _run_row(config, dt.datetime.now(dt.UTC))
+    device, label = _device(config)
+    run_row = _run_row(config, run_id, label, dt.datetime.now(dt.UTC))
     started = time.perf_counter()
     try:
-        rows = run_method(make_task(config.task), config, progress)
+        if isinstance(device, ConfigError):
+            raise device
+        rows = run_method(make_task(config.task), config, device, progress)
     except Exception as error:
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
         message = f"{type(error).__name__}: {error}{where}"
-        record_failure(config, store, message, run_row["started_at"], time.perf_counter() - started)
-        return summarise(store, config)
+        run_row |= {
+            "status": "failed",
+            "error": message,
+            "finished_at": dt.datetime.now(dt.UTC),
+            "wall_time_s": time.perf_counter() - started,
+        }
+        store.write_run(run_row)
+        return summarise(store, config, run_id)
 
     run_row |= {
         "status": "ok",
         "finished_at": dt.datetime.now(dt.UTC),
         "wall_time_s": time.perf_counter() - started,
     }
-    store.write_run(run_row, rows.curves, rows.episodes)
-    return summarise(store, config)
+    store.write_run(
+        run_row, [row.as_row() for row in rows.curves], [row.as_row() for row in rows.episodes]
+    )
+    return summarise(store, config, run_id)

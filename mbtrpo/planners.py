@@ -86,7 +86,32 @@ def evaluate_sequences(
     return returns, first_rewards
 
 
-class RandomShootingPlanner:
+class _ShootingPlanner:
+    """What both planners hold: the model, the reward, the action box and their random stream.
+
+    Args:
+        model: the planning form of the dynamics model.
+        reward: the task's batched reward.
+        action_low, action_high: the action box, shape [A] each, on the model's device.
+        generator: draws the sequences; lives on that device too.
+    """
+
+    def __init__(
+        self,
+        model: NextStateModel,
+        reward: BatchedReward,
+        action_low: Tensor,
+        action_high: Tensor,
+        generator: torch.Generator,
+    ) -> None:
+        self.model = model
+        self.reward = reward
+        self.low = action_low
+        self.high = action_high
+        self.generator = generator
+
+
+class RandomShootingPlanner(_ShootingPlanner):
     """Random shooting: K uniform sequences, execute the first action of the best one."""
 
     def __init__(
@@ -98,12 +123,8 @@ class RandomShootingPlanner:
         config: RandomShootingConfig,
         generator: torch.Generator,
     ) -> None:
-        self.model = model
-        self.reward = reward
-        self.low = action_low
-        self.high = action_high
+        super().__init__(model, reward, action_low, action_high, generator)
         self.config = config
-        self.generator = generator
 
     def plan(self, state: Tensor) -> Plan:
         sequences = sample_sequences(
@@ -136,7 +157,7 @@ Evaluation = Literal["incremental", "chunked", "whole"]
 """How the effective-action planner evaluates its pool (the choice is the same for all three)."""
 
 
-class EffectiveActionPlanner:
+class EffectiveActionPlanner(_ShootingPlanner):
     """The paper's effective-action planner (Algorithm 1).
 
     The whole pool of K + Y·v sequences of a state is drawn up front, so that the random
@@ -162,12 +183,8 @@ class EffectiveActionPlanner:
         generator: torch.Generator,
         evaluation: Evaluation = "chunked",
     ) -> None:
-        self.model = model
-        self.reward = reward
-        self.low = action_low
-        self.high = action_high
+        super().__init__(model, reward, action_low, action_high, generator)
         self.config = config
-        self.generator = generator
         self.evaluation = evaluation
         self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
         # Preallocated once: the pool's predicted returns and first rewards, refilled per plan.
@@ -212,25 +229,3 @@ class EffectiveActionPlanner:
                 best_return, best_first = float(returns[best]), float(first_rewards[best])
             replans += 1
         return Plan(pool[best, 0], best_return, best_first, replans)
-
-
-def make_planner(
-    method: str,
-    model: NextStateModel,
-    reward: BatchedReward,
-    action_low: Tensor,
-    action_high: Tensor,
-    random_shooting: RandomShootingConfig,
-    effective_action: EffectiveActionConfig,
-    generator: torch.Generator,
-) -> Planner:
-    """The planner of a teacher method: ``rs-planner`` or ``eff-planner``."""
-    if method == "rs-planner":
-        return RandomShootingPlanner(
-            model, reward, action_low, action_high, random_shooting, generator
-        )
-    if method == "eff-planner":
-        return EffectiveActionPlanner(
-            model, reward, action_low, action_high, effective_action, generator
-        )
-    raise ValueError(f"method {method!r} has no planner")

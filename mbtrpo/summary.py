@@ -1,23 +1,28 @@
 """A quick text summary of a results directory: one line per (experiment, task, variant).
 
+A variant is :class:`mbtrpo.variants.Variant`'s: runs that differ in a compared switch (say
+``teacher.aggregation``) are never merged into one line.
+
 This is the at-a-glance view printed by ``mbtrpo summary DIR`` and ``make demo``; the paper's
 table and figures with bootstrap intervals are the analysis scripts' job.
 """
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pandas as pd
 
-from mbtrpo.results import ResultStore
+from mbtrpo.config import ConfigError, ExperimentConfig
+from mbtrpo.records import Stage
+from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.variants import Variant
 
 
-def _variant(config_json: str, method: str) -> str:
-    """The method, marked when the teacher fine-tuned without aggregation."""
-    aggregation = json.loads(config_json).get("teacher", {}).get("aggregation", True)
-    return method if aggregation else f"{method} (no aggregation)"
+def _variant_label(run_id: str, stored_config: str) -> str:
+    try:
+        return Variant.of(ExperimentConfig.from_stored(stored_config)).label
+    except ConfigError as error:
+        raise ResultsError(f"run {run_id}: {error}") from None
 
 
 def _mean_std(values: np.ndarray) -> str:
@@ -40,10 +45,11 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
     if runs.empty:
         return pd.DataFrame()
     runs["variant"] = [
-        _variant(c, str(m)) for c, m in zip(runs["config"], runs["method"], strict=True)
+        _variant_label(str(run_id), str(text))
+        for run_id, text in zip(runs["run_id"], runs["config"], strict=True)
     ]
     curves = store.read("curves")
-    curves = curves[curves["stage"] == "teacher"]
+    curves = curves[curves["stage"] == Stage.TEACHER]
     episodes = store.read("episodes")
     rows = []
     for (experiment, task, variant), group in runs.groupby(

@@ -22,12 +22,18 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mbtrpo.config import ExperimentConfig
 from mbtrpo.methods import Progress
+from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
-from mbtrpo.sweep_file import Sweep, import_task_modules
+from mbtrpo.sweep_file import Sweep
+from mbtrpo.trial import run_trial
+
+if TYPE_CHECKING:
+    from mbtrpo.learner import Evaluation
+    from mbtrpo.teacher import EpochMetrics
 
 
 class SweepError(ValueError):
@@ -73,16 +79,10 @@ def _trial(params: dict[str, Any]) -> None:
     """One Tune trial: one experiment, its rows written through the result store."""
     from ray import tune
 
-    from mbtrpo.pipeline import run_experiment
-
-    import_task_modules(params["imports"], Path("/"))
-    config = ExperimentConfig.model_validate_json(params["config"])
-    store = ResultStore.open(params["out"])
-
-    def on_epoch(metrics: Any) -> None:
+    def on_epoch(metrics: EpochMetrics) -> None:
         tune.report(
             {
-                "stage": "teacher",
+                "stage": str(Stage.TEACHER),
                 "epoch": metrics.epoch,
                 "reward": metrics.reward,
                 "goals": metrics.goals,
@@ -90,16 +90,21 @@ def _trial(params: dict[str, Any]) -> None:
             }
         )
 
-    def on_evaluation(evaluation: Any) -> None:
+    def on_evaluation(evaluation: Evaluation) -> None:
         tune.report(
             {
-                "stage": "learner",
+                "stage": str(Stage.LEARNER),
                 "learner_samples": evaluation.learner_samples,
                 "eval_return": evaluation.return_mean,
             }
         )
 
-    summary = run_experiment(config, store, Progress(on_epoch, on_evaluation))
+    summary = run_trial(
+        params["imports"],
+        lambda: ExperimentConfig.model_validate_json(params["config"]),
+        params["out"],
+        Progress(on_epoch, on_evaluation),
+    )
     tune.report(
         {
             "stage": "done",

@@ -30,31 +30,28 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_from_base
-from mbtrpo.config import read_yaml_mapping as read_config_mapping
-
-
-class SweepFileError(ValueError):
-    """A sweep file that cannot be used; the message is one line and names the place."""
+from mbtrpo.config import ConfigError, ExperimentConfig, build_from_base
+from mbtrpo.method_table import MethodName
+from mbtrpo.strict_yaml import InputError, StrictModel, describe, read_yaml_mapping
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class SweepFileError(InputError):
+    """A sweep or tune file that cannot be used; the message is one line and names the place."""
 
 
-class Grid(_Strict):
+class Grid(StrictModel):
     """One block of the grid: every combination of its tasks, methods and seeds."""
 
     tasks: list[str] = Field(min_length=1)
-    methods: list[Method] = Field(min_length=1)
+    methods: list[MethodName] = Field(min_length=1)
     seeds: list[int] = Field(min_length=1)
     set: dict[str, Any] = Field(default_factory=dict)
     """Dotted configuration overrides applied to this grid's runs."""
 
 
-class SweepSpec(_Strict):
+class SweepSpec(StrictModel):
     """The contents of one sweep file (before includes are resolved)."""
 
     name: str = Field(min_length=1)
@@ -71,19 +68,9 @@ class SweepSpec(_Strict):
     max_failures: int = Field(2, ge=0)
 
 
-def _location(error: ValidationError) -> str:
-    first = error.errors()[0]
-    where = ".".join(str(part) for part in first["loc"]) or "file"
-    message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
-    return f"{where}: {message}"
-
-
-def read_yaml_mapping(path: Path, what: str) -> dict[str, Any]:
-    """A YAML file's top-level mapping; any problem is a one-line :class:`SweepFileError`."""
-    try:
-        values = read_config_mapping(path, what)
-    except ConfigError as error:
-        raise SweepFileError(str(error)) from None
+def read_spec_file(path: Path, what: str) -> dict[str, Any]:
+    """A sweep or tune file's top-level mapping; empty files are refused."""
+    values = read_yaml_mapping(path, what, SweepFileError)
     if not values:
         raise SweepFileError(f"{what} {path}: empty")
     return values
@@ -159,11 +146,11 @@ def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
     resolved = path.resolve()
     if resolved in _seen:
         raise SweepFileError(f"sweep file {path}: includes itself")
-    values = read_yaml_mapping(path, "sweep file")
+    values = read_spec_file(path, "sweep file")
     try:
         spec = SweepSpec.model_validate(values)
     except ValidationError as error:
-        raise SweepFileError(f"sweep file {path}: {_location(error)}") from None
+        raise SweepFileError(f"sweep file {path}: {describe(error)}") from None
     imports = [
         str((path.parent / entry).resolve()) if entry.endswith(".py") else entry
         for entry in spec.imports

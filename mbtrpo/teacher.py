@@ -18,12 +18,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from torch import Tensor
 
-from mbtrpo.config import PLANNER_OF_METHOD, ExperimentConfig
+from mbtrpo.config import DynamicsConfig, TeacherConfig
 from mbtrpo.data import Transitions, collect_random
-from mbtrpo.devices import resolve_device
 from mbtrpo.dynamics import DeltaDynamicsModel, FitResult, fit, prediction_error
-from mbtrpo.planners import Planner, make_planner
+from mbtrpo.planners import NextStateModel, Planner
 from mbtrpo.planning_model import PlanningModel
 from mbtrpo.tasks.base import Task
 
@@ -92,15 +92,27 @@ class TeacherResult:
     replans_per_step: list[int] = field(default_factory=list)
 
 
-@dataclass
-class _RunningEpisode:
-    index: int = 0
-    episode_return: float = 0.0
-    length: int = 0
-    collisions: int = 0
+@dataclass(frozen=True)
+class TeacherSeeds:
+    """The teacher's random streams (named by :class:`mbtrpo.methods.Seeds`)."""
+
+    random_data: int
+    """D_rand: the random policy's actions and its environment's first reset."""
+    model_init: int
+    """torch's global RNG, seeded right before the model is built (its initial weights)."""
+    model_training: int
+    """Shuffling and input/target noise of every fit (pretraining and fine-tuning)."""
+    environment: int
+    """First reset of the environment the planner acts in."""
 
 
-def _box_bounds(env: gym.Env[Any, Any]) -> tuple[torch.Tensor, torch.Tensor]:
+PlannerFactory = Callable[[NextStateModel, Tensor, Tensor], Planner]
+"""Makes the teacher's planner from the model's planning form and the action box
+(``low[A]``, ``high[A]``, on the model's device); the caller binds its kind, constants, reward
+and random stream."""
+
+
+def _box_bounds(env: gym.Env[Any, Any]) -> tuple[Tensor, Tensor]:
     space = env.action_space
     assert isinstance(space, gym.spaces.Box)
     low = torch.as_tensor(space.low, dtype=torch.float32)
@@ -108,145 +120,205 @@ def _box_bounds(env: gym.Env[Any, Any]) -> tuple[torch.Tensor, torch.Tensor]:
     return low, high
 
 
+@dataclass
+class _Model:
+    """The dynamics model with what its fits share: Adam's state and the training stream."""
+
+    network: DeltaDynamicsModel
+    optimizer: torch.optim.Optimizer
+    generator: torch.Generator
+    config: DynamicsConfig
+
+    def fit(self, data: Transitions, epochs: int) -> FitResult:
+        return fit(self.network, data, self.config, epochs, self.generator, self.optimizer)
+
+
+def _pretrained_model(
+    random_data: Transitions,
+    action_dim: int,
+    config: DynamicsConfig,
+    device: torch.device,
+    seeds: TeacherSeeds,
+) -> tuple[_Model, FitResult]:
+    """A new model on ``device``, fitted to D_rand (no fit when D_rand is empty)."""
+    state_dim = int(random_data.states.shape[1])
+    torch.manual_seed(seeds.model_init)  # the initial weights
+    network = DeltaDynamicsModel(state_dim, action_dim, config.hidden_sizes).to(device)
+    model = _Model(
+        network,
+        torch.optim.Adam(network.parameters(), lr=config.learning_rate),
+        torch.Generator().manual_seed(seeds.model_training),
+        config,
+    )
+    if len(random_data) == 0:
+        return model, FitResult(epochs=0, final_loss=math.nan)
+    return model, model.fit(random_data, config.pretrain_epochs)
+
+
+@dataclass
+class _EpochSteps:
+    """The real steps of one epoch, in order."""
+
+    states: list[np.ndarray[Any, Any]] = field(default_factory=list)
+    actions: list[np.ndarray[Any, Any]] = field(default_factory=list)
+    next_states: list[np.ndarray[Any, Any]] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    ended: list[bool] = field(default_factory=list)
+    """The step ended its episode (terminated or truncated)."""
+    truncated: list[bool] = field(default_factory=list)
+    """The step ended its episode by the time limit only."""
+    replans: list[int] = field(default_factory=list)
+    effective: int = 0
+    """Executed actions whose predicted reward was > 0."""
+
+    def transitions(self) -> Transitions:
+        return Transitions.from_arrays(self.states, self.actions, self.next_states)
+
+
+def _step_epoch(
+    env: gym.Env[Any, Any],
+    planner: Planner,
+    observation: Any,
+    steps: int,
+    device: torch.device,
+) -> tuple[_EpochSteps, Any]:
+    """Plan and execute ``steps`` real MPC steps from ``observation``; episodes reset as they
+    end. Returns the steps and the observation the next epoch starts from."""
+    epoch = _EpochSteps()
+    for _ in range(steps):
+        plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
+        action = plan.action.cpu().numpy()
+        next_observation, reward, terminated, truncated, _ = env.step(action)
+        epoch.states.append(observation)
+        epoch.actions.append(action)
+        epoch.next_states.append(next_observation)
+        epoch.rewards.append(float(reward))
+        epoch.ended.append(terminated or truncated)
+        epoch.truncated.append(truncated and not terminated)
+        epoch.replans.append(plan.replans)
+        epoch.effective += plan.first_reward > 0.0
+        if terminated or truncated:
+            observation, _ = env.reset()
+        else:
+            observation = next_observation
+    return epoch, observation
+
+
+@dataclass
+class _EpisodeBook:
+    """Episode bookkeeping across epochs: episodes run on over epoch boundaries."""
+
+    episodes: list[EpisodeRecord] = field(default_factory=list)
+    index: int = 0
+    episode_return: float = 0.0
+    length: int = 0
+    collisions: int = 0
+
+    def record(
+        self,
+        epoch: int,
+        steps: _EpochSteps,
+        collided: np.ndarray[Any, np.dtype[np.bool_]],
+        reached: np.ndarray[Any, np.dtype[np.bool_]],
+        real_samples_before: int,
+    ) -> list[int]:
+        """Add an epoch's steps; returns the lengths of the episodes that reached the goal."""
+        goal_lengths = []
+        for step, ended in enumerate(steps.ended):
+            self.episode_return += steps.rewards[step]
+            self.length += 1
+            self.collisions += int(collided[step])
+            if not ended:
+                continue
+            reached_goal = bool(reached[step])
+            self.episodes.append(
+                EpisodeRecord(
+                    index=self.index,
+                    epoch=epoch,
+                    real_samples=real_samples_before + step + 1,
+                    episode_return=self.episode_return,
+                    length=self.length,
+                    reached_goal=reached_goal,
+                    collisions=self.collisions,
+                    truncated=steps.truncated[step],
+                )
+            )
+            if reached_goal:
+                goal_lengths.append(self.length)
+            self.index += 1
+            self.episode_return, self.length, self.collisions = 0.0, 0, 0
+        return goal_lengths
+
+
 def run_teacher(
     task: Task,
-    config: ExperimentConfig,
+    settings: TeacherConfig,
+    pretrain_samples: int,
+    dynamics: DynamicsConfig,
+    make_planner: PlannerFactory,
+    device: torch.device,
+    seeds: TeacherSeeds,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
 ) -> TeacherResult:
-    """Run the model-based teacher of ``config.method`` on ``task``; deterministic per seed.
+    """Run the model-based teacher on ``task``; deterministic per seeds.
 
-    The planner is the method's teacher: random shooting for ``rs-planner`` and ``mbmf``,
-    effective actions for ``eff-planner`` and ``mbtrpo``.
+    Args:
+        settings: epochs, steps per epoch and the aggregation switch (its ``pretrain_samples``
+            is not read: the caller resolves it into ``pretrain_samples``).
+        pretrain_samples: size of D_rand.
+        dynamics: the model and its training.
+        make_planner: builds the planner (random shooting or effective actions).
+        device: where the model trains and the planner runs.
+        seeds: the random streams.
+        on_epoch: called with each epoch's metrics as it ends.
     """
-    planner_method = PLANNER_OF_METHOD[config.method]
-    if planner_method is None:
-        raise ValueError(f"method {config.method!r} has no teacher")
-    seed = config.seed
-    device = resolve_device(config)
     env = task.make_env()
-    state_dim = int(np.prod(env.observation_space.shape or ()))
     action_low, action_high = _box_bounds(env)
-
-    pretrain_samples = config.teacher.pretrain_samples
-    if pretrain_samples is None:
-        pretrain_samples = task.pretrain_samples
-    random_data = collect_random(env, pretrain_samples, seed)
-
-    torch.manual_seed(seed)  # model initialisation
-    model = DeltaDynamicsModel(state_dim, action_low.shape[0], config.dynamics.hidden_sizes)
-    model.to(device)
-    training_generator = torch.Generator().manual_seed(seed + 1)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.dynamics.learning_rate)
-    if len(random_data) > 0:
-        pretrain = fit(
-            model,
-            random_data,
-            config.dynamics,
-            config.dynamics.pretrain_epochs,
-            training_generator,
-            optimizer,
-        )
-    else:
-        pretrain = FitResult(epochs=0, final_loss=math.nan)
-
+    random_data = collect_random(env, pretrain_samples, seeds.random_data)
+    model, pretrain = _pretrained_model(random_data, action_low.shape[0], dynamics, device, seeds)
     # The planners call the model's planning form, re-derived after every fit.
-    planning_model = PlanningModel(model, config.dynamics.planning_precision)
-    planner: Planner = make_planner(
-        planner_method,
-        planning_model,
-        task.reward,
-        action_low.to(device),
-        action_high.to(device),
-        config.random_shooting,
-        config.effective_action,
-        torch.Generator(device=device).manual_seed(seed + 2),
-    )
+    planning_model = PlanningModel(model.network, dynamics.planning_precision)
+    planner = make_planner(planning_model, action_low.to(device), action_high.to(device))
 
-    planner_data = Transitions.empty(state_dim, action_low.shape[0])
+    planner_data = Transitions.empty(random_data.states.shape[1], action_low.shape[0])
     all_rewards: list[float] = []
     all_ends: list[bool] = []
     epochs: list[EpochMetrics] = []
-    episodes: list[EpisodeRecord] = []
+    book = _EpisodeBook()
     replans_per_step: list[int] = []
-    running = _RunningEpisode()
-    observation, _ = env.reset(seed=seed + 3)
+    observation, _ = env.reset(seed=seeds.environment)
     real_samples = len(random_data)
 
-    for epoch in range(1, config.teacher.epochs + 1):
+    for epoch in range(1, settings.epochs + 1):
         started = time.perf_counter()
-        states, actions, next_states, rewards = [], [], [], []
-        endings: list[tuple[bool, bool]] = []  # per step: (episode ended, truncated)
-        epoch_replans, effective = 0, 0
-        for _ in range(config.teacher.steps_per_epoch):
-            plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
-            action = plan.action.cpu().numpy()
-            next_observation, reward, terminated, truncated, _ = env.step(action)
-            states.append(observation)
-            actions.append(action)
-            next_states.append(next_observation)
-            rewards.append(float(reward))
-            endings.append((terminated or truncated, truncated and not terminated))
-            epoch_replans += plan.replans
-            effective += plan.first_reward > 0.0
-            replans_per_step.append(plan.replans)
-            if terminated or truncated:
-                observation, _ = env.reset()
-            else:
-                observation = next_observation
-
-        epoch_data = Transitions.from_arrays(states, actions, next_states)
+        steps, observation = _step_epoch(
+            env, planner, observation, settings.steps_per_epoch, device
+        )
+        epoch_data = steps.transitions()
         collided = _predicate(task.collision, epoch_data)
         reached = _predicate(task.goal, epoch_data)
-        goals, goal_lengths = 0, []
-        for step, (ended, was_truncated) in enumerate(endings):
-            running.episode_return += rewards[step]
-            running.length += 1
-            running.collisions += int(collided[step])
-            if ended:
-                reached_goal = bool(reached[step])
-                episodes.append(
-                    EpisodeRecord(
-                        index=running.index,
-                        epoch=epoch,
-                        real_samples=real_samples + step + 1,
-                        episode_return=running.episode_return,
-                        length=running.length,
-                        reached_goal=reached_goal,
-                        collisions=running.collisions,
-                        truncated=was_truncated,
-                    )
-                )
-                if reached_goal:
-                    goals += 1
-                    goal_lengths.append(running.length)
-                running = _RunningEpisode(index=running.index + 1)
+        goal_lengths = book.record(epoch, steps, collided, reached, real_samples)
+        all_rewards += steps.rewards
+        all_ends += steps.ended
+        replans_per_step += steps.replans
 
-        all_rewards += rewards
-        all_ends += [ended for ended, _ in endings]
-        model_error = prediction_error(model, epoch_data)
+        # Measured before fine-tuning: how well the model knew what the planner ran into.
+        model_error = prediction_error(model.network, epoch_data)
         planner_data = planner_data.concat(epoch_data)
         real_samples += len(epoch_data)
-        finetune_data = (
-            random_data.concat(planner_data) if config.teacher.aggregation else planner_data
-        )
-        finetune = fit(
-            model,
-            finetune_data,
-            config.dynamics,
-            config.dynamics.finetune_epochs,
-            training_generator,
-            optimizer,
-        )
+        finetune_data = random_data.concat(planner_data) if settings.aggregation else planner_data
+        finetune = model.fit(finetune_data, dynamics.finetune_epochs)
         planning_model.refresh()
+
         metrics = EpochMetrics(
             epoch=epoch,
             real_samples=real_samples,
-            reward=float(sum(rewards)),
+            reward=float(sum(steps.rewards)),
             collisions=int(collided.sum()),
-            goals=goals,
+            goals=len(goal_lengths),
             steps_to_goal_mean=float(np.mean(goal_lengths)) if goal_lengths else math.nan,
-            replans=epoch_replans,
-            effective_fraction=effective / len(rewards),
+            replans=sum(steps.replans),
+            effective_fraction=steps.effective / len(steps.rewards),
             model_error=model_error,
             model_loss=finetune.final_loss,
             wall_time_s=time.perf_counter() - started,
@@ -260,12 +332,12 @@ def run_teacher(
         pretrain=pretrain,
         pretrain_samples=len(random_data),
         epochs=epochs,
-        episodes=episodes,
+        episodes=book.episodes,
         random_data=random_data,
         planner_data=planner_data,
         planner_rewards=torch.tensor(all_rewards, dtype=torch.float32),
         planner_episode_ends=torch.tensor(all_ends, dtype=torch.bool),
-        model=model,
+        model=model.network,
         replans_per_step=replans_per_step,
     )
 

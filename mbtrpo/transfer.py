@@ -15,6 +15,7 @@ import torch
 from torch import Tensor, nn
 
 from mbtrpo.config import TransferConfig
+from mbtrpo.minibatches import minibatch_epochs
 
 # Matches sb3's VecNormalize: (obs - mean) / sqrt(var + epsilon), clipped to ±clip_obs.
 NORMALISER_EPSILON = 1e-8
@@ -134,21 +135,21 @@ def clone_behaviour(
             bound = 1.0 / max(1, parameter.shape[-1]) ** 0.5
             parameter.copy_((torch.rand(parameter.shape, generator=generator) * 2 - 1) * bound)
     optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
+
+    def loss_of(batch: Tensor) -> Tensor:
+        chosen = train[batch]
+        loss: Tensor = 0.5 * ((policy(inputs[chosen]) - actions[chosen]) ** 2).sum(dim=-1).mean()
+        return loss
+
     history: list[CloningEpoch] = []
-    for epoch in range(1, config.epochs + 1):
-        shuffled = train[torch.randperm(len(train), generator=generator)]
-        total = 0.0
-        for start in range(0, len(shuffled), config.batch_size):
-            batch = shuffled[start : start + config.batch_size]
-            loss = 0.5 * ((policy(inputs[batch]) - actions[batch]) ** 2).sum(dim=-1).mean()
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += loss.item() * len(batch)
+    epochs = minibatch_epochs(
+        len(train), config.batch_size, config.epochs, generator, optimizer, loss_of
+    )
+    for epoch, train_loss in enumerate(epochs, start=1):
         validation_loss = (
             half_squared_error(policy, inputs[validation], actions[validation])
             if held_out
             else float("nan")
         )
-        history.append(CloningEpoch(epoch, total / max(1, len(train)), validation_loss))
+        history.append(CloningEpoch(epoch, train_loss, validation_loss))
     return ClonedPolicy(policy, statistics, history, count)

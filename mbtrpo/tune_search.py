@@ -31,27 +31,30 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import pandas as pd
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-from mbtrpo.config import ConfigError, ExperimentConfig, Method, build_from_base
+from mbtrpo.config import ConfigError, ExperimentConfig, build_from_base
+from mbtrpo.method_table import MethodName
 from mbtrpo.methods import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
+from mbtrpo.strict_yaml import StrictModel, describe
 from mbtrpo.sweep import SweepError, connect
-from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_yaml_mapping
+from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_spec_file
+from mbtrpo.trial import run_trial
+
+if TYPE_CHECKING:
+    from mbtrpo.learner import Evaluation
+    from mbtrpo.teacher import EpochMetrics
 
 TEACHER_METRICS = ("teacher_goals", "teacher_reward")
 LEARNER_METRICS = ("eval_return", "eval_return_mean")
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class Distribution(_Strict):
+class Distribution(StrictModel):
     type: Literal["int", "float", "categorical"]
     low: float | None = None
     high: float | None = None
@@ -72,27 +75,27 @@ class Distribution(_Strict):
         return optuna.distributions.FloatDistribution(self.low, self.high, log=self.log)
 
 
-class Objective(_Strict):
+class Objective(StrictModel):
     metric: Literal["teacher_goals", "teacher_reward", "eval_return", "eval_return_mean"]
     mode: Literal["max", "min"] = "max"
 
 
-class Budget(_Strict):
+class Budget(StrictModel):
     trials: int = Field(gt=0)
     max_concurrent: int = Field(2, gt=0)
 
 
-class Scheduler(_Strict):
+class Scheduler(StrictModel):
     type: Literal["asha", "median", "none"] = "asha"
     grace_period: int = Field(2, gt=0)
     reduction_factor: int = Field(2, gt=1)
 
 
-class TuneSpec(_Strict):
+class TuneSpec(StrictModel):
     name: str = Field(min_length=1)
     description: str = ""
     task: str = "pothole"
-    method: Method
+    method: MethodName
     seed: int = Field(0, ge=0)
     imports: list[str] = Field(default_factory=list)
     base: dict[str, Any] = Field(default_factory=dict)
@@ -118,14 +121,11 @@ def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
 def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     """Read and check a tune file; returns the spec and its Optuna search space."""
     path = Path(path)
-    values = read_yaml_mapping(path, "tune file")
+    values = read_spec_file(path, "tune file")
     try:
         spec = TuneSpec.model_validate(values)
     except ValidationError as error:
-        first = error.errors()[0]
-        where = ".".join(str(part) for part in first["loc"])
-        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
-        raise SweepFileError(f"tune file {path}: {where}: {message}") from None
+        raise SweepFileError(f"tune file {path}: {describe(error)}") from None
     import_task_modules(spec.imports, path.parent)
     space = {}
     for key, distribution in spec.search_space.items():
@@ -144,7 +144,7 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     except ConfigError as error:
         raise SweepFileError(f"tune file {path}: {error}") from None
     learner_metric = spec.objective.metric in LEARNER_METRICS
-    if learner_metric and config.method not in ("trpo", "mbmf", "mbtrpo"):
+    if learner_metric and not config.method_record.learner:
         raise SweepFileError(
             f"tune file {path}: objective.metric {spec.objective.metric} needs a learner method"
         )
@@ -155,15 +155,15 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
     """One search trial: the base experiment with the sampled constants, reporting the objective."""
     from ray import tune
 
-    from mbtrpo.pipeline import run_experiment
-
-    import_task_modules(imports, Path("/"))
     spec = TuneSpec.model_validate_json(spec_json)
     metric = spec.objective.metric
-    try:
-        config = _config(spec, params)
-    except ConfigError as error:
-        raise ValueError(f"sampled constants rejected: {error}") from None
+
+    def config_of() -> ExperimentConfig:
+        try:
+            return _config(spec, params)
+        except ConfigError as error:
+            raise ValueError(f"sampled constants rejected: {error}") from None
+
     state: dict[str, float] = {
         "goals": 0.0,
         "reward": 0.0,
@@ -177,7 +177,7 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
         last["objective"] = objective
         tune.report({"objective": objective})
 
-    def on_epoch(metrics: Any) -> None:
+    def on_epoch(metrics: EpochMetrics) -> None:
         state["goals"] += metrics.goals
         state["reward"] += metrics.reward
         state["epochs"] += 1
@@ -186,7 +186,7 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
         elif metric == "teacher_reward":
             report(state["reward"] / state["epochs"])
 
-    def on_evaluation(evaluation: Any) -> None:
+    def on_evaluation(evaluation: Evaluation) -> None:
         state["evals"] += 1
         state["eval_sum"] += evaluation.return_mean
         if metric == "eval_return":
@@ -194,7 +194,7 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
         elif metric == "eval_return_mean":
             report(state["eval_sum"] / state["evals"])
 
-    summary = run_experiment(config, ResultStore.open(out), Progress(on_epoch, on_evaluation))
+    summary = run_trial(imports, config_of, out, Progress(on_epoch, on_evaluation))
     if summary.status != "ok":
         raise RuntimeError(f"run failed: {summary.error}")
     # A last report once the run's rows are written (the scheduler's max_t counts it).
@@ -237,7 +237,7 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     reports = (
         base.teacher.epochs
         if spec.objective.metric in TEACHER_METRICS
-        else base.learner.timesteps // max(1, base.learner.eval_every) + 2
+        else base.learner.max_evaluations()
     )
     scheduler: Any = None
     if spec.scheduler.type == "asha":

@@ -53,16 +53,17 @@ def test_learner_methods_run_end_to_end(method: str, critic: bool, tmp_path: Pat
 
 
 def test_mbmf_and_mbtrpo_are_taught_by_different_planners(tmp_path: Path, monkeypatch) -> None:
-    import mbtrpo.teacher
+    import mbtrpo.methods
+    from mbtrpo.method_table import PlannerKind
 
-    requested: list[str] = []
-    real_make_planner = mbtrpo.teacher.make_planner
+    requested: list[PlannerKind] = []
+    real_make_planner = mbtrpo.methods.make_planner
 
-    def recording(method, *args, **kwargs):
-        requested.append(method)
-        return real_make_planner(method, *args, **kwargs)
+    def recording(kind, *args, **kwargs):
+        requested.append(kind)
+        return real_make_planner(kind, *args, **kwargs)
 
-    monkeypatch.setattr(mbtrpo.teacher, "make_planner", recording)
+    monkeypatch.setattr(mbtrpo.methods, "make_planner", recording)
     out = tmp_path / "r"
     for method in ("mbmf", "mbtrpo"):
         assert (
@@ -83,7 +84,7 @@ def test_mbmf_and_mbtrpo_are_taught_by_different_planners(tmp_path: Path, monkey
             )
             == 0
         )
-    assert requested == ["rs-planner", "eff-planner"]
+    assert requested == [PlannerKind.RANDOM_SHOOTING, PlannerKind.EFFECTIVE_ACTION]
     learner = pd.read_parquet(out / "curves").query("stage == 'learner'")
     assert learner["learner_samples"].tolist() == [0, 0]  # one evaluation each, no training
 

@@ -5,12 +5,11 @@ import torch
 
 from mbtrpo.config import ConfigError, DynamicsConfig, build_config
 from mbtrpo.data import Transitions, collect_random
-from mbtrpo.devices import resolve_device
 from mbtrpo.dynamics import DeltaDynamicsModel, fit, prediction_error
+from mbtrpo.methods import device_of, teacher_of
 from mbtrpo.planners import evaluate_sequences, sample_sequences
 from mbtrpo.planning_model import PlanningModel
 from mbtrpo.tasks import make_task
-from mbtrpo.teacher import run_teacher
 from tests.conftest import tiny_config
 
 
@@ -108,18 +107,18 @@ def test_int8_refuses_a_model_off_the_cpu() -> None:
 
 def test_device_setting_resolves_on_this_machine(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
-    assert resolve_device(build_config({"device": "auto"})).type == "cpu"
-    assert resolve_device(build_config({"device": "cpu"})).type == "cpu"
+    assert device_of(build_config({"device": "auto"})).type == "cpu"
+    assert device_of(build_config({"device": "cpu"})).type == "cpu"
     with pytest.raises(ConfigError, match="torch sees no GPU"):
-        resolve_device(build_config({"device": "cuda"}))
+        device_of(build_config({"device": "cuda"}))
     # TRPO from scratch has no model: it runs on the CPU whatever `device` says.
-    assert resolve_device(build_config({"method": "trpo", "device": "cuda"})).type == "cpu"
+    assert device_of(build_config({"method": "trpo", "device": "cuda"})).type == "cpu"
 
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
-    assert resolve_device(build_config({"device": "auto"})).type == "cuda"
-    assert resolve_device(build_config({"device": "cpu"})).type == "cpu"
+    assert device_of(build_config({"device": "auto"})).type == "cuda"
+    assert device_of(build_config({"device": "cpu"})).type == "cpu"
     int8_auto = build_config({"device": "auto", "dynamics": {"planning_precision": "int8"}})
-    assert resolve_device(int8_auto).type == "cpu"
+    assert device_of(int8_auto).type == "cpu"
 
 
 def test_int8_on_cuda_is_a_config_error() -> None:
@@ -142,10 +141,10 @@ def test_run_ids_ignore_the_device_and_keep_their_earlier_values() -> None:
 @pytest.mark.parametrize("method", ["rs-planner", "eff-planner"])
 def test_teacher_runs_with_int8_planning_and_on_an_explicit_cpu(method: str) -> None:
     task = make_task("pothole")
-    auto = run_teacher(task, tiny_config(method=method))
-    cpu = run_teacher(task, tiny_config(method=method, device="cpu"))
+    auto = teacher_of(task, tiny_config(method=method))
+    cpu = teacher_of(task, tiny_config(method=method, device="cpu"))
     assert torch.equal(auto.planner_data.actions, cpu.planner_data.actions)
-    int8 = run_teacher(task, tiny_config(method=method, **{"dynamics.planning_precision": "int8"}))
+    int8 = teacher_of(task, tiny_config(method=method, **{"dynamics.planning_precision": "int8"}))
     assert len(int8.planner_data) == len(auto.planner_data)
     assert [epoch.epoch for epoch in int8.epochs] == [1, 2]
 
@@ -171,6 +170,6 @@ def test_the_teacher_plans_with_the_current_model_after_every_fine_tune(
             return predicted
 
     monkeypatch.setattr(mbtrpo.teacher, "PlanningModel", CheckedPlanningModel)
-    run_teacher(make_task("pothole"), tiny_config(method="rs-planner", **{"teacher.epochs": 3}))
+    teacher_of(make_task("pothole"), tiny_config(method="rs-planner", **{"teacher.epochs": 3}))
     assert len(checked) == 1 and len(gaps) > 0
     assert max(gaps) < 1e-4

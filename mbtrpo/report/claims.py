@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from mbtrpo.method_table import EFF_PLANNER, MBMF, MBTRPO, RS_PLANNER, TRPO
 from mbtrpo.report.learning import RunMeasures
 from mbtrpo.report.load import ReportData, select
 from mbtrpo.report.series import learner_reward_per_epoch, teacher_metric
@@ -107,8 +108,8 @@ def _epoch_one(table: pd.DataFrame) -> np.ndarray:
 
 def table1_claims(data: ReportData) -> list[Claim]:
     """Table I and Fig 7 on Pothole: goals, steps to goal, collisions."""
-    eff = select(data, "pothole", "eff-planner", "eff")
-    rs = select(data, "pothole", "rs-planner", "rs")
+    eff = select(data, "pothole", EFF_PLANNER.name, "eff")
+    rs = select(data, "pothole", RS_PLANNER.name, "rs")
     eff_lengths, rs_lengths = goal_lengths(data, eff), goal_lengths(data, rs)
     goals = _difference(
         np.array([len(x) for x in eff_lengths], float),
@@ -157,9 +158,9 @@ def table1_claims(data: ReportData) -> list[Claim]:
 
 def planner_claims(data: ReportData, task: str, artefact: str) -> list[Claim]:
     """Figs 4–5: the effective-action planner starts better and learns faster (rs and TRPO)."""
-    eff = select(data, task, "eff-planner", "eff")
-    rs = select(data, task, "rs-planner", "rs")
-    trpo = select(data, task, "trpo", "TRPO")
+    eff = select(data, task, EFF_PLANNER.name, "eff")
+    rs = select(data, task, RS_PLANNER.name, "rs")
+    trpo = select(data, task, TRPO.name, "TRPO")
     eff_reward = teacher_metric(data, eff, "reward")
     rs_reward = teacher_metric(data, rs, "reward")
     epochs = int(eff_reward.index.max()) if not eff_reward.empty else 0
@@ -205,8 +206,8 @@ def planner_claims(data: ReportData, task: str, artefact: str) -> list[Claim]:
 
 def aggregation_claims(data: ReportData) -> list[Claim]:
     """Fig 6: aggregation beats fine-tuning on D_RL alone."""
-    with_agg = select(data, "pothole", "eff-planner", "with")
-    without = select(data, "pothole", "eff-planner", "without", aggregation=False)
+    with_agg = select(data, "pothole", EFF_PLANNER.name, "with")
+    without = select(data, "pothole", EFF_PLANNER.name, "without", aggregation=False)
     effect = _difference(
         _per_run(teacher_metric(data, with_agg, "reward")),
         _per_run(teacher_metric(data, without, "reward")),
@@ -262,8 +263,10 @@ def learner_claims(
     """Figs 8–9: MB-TRPO beats TRPO and MB-MF in jumpstart, time to threshold, asymptote."""
     present = {k: m for k, m in measures.items() if len(m.final)}
     claims = []
-    for key, name in (("trpo", "TRPO"), ("mbmf", "MB-MF")):
-        rows = _pair_claims(present.get("mbtrpo"), present.get(key), name, f"({task})", threshold)
+    for key, name in ((TRPO.name, "TRPO"), (MBMF.name, "MB-MF")):
+        rows = _pair_claims(
+            present.get(MBTRPO.name), present.get(key), name, f"({task})", threshold
+        )
         for claim, measure, effect, higher, note, bound in rows:
             claims.append(Claim(claim, artefact, measure, effect, higher, note, bound))
     return claims

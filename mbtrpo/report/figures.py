@@ -16,6 +16,7 @@ matplotlib.use("Agg")  # files only, no display; before pyplot is imported
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mbtrpo.method_table import EFF_PLANNER, METHODS, RS_PLANNER, TRPO
 from mbtrpo.report.load import LABELS, VARIANT, ReportData, Selection, learner_selections, select
 from mbtrpo.report.series import (
     Band,
@@ -26,7 +27,7 @@ from mbtrpo.report.series import (
     teacher_metric,
 )
 
-COLOURS = {"eff-planner": "C0", "mbtrpo": "C0", "rs-planner": "C1", "mbmf": "C1", "trpo": "C2"}
+COLOURS = {name: method.colour for name, method in METHODS.items()}
 TASK_NAMES = {"pothole": "Pothole", "halfcheetah": "HalfCheetah"}
 EPOCH_AXIS = "epoch (512 real steps each)"
 BAND_TEXT = "lines: mean over seeds; bands: 95% stratified bootstrap interval of that mean"
@@ -112,8 +113,8 @@ def _finish(
 def planner_reward(data: ReportData, task: str, key: str, out: Path) -> FigureResult:
     """Figs 4 and 5: the planners' summed real reward per epoch, and TRPO's, per epoch."""
     name = TASK_NAMES.get(task, task)
-    planners = [select(data, task, m, LABELS[m]) for m in ("eff-planner", "rs-planner")]
-    trpo = select(data, task, "trpo", LABELS["trpo"])
+    planners = [select(data, task, m, LABELS[m]) for m in (EFF_PLANNER.name, RS_PLANNER.name)]
+    trpo = select(data, task, TRPO.name, LABELS[TRPO.name])
     lines = []
     for selection in planners:
         b = band(selection.label, teacher_metric(data, selection, "reward"))
@@ -127,7 +128,7 @@ def planner_reward(data: ReportData, task: str, key: str, out: Path) -> FigureRe
         if b is None:
             notes.append(f"TRPO runs on {task} have no training episodes: its curve is missing")
         else:
-            lines.append(_Line(b, COLOURS["trpo"]))
+            lines.append(_Line(b, COLOURS[TRPO.name]))
     title = f"Fig. {key[3:]} — {name}: reward per epoch"
     caption = (
         f"{title}. Summed real reward of each epoch of 512 real steps; {BAND_TEXT} "
@@ -143,8 +144,8 @@ def planner_reward(data: ReportData, task: str, key: str, out: Path) -> FigureRe
 
 def aggregation(data: ReportData, out: Path) -> FigureResult:
     """Fig 6: the effective-action planner on Pothole with and without aggregation."""
-    with_agg = select(data, "pothole", "eff-planner", "with aggregation (D_rand ∪ D_RL)")
-    without = select(data, "pothole", "eff-planner", "without aggregation (D_RL)", False)
+    with_agg = select(data, "pothole", EFF_PLANNER.name, "with aggregation (D_rand ∪ D_RL)")
+    without = select(data, "pothole", EFF_PLANNER.name, "without aggregation (D_RL)", False)
     lines = []
     for selection, colour in ((with_agg, "C0"), (without, "C3")):
         b = band(selection.label, teacher_metric(data, selection, "reward"))
@@ -163,7 +164,7 @@ def aggregation(data: ReportData, out: Path) -> FigureResult:
 
 def collisions(data: ReportData, out: Path) -> FigureResult:
     """Fig 7: collision steps per epoch of both planners on Pothole."""
-    planners = [select(data, "pothole", m, LABELS[m]) for m in ("eff-planner", "rs-planner")]
+    planners = [select(data, "pothole", m, LABELS[m]) for m in (EFF_PLANNER.name, RS_PLANNER.name)]
     lines = []
     for selection in planners:
         b = band(selection.label, teacher_metric(data, selection, "collisions"))

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from mbtrpo.method_table import TRPO
 from mbtrpo.report.load import ReportData, Selection, learner_selections
 from mbtrpo.report.series import learner_curves
 from mbtrpo.report.stats import interval, iqm, mean, probability_of_improvement
@@ -71,7 +72,7 @@ def threshold_for(
     if task in DEFAULT_THRESHOLDS:
         return DEFAULT_THRESHOLDS[task]
     finals = [float(m.final.mean()) for m in measures.values() if len(m.final)]
-    trpo = measures.get("trpo")
+    trpo = measures.get(TRPO.name)
     if not finals or trpo is None or len(trpo.start) == 0:
         return math.nan
     return (float(trpo.start.mean()) + max(finals)) / 2

@@ -8,7 +8,7 @@ of one setting differ only by seed, and only such runs are averaged together.
 
 from __future__ import annotations
 
-import contextlib
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -17,22 +17,17 @@ from typing import Any
 
 import pandas as pd
 import pyarrow as pa
-from pydantic import ValidationError
 
-from mbtrpo.config import ExperimentConfig
+from mbtrpo.config import ConfigError, ExperimentConfig
+from mbtrpo.method_table import MBMF, MBTRPO, METHODS, TRPO
 from mbtrpo.results import TABLES, ResultsError, ResultStore
+from mbtrpo.variants import Variant
 
 IGNORED_KEYS = ("seed", "experiment", "threads")
 """Configuration keys that do not make runs different settings."""
 
-LABELS = {
-    "eff-planner": "effective-action planner (ours)",
-    "rs-planner": "random-shooting planner (Nagabandi et al.)",
-    "trpo": "TRPO",
-    "mbtrpo": "MB-TRPO (ours)",
-    "mbmf": "MB-MF (Nagabandi et al.)",
-}
-"""How the report names each method (the paper's names)."""
+LABELS = {name: method.label for name, method in METHODS.items()}
+"""How the report names each method (the paper's names; :mod:`mbtrpo.method_table`)."""
 VARIANT = "-critic"
 """Suffix of the keys of learner variants run with critic pre-training (off by default)."""
 
@@ -43,48 +38,45 @@ class ReportData:
 
     root: Path
     runs: pd.DataFrame
-    """``ok`` runs with extra columns: aggregation, critic_pretraining, setting, epochs,
-    steps_per_epoch, pretrain_samples."""
+    """``ok`` runs with extra columns: variant (:class:`~mbtrpo.variants.Variant`), setting,
+    epochs, steps_per_epoch, pretrain_samples."""
     failed: pd.DataFrame
     """Runs whose status is not ``ok``."""
     curves: pd.DataFrame
     episodes: pd.DataFrame
 
 
-def _config(text: Any) -> dict[str, Any]:
-    try:
-        value = json.loads(str(text))
-    except ValueError:
-        return {}
-    return value if isinstance(value, dict) else {}
-
-
-def setting_of(config: dict[str, Any]) -> dict[str, Any]:
+def setting_of(config: ExperimentConfig) -> dict[str, Any]:
     """The configuration that makes runs comparable: no seed, experiment, threads, unused parts."""
-    unused: set[str] = set()  # a configuration this version cannot validate: compare it whole
-    with contextlib.suppress(ValidationError):
-        unused = ExperimentConfig.model_validate(config).unused_sections()
-    return {k: v for k, v in config.items() if k not in IGNORED_KEYS and k not in unused}
+    values = json.loads(config.canonical_json())
+    unused = config.unused_sections()
+    return {k: v for k, v in values.items() if k not in IGNORED_KEYS and k not in unused}
 
 
-def setting_id(config: dict[str, Any]) -> str:
+def setting_id(config: ExperimentConfig) -> str:
     """A short id of :func:`setting_of` (8 hex digits), shown in the report."""
     canonical = json.dumps(setting_of(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()[:8]
 
 
+def _stored(run_id: Any, text: Any) -> ExperimentConfig:
+    try:
+        return ExperimentConfig.from_stored(str(text))
+    except ConfigError as error:
+        raise ResultsError(f"run {run_id}: {error}") from None
+
+
 def _derived(runs: pd.DataFrame) -> pd.DataFrame:
-    configs = [_config(text) for text in runs["config"]]
-    teacher = [config.get("teacher", {}) for config in configs]
-    learner = [config.get("learner", {}) for config in configs]
-    return runs.assign(
-        aggregation=[bool(t.get("aggregation", True)) for t in teacher],
-        critic_pretraining=[bool(x.get("critic_pretraining", False)) for x in learner],
-        setting=[setting_id(config) for config in configs],
-        epochs=[t.get("epochs") for t in teacher],
-        steps_per_epoch=[t.get("steps_per_epoch", 512) for t in teacher],
-        pretrain_samples=[t.get("pretrain_samples") for t in teacher],
+    configs = [_stored(i, text) for i, text in zip(runs["run_id"], runs["config"], strict=True)]
+    derived = runs.copy()
+    derived["variant"] = pd.Series([Variant.of(c) for c in configs], index=runs.index, dtype=object)
+    derived["setting"] = [setting_id(config) for config in configs]
+    derived["epochs"] = [config.teacher.epochs for config in configs]
+    derived["steps_per_epoch"] = [config.teacher.steps_per_epoch for config in configs]
+    derived["pretrain_samples"] = pd.Series(
+        [config.teacher.pretrain_samples for config in configs], index=runs.index, dtype=object
     )
+    return derived
 
 
 def load(results_dir: str | Path) -> ReportData:
@@ -146,18 +138,22 @@ def select(
     aggregation: bool = True,
     critic_pretraining: bool = False,
 ) -> Selection:
-    """The runs of ``method`` on ``task`` with the given variant flags.
+    """The runs of ``method`` on ``task`` of the variant with the given switches.
 
-    The variant flags apply where the method has them (aggregation: methods with a teacher;
-    critic pre-training: mbmf and mbtrpo). Of several settings the one with most seeds is taken
-    (ties: the most recently finished); a seed run twice in it counts once (the latest).
+    The switches apply where the method has them (aggregation: methods with a teacher; critic
+    pre-training: methods that transfer); every other switch of the variant
+    (:class:`~mbtrpo.variants.Variant`) is at its default. Of several settings the one with
+    most seeds is taken (ties: the most recently finished); a seed run twice in it counts once
+    (the latest).
     """
+    wanted = Variant.default(method)
+    if wanted.aggregation is not None:
+        wanted = dataclasses.replace(wanted, aggregation=aggregation)
+    if wanted.critic_pretraining is not None:
+        wanted = dataclasses.replace(wanted, critic_pretraining=critic_pretraining)
     runs = data.runs
     match = (runs["task"] == task) & (runs["method"] == method)
-    if method != "trpo":
-        match &= runs["aggregation"] == aggregation
-    if method in ("mbmf", "mbtrpo"):
-        match &= runs["critic_pretraining"] == critic_pretraining
+    match &= pd.Series([variant == wanted for variant in runs["variant"]], index=runs.index)
     candidates = runs[match]
     if candidates.empty:
         return Selection(task, method, label, candidates, candidates)
@@ -180,10 +176,11 @@ def select(
 def learner_selections(data: ReportData, task: str) -> dict[str, Selection]:
     """MB-TRPO, MB-MF and TRPO on ``task`` as configured by default (no critic pre-training),
     and the variants with critic pre-training that have runs (keys ``mbtrpo-critic``, ...)."""
-    chosen = {m: select(data, task, m, LABELS[m]) for m in ("mbtrpo", "mbmf", "trpo")}
-    for method in ("mbtrpo", "mbmf"):
-        label = f"{LABELS[method]}, critic pre-training"
-        variant = select(data, task, method, label, critic_pretraining=True)
+    learners = (MBTRPO, MBMF, TRPO)  # the paper's method, then its baselines (Figs 8, 9)
+    chosen = {m.name: select(data, task, m.name, m.label) for m in learners}
+    for method in (m for m in learners if m.transfers):
+        label = f"{method.label}, critic pre-training"
+        variant = select(data, task, method.name, label, critic_pretraining=True)
         if not variant.empty:
-            chosen[method + VARIANT] = variant
+            chosen[method.name + VARIANT] = variant
     return chosen

@@ -7,6 +7,8 @@ from collections.abc import Sequence
 
 import pandas as pd
 
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.method_table import MBMF, MBTRPO, TRPO
 from mbtrpo.report.document import Block, Bullets, Code, Heading, Paragraph, Table
 from mbtrpo.report.learning import TaskLearners, aggregate_table, improvement_table, transfer_table
 from mbtrpo.report.load import ReportData, Selection, setting_of
@@ -67,8 +69,10 @@ def learner_blocks(learners: TaskLearners, figure: str) -> list[Block]:
     )
     labelled = {m.selection.label: m for m in present.values()}
     blocks.append(Table(aggregate_table(labelled), "Learner measures per method"))
-    target = present.get("mbtrpo")
-    baselines = {present[k].selection.label: present[k] for k in ("trpo", "mbmf") if k in present}
+    target = present.get(MBTRPO.name)
+    baselines = {
+        present[k].selection.label: present[k] for k in (TRPO.name, MBMF.name) if k in present
+    }
     if target is None or not baselines:
         blocks.append(Paragraph("No MB-TRPO runs, or no baseline runs: no comparison."))
         return blocks
@@ -103,7 +107,7 @@ def configurations(data: ReportData) -> list[Block]:
     ]
     for setting, runs in data.runs.groupby("setting", sort=True):
         first = runs.iloc[0]
-        config = setting_of(json.loads(str(first["config"])))
+        config = setting_of(ExperimentConfig.from_stored(str(first["config"])))
         summary = (
             f"setting {setting}: {first['task']} / {first['method']}, "
             f"{len(runs)} runs (seeds {_join(sorted(int(s) for s in runs['seed']))})"

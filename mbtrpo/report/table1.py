@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from mbtrpo.method_table import EFF_PLANNER, RS_PLANNER
 from mbtrpo.report.load import ReportData, Selection, select
 from mbtrpo.report.stats import (
     Array,
@@ -108,8 +109,8 @@ def _exact(value: float) -> Interval:
 
 def build_table1(data: ReportData) -> Table1:
     """Compute Table I (see the module docs); empty with a note when a planner has no runs."""
-    rs = select(data, TASK, "rs-planner", "random shooting (Nagabandi et al.)")
-    eff = select(data, TASK, "eff-planner", "effective action (ours)")
+    rs = select(data, TASK, RS_PLANNER.name, "random shooting (Nagabandi et al.)")
+    eff = select(data, TASK, EFF_PLANNER.name, "effective action (ours)")
     notes = [
         f"no finished {s.method} runs on {TASK} with aggregation: Table I cannot be made"
         for s in (rs, eff)

@@ -1,0 +1,40 @@
+"""The one body of a Ray Tune trial, shared by ``mbtrpo sweep`` and ``mbtrpo tune``.
+
+A trial imports the modules that register the sweep's tasks (a worker is a fresh process),
+builds its experiment configuration, runs it through :func:`mbtrpo.pipeline.run_experiment`
+(which writes the rows to the result store) and reports through the callbacks it is given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.methods import Progress
+from mbtrpo.results import ResultStore
+from mbtrpo.sweep_file import import_task_modules
+
+if TYPE_CHECKING:
+    from mbtrpo.pipeline import RunSummary
+
+
+def run_trial(
+    imports: list[str],
+    config_of: Callable[[], ExperimentConfig],
+    out: str,
+    progress: Progress,
+) -> RunSummary:
+    """Run one experiment inside a Tune worker; returns its summary.
+
+    Args:
+        imports: absolute paths or module names that register tasks (see sweep files).
+        config_of: builds the configuration once the task modules are imported.
+        out: the result store's directory.
+        progress: the trial's reports after each teacher epoch and learner evaluation.
+    """
+    from mbtrpo.pipeline import run_experiment
+
+    import_task_modules(imports, Path("/"))
+    return run_experiment(config_of(), ResultStore.open(out), progress)
