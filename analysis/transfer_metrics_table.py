@@ -19,6 +19,7 @@ import pandas as pd
 
 from mbtrpo.config import ExperimentConfig
 from mbtrpo.method_table import method_named
+from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.transfer_metrics import LearningCurve, transfer_metrics
 from mbtrpo.variants import Variant
@@ -58,7 +59,7 @@ def metrics_table(
     runs = store.read("runs")
     runs = runs[runs["status"] == "ok"].copy()
     curves = store.read("curves")
-    learner_ids = set(curves.loc[curves["stage"] == "learner", "run_id"])
+    learner_ids = set(curves.loc[curves["stage"] == Stage.LEARNER, "run_id"])
     runs = runs[runs["run_id"].isin(learner_ids)]
     variants = [_variant(row) for _, row in runs.iterrows()]
     runs["variant"] = [variant.label for variant in variants]

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-from mbtrpo.method_table import CONFIG_SECTIONS, Method, MethodName, method_named
+from mbtrpo.method_table import CONFIG_SECTIONS, EFF_PLANNER, Method, MethodName, method_named
 from mbtrpo.strict_yaml import InputError, StrictModel, describe, read_yaml_mapping
 
 STORED = "stored"
@@ -159,7 +159,7 @@ class ExperimentConfig(StrictModel):
     """Free-form name grouping runs in the result store."""
     task: str = "pothole"
     """Registered task name (see ``mbtrpo.tasks.task_names()``)."""
-    method: MethodName = "eff-planner"
+    method: MethodName = EFF_PLANNER.name
     """A teacher alone (``rs-planner``, ``eff-planner``) or a learner (``trpo`` from scratch,
     ``mbmf``: random-shooting teacher -> BC -> TRPO, ``mbtrpo``: effective-action teacher ->
     BC -> TRPO)."""

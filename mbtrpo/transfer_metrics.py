@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from mbtrpo.records import Stage
+
 
 @dataclass(frozen=True)
 class LearningCurve:
@@ -36,7 +38,7 @@ class LearningCurve:
     @staticmethod
     def from_curves(curves: pd.DataFrame, run_id: str) -> LearningCurve:
         """The learner curve of ``run_id`` from a ``curves`` table."""
-        rows = curves[(curves["run_id"] == run_id) & (curves["stage"] == "learner")]
+        rows = curves[(curves["run_id"] == run_id) & (curves["stage"] == Stage.LEARNER)]
         if rows.empty:
             raise ValueError(f"run {run_id} has no learner curve")
         rows = rows.sort_values("learner_samples")

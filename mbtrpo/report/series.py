@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from mbtrpo.records import Stage
 from mbtrpo.report.load import ReportData, Selection
 from mbtrpo.report.stats import Array, mean_band
 from mbtrpo.transfer_metrics import LearningCurve
@@ -37,7 +38,7 @@ class Band:
 def teacher_metric(data: ReportData, selection: Selection, column: str) -> pd.DataFrame:
     """``column`` of the teacher's epochs: rows are epochs (1-based), columns run ids."""
     rows = data.curves[
-        data.curves["run_id"].isin(selection.run_ids) & (data.curves["stage"] == "teacher")
+        data.curves["run_id"].isin(selection.run_ids) & (data.curves["stage"] == Stage.TEACHER)
     ]
     if rows.empty:
         return pd.DataFrame()
@@ -75,7 +76,7 @@ def learner_reward_per_epoch(
     columns = {}
     for run_id in selection.run_ids:
         rows = data.episodes[
-            (data.episodes["run_id"] == run_id) & (data.episodes["stage"] == "learner")
+            (data.episodes["run_id"] == run_id) & (data.episodes["stage"] == Stage.LEARNER)
         ]
         series = reward_per_epoch_from_episodes(rows, steps_per_epoch)
         if not series.empty:
@@ -85,7 +86,7 @@ def learner_reward_per_epoch(
 
 def learner_curves(data: ReportData, selection: Selection) -> dict[str, LearningCurve]:
     """The evaluation curve of each selected run that has one."""
-    has_curve = set(data.curves.loc[data.curves["stage"] == "learner", "run_id"])
+    has_curve = set(data.curves.loc[data.curves["stage"] == Stage.LEARNER, "run_id"])
     return {
         run_id: LearningCurve.from_curves(data.curves, run_id)
         for run_id in selection.run_ids

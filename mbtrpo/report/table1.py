@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from mbtrpo.method_table import EFF_PLANNER, RS_PLANNER
+from mbtrpo.records import Stage
 from mbtrpo.report.load import ReportData, Selection, select
 from mbtrpo.report.stats import (
     Array,
@@ -55,7 +56,7 @@ class Table1:
 
 def goal_lengths(data: ReportData, selection: Selection) -> list[Array]:
     """Per selected run: the lengths (steps) of its goal-reaching teacher episodes."""
-    episodes = data.episodes[data.episodes["stage"] == "teacher"]
+    episodes = data.episodes[data.episodes["stage"] == Stage.TEACHER]
     lengths = []
     for run_id in selection.run_ids:
         rows = episodes[(episodes["run_id"] == run_id) & episodes["reached_goal"].fillna(False)]
