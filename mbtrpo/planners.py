@@ -16,13 +16,15 @@ device of the action bounds, so that sampling happens where the model runs.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Generic, Literal, Protocol, TypeVar
 
 import torch
 from torch import Tensor
 
 from mbtrpo.config import EffectiveActionConfig, RandomShootingConfig
 from mbtrpo.tasks.base import BatchedReward
+
+ConstantsT = TypeVar("ConstantsT", RandomShootingConfig, EffectiveActionConfig)
 
 
 class NextStateModel(Protocol):
@@ -86,13 +88,15 @@ def evaluate_sequences(
     return returns, first_rewards
 
 
-class _ShootingPlanner:
-    """What both planners hold: the model, the reward, the action box and their random stream.
+class _ShootingPlanner(Generic[ConstantsT]):
+    """What both planners hold: the model, the reward, the action box, their constants and
+    their random stream.
 
     Args:
         model: the planning form of the dynamics model.
         reward: the task's batched reward.
         action_low, action_high: the action box, shape [A] each, on the model's device.
+        config: the planner's constants (its config section).
         generator: draws the sequences; lives on that device too.
     """
 
@@ -102,29 +106,19 @@ class _ShootingPlanner:
         reward: BatchedReward,
         action_low: Tensor,
         action_high: Tensor,
+        config: ConstantsT,
         generator: torch.Generator,
     ) -> None:
         self.model = model
         self.reward = reward
         self.low = action_low
         self.high = action_high
+        self.config: ConstantsT = config
         self.generator = generator
 
 
-class RandomShootingPlanner(_ShootingPlanner):
+class RandomShootingPlanner(_ShootingPlanner[RandomShootingConfig]):
     """Random shooting: K uniform sequences, execute the first action of the best one."""
-
-    def __init__(
-        self,
-        model: NextStateModel,
-        reward: BatchedReward,
-        action_low: Tensor,
-        action_high: Tensor,
-        config: RandomShootingConfig,
-        generator: torch.Generator,
-    ) -> None:
-        super().__init__(model, reward, action_low, action_high, generator)
-        self.config = config
 
     def plan(self, state: Tensor) -> Plan:
         sequences = sample_sequences(
@@ -157,7 +151,7 @@ Evaluation = Literal["incremental", "chunked", "whole"]
 """How the effective-action planner evaluates its pool (the choice is the same for all three)."""
 
 
-class EffectiveActionPlanner(_ShootingPlanner):
+class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
     """The paper's effective-action planner (Algorithm 1).
 
     The whole pool of K + Y·v sequences of a state is drawn up front, so that the random
@@ -183,8 +177,7 @@ class EffectiveActionPlanner(_ShootingPlanner):
         generator: torch.Generator,
         evaluation: Evaluation = "chunked",
     ) -> None:
-        super().__init__(model, reward, action_low, action_high, generator)
-        self.config = config
+        super().__init__(model, reward, action_low, action_high, config, generator)
         self.evaluation = evaluation
         self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
         # Preallocated once: the pool's predicted returns and first rewards, refilled per plan.
