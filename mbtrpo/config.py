@@ -13,11 +13,26 @@ import json
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
-from mbtrpo.method_table import CONFIG_SECTIONS, EFF_PLANNER, Method, MethodName, method_named
-from mbtrpo.strict_yaml import InputError, StrictModel, describe, read_yaml_mapping
+from mbtrpo.method_table import (
+    CONFIG_SECTIONS,
+    EFF_PLANNER,
+    Method,
+    MethodName,
+    PlannerKind,
+    method_named,
+)
+from mbtrpo.strict_yaml import (
+    Bool,
+    Float,
+    InputError,
+    Int,
+    StrictModel,
+    describe,
+    read_yaml_mapping,
+    yaml_value,
+)
 
 STORED = "stored"
 """Validation context of a configuration read back from the result store (see
@@ -28,20 +43,47 @@ class ConfigError(InputError):
     """A configuration problem, with a one-line message that names the offending field."""
 
 
+# Upper bounds: beyond them a run cannot finish on a workstation (memory or days of compute),
+# or a library refuses the value. They are far above every value the paper or our sweeps use.
+MAX_WIDTH = 4096
+"""Hidden layer width (a 4096-wide layer is 16 M weights; the paper uses 500)."""
+MAX_LAYERS = 16
+MAX_SEQUENCES = 100_000
+"""Action sequences per plan or per re-plan (the paper: 400 for random shooting)."""
+MAX_HORIZON = 1_000
+MAX_PLAN_SIZE = 10_000_000
+"""Sequences × horizon of one plan: the sampled actions of one state must fit in memory."""
+MAX_REPLANS = 10_000
+MAX_EPOCHS = 10_000
+MAX_STEPS = 100_000_000
+"""Real steps (epochs × steps, random samples, TRPO steps): 10⁸ is weeks of simulation here."""
+MAX_BATCH = 1_000_000
+MAX_ENVS = 64
+MAX_EVALUATIONS = 1_000
+"""Learner evaluations per run (``timesteps / eval_every``): each is whole episodes."""
+MAX_EVAL_EPISODES = 1_000
+MAX_THREADS = 256
+MIN_LOG_STD, MAX_LOG_STD = -20.0, 2.0
+"""Log standard deviations of the Gaussian policies (σ from 2e-9 to 7.4)."""
+SEED_LIMIT = 2**31
+"""Seeds stay below 2³¹: sb3 seeds numpy's legacy generator (below 2³²) with the seed plus an
+environment index, and the named streams add offsets (:class:`mbtrpo.methods.Seeds`)."""
+
+
 class DynamicsConfig(StrictModel):
     """The dynamics model f(s, a) = s' − s and its training (Nagabandi et al. 2017)."""
 
-    hidden_sizes: tuple[int, ...] = Field((500, 500), min_length=1)
+    hidden_sizes: tuple[Int, ...] = Field((500, 500), min_length=1, max_length=MAX_LAYERS)
     """Widths of the hidden ReLU layers."""
-    learning_rate: float = Field(1e-3, gt=0)
+    learning_rate: Float = Field(1e-3, gt=0, le=1)
     """Adam step size."""
-    batch_size: int = Field(512, gt=0)
+    batch_size: Int = Field(512, gt=0, le=MAX_BATCH)
     """Minibatch size (transitions)."""
-    noise_std: float = Field(0.01, ge=0)
+    noise_std: Float = Field(0.01, ge=0, le=10)
     """Std of the zero-mean Gaussian noise on normalised inputs and targets (1% of the data's)."""
-    pretrain_epochs: int = Field(60, ge=0)
+    pretrain_epochs: Int = Field(60, ge=0, le=MAX_EPOCHS)
     """Passes over D_rand before the first planning epoch."""
-    finetune_epochs: int = Field(5, ge=0)
+    finetune_epochs: Int = Field(5, ge=0, le=MAX_EPOCHS)
     """Passes over the fine-tuning data after every planning epoch."""
     planning_precision: Literal["float32", "int8"] = "float32"
     """Arithmetic of the model inside the planners: ``float32``, or ``int8`` hidden-to-hidden
@@ -51,98 +93,105 @@ class DynamicsConfig(StrictModel):
     @field_validator("hidden_sizes")
     @classmethod
     def _positive_widths(cls, value: tuple[int, ...]) -> tuple[int, ...]:
-        if any(width <= 0 for width in value):
-            raise ValueError("every hidden width must be > 0")
+        if any(width <= 0 or width > MAX_WIDTH for width in value):
+            raise ValueError(f"every hidden width must be in 1..{MAX_WIDTH}")
         return value
 
 
 class RandomShootingConfig(StrictModel):
     """The random-shooting MPC planner of Nagabandi et al. (2017)."""
 
-    num_sequences: int = Field(400, gt=0)
+    num_sequences: Int = Field(400, gt=0, le=MAX_SEQUENCES)
     """K: action sequences sampled per real step."""
-    horizon: int = Field(10, gt=0)
+    horizon: Int = Field(10, gt=0, le=MAX_HORIZON)
     """H: length of each action sequence."""
 
 
 class EffectiveActionConfig(StrictModel):
     """The effective-action planner (the paper's Algorithm 1)."""
 
-    initial_sequences: int = Field(100, gt=0)
+    initial_sequences: Int = Field(100, gt=0, le=MAX_SEQUENCES)
     """K: sequences in the first plan of every real step."""
-    added_sequences: int = Field(10, gt=0)
+    added_sequences: Int = Field(10, gt=0, le=MAX_SEQUENCES)
     """v: new sequences added at each re-plan."""
-    max_replans: int = Field(30, ge=0)
+    max_replans: Int = Field(30, ge=0, le=MAX_REPLANS)
     """Y: re-plans allowed in one state before the best action seen is executed."""
-    horizon: int = Field(10, gt=0)
+    horizon: Int = Field(10, gt=0, le=MAX_HORIZON)
     """H: length of each action sequence."""
 
 
 class TeacherConfig(StrictModel):
     """The model-based teacher loop."""
 
-    epochs: int = Field(30, ge=0)
+    epochs: Int = Field(30, ge=0, le=MAX_EPOCHS)
     """Planning epochs; each is ``steps_per_epoch`` real MPC steps followed by fine-tuning."""
-    steps_per_epoch: int = Field(512, gt=0)
+    steps_per_epoch: Int = Field(512, gt=0, le=MAX_STEPS)
     """Real steps per epoch (the paper: 512)."""
-    pretrain_samples: int | None = Field(None, ge=0)
+    pretrain_samples: Int | None = Field(None, ge=0, le=MAX_STEPS)
     """Size of D_rand; None takes the task's default (Pothole: 3000)."""
-    aggregation: bool = True
+    aggregation: Bool = True
     """Fine-tune on D_rand ∪ D_RL (True) or on D_RL alone (False, the paper's ablation)."""
 
 
 class TransferConfig(StrictModel):
     """Behaviour cloning of the planner's transitions into a Gaussian policy (Equation 4)."""
 
-    samples: int | None = Field(None, gt=0)
+    samples: Int | None = Field(None, gt=0, le=MAX_STEPS)
     """Transitions of D_RL cloned (the most recent ones); None takes the task's default
     (Pothole: 10,000; HalfCheetah: 100,000), capped at the size of D_RL."""
-    epochs: int = Field(30, ge=0)
+    epochs: Int = Field(30, ge=0, le=MAX_EPOCHS)
     """Passes of minibatch SGD (Adam) over the cloned transitions."""
-    batch_size: int = Field(256, gt=0)
-    learning_rate: float = Field(1e-3, gt=0)
-    validation_fraction: float = Field(0.1, ge=0, lt=1)
+    batch_size: Int = Field(256, gt=0, le=MAX_BATCH)
+    learning_rate: Float = Field(1e-3, gt=0, le=1)
+    validation_fraction: Float = Field(0.1, ge=0, lt=1)
     """Share of the cloned transitions held out to measure the validation loss."""
-    log_std: float = -1.0
+    log_std: Float = Field(-1.0, ge=MIN_LOG_STD, le=MAX_LOG_STD)
     """Fixed log standard deviation of the cloned Gaussian policy (per action dimension)."""
 
 
 class LearnerConfig(StrictModel):
     """The model-free TRPO learner (sb3-contrib), its warm start and its evaluation."""
 
-    timesteps: int = Field(100_000, ge=0)
+    timesteps: Int = Field(100_000, ge=0, le=MAX_STEPS)
     """Real environment steps of TRPO training (the learner's own counter)."""
-    n_steps: int = Field(2048, gt=1)
+    n_steps: Int = Field(2048, gt=1, le=MAX_STEPS)
     """Rollout length per TRPO update and per environment (a rollout is n_steps × n_envs)."""
-    n_envs: int = Field(1, gt=0)
+    n_envs: Int = Field(1, gt=0, le=MAX_ENVS)
     """Environments stepped together (sb3 ``DummyVecEnv``), so that the policy runs on batches
     of observations; env i is seeded ``seed + i``."""
-    batch_size: int = Field(128, gt=0)
+    batch_size: Int = Field(128, gt=0, le=MAX_BATCH)
     """Minibatch size of the critic updates."""
-    gamma: float = Field(0.99, gt=0, le=1)
-    gae_lambda: float = Field(0.95, ge=0, le=1)
-    learning_rate: float = Field(1e-3, gt=0)
+    gamma: Float = Field(0.99, gt=0, le=1)
+    gae_lambda: Float = Field(0.95, ge=0, le=1)
+    learning_rate: Float = Field(1e-3, gt=0, le=1)
     """Critic learning rate (TRPO's policy step is set by target_kl)."""
-    target_kl: float = Field(0.01, gt=0)
-    n_critic_updates: int = Field(10, gt=0)
-    cg_max_steps: int = Field(15, gt=0)
-    net_arch: tuple[int, ...] = Field((64, 64), min_length=1)
+    target_kl: Float = Field(0.01, gt=0, le=1)
+    n_critic_updates: Int = Field(10, gt=0, le=MAX_EPOCHS)
+    cg_max_steps: Int = Field(15, gt=0, le=MAX_EPOCHS)
+    net_arch: tuple[Int, ...] = Field((64, 64), min_length=1, max_length=MAX_LAYERS)
     """Hidden widths (tanh) of the policy and of the value network; BC clones into the policy."""
-    log_std_init: float = -1.0
+    log_std_init: Float = Field(-1.0, ge=MIN_LOG_STD, le=MAX_LOG_STD)
     """Initial log std of TRPO from scratch (warm starts use ``transfer.log_std``). The default
     equals ``transfer.log_std`` so that TRPO from scratch explores as much as a warm start:
     on HalfCheetah the initial std alone separates the curves (README)."""
-    normalize_observations: bool = True
+    normalize_observations: Bool = True
     """Normalise observations with running statistics (sb3 VecNormalize); warm starts begin
     from the statistics of the cloned states."""
-    critic_pretraining: bool = False
+    critic_pretraining: Bool = False
     """Before TRPO, fit the value function to the discounted returns of the planner's
     episodes, so that a random critic does not spoil the first updates of a warm start."""
-    critic_pretrain_epochs: int = Field(20, ge=0)
-    eval_every: int = Field(10_000, ge=0)
+    critic_pretrain_epochs: Int = Field(20, ge=0, le=MAX_EPOCHS)
+    eval_every: Int = Field(10_000, ge=0, le=MAX_STEPS)
     """Deterministic evaluation every this many learner steps (and at step 0); 0: never."""
-    eval_episodes: int = Field(5, gt=0)
+    eval_episodes: Int = Field(5, gt=0, le=MAX_EVAL_EPISODES)
     """Episodes per evaluation."""
+
+    @field_validator("net_arch")
+    @classmethod
+    def _positive_widths(cls, value: tuple[int, ...]) -> tuple[int, ...]:
+        if any(width <= 0 or width > MAX_WIDTH for width in value):
+            raise ValueError(f"every hidden width must be in 1..{MAX_WIDTH}")
+        return value
 
     def max_evaluations(self) -> int:
         """Evaluations a training run makes at most: at step 0, every ``eval_every`` steps (sb3
@@ -163,9 +212,9 @@ class ExperimentConfig(StrictModel):
     """A teacher alone (``rs-planner``, ``eff-planner``) or a learner (``trpo`` from scratch,
     ``mbmf``: random-shooting teacher -> BC -> TRPO, ``mbtrpo``: effective-action teacher ->
     BC -> TRPO)."""
-    seed: int = Field(0, ge=0)
+    seed: Int = Field(0, ge=0, lt=SEED_LIMIT)
     """Seeds the environment, the random data, the model initialisation and the planner."""
-    threads: int = Field(1, gt=0)
+    threads: Int = Field(1, gt=0, le=MAX_THREADS)
     """torch CPU threads of this run (1 suits one-CPU sweep trials)."""
     device: Literal["auto", "cpu", "cuda"] = "auto"
     """Where the dynamics model trains and the planners run: ``auto`` takes CUDA when torch sees
@@ -177,6 +226,42 @@ class ExperimentConfig(StrictModel):
     teacher: TeacherConfig = TeacherConfig()
     transfer: TransferConfig = TransferConfig()
     learner: LearnerConfig = LearnerConfig()
+
+    @model_validator(mode="after")
+    def _runnable(self) -> ExperimentConfig:
+        method = method_named(self.method)
+        if method.transfers and self.teacher.epochs == 0:
+            raise ValueError(
+                f"method {self.method} clones the planner's transitions: teacher.epochs must "
+                "be at least 1"
+            )
+        rs, eff = self.random_shooting, self.effective_action
+        plan_size = {
+            PlannerKind.RANDOM_SHOOTING: rs.num_sequences * rs.horizon,
+            PlannerKind.EFFECTIVE_ACTION: eff.horizon
+            * (eff.initial_sequences + eff.max_replans * eff.added_sequences),
+        }
+        if method.planner is not None and plan_size[method.planner] > MAX_PLAN_SIZE:
+            raise ValueError(
+                f"{method.planner.value}: sequences × horizon of one plan is "
+                f"{plan_size[method.planner]}, above {MAX_PLAN_SIZE}: it would not fit in memory"
+            )
+        learner = self.learner
+        rollout = learner.n_steps * learner.n_envs
+        if method.learner and 0 < learner.eval_every < rollout:
+            # The policy only changes once per rollout: more often would re-measure it.
+            raise ValueError(
+                f"learner.eval_every {learner.eval_every} is shorter than one rollout "
+                f"(n_steps × n_envs = {rollout}); use 0 (never) or at least {rollout}"
+            )
+        if method.learner and learner.eval_every > 0:
+            evaluations = learner.timesteps // learner.eval_every
+            if evaluations > MAX_EVALUATIONS:
+                raise ValueError(
+                    f"learner.eval_every {learner.eval_every} makes {evaluations} evaluations "
+                    f"of learner.timesteps {learner.timesteps}; at most {MAX_EVALUATIONS}"
+                )
+        return self
 
     @model_validator(mode="after")
     def _int8_on_the_cpu(self) -> ExperimentConfig:
@@ -247,16 +332,29 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
 from their default, so that run ids of earlier results stay valid."""
 
 
+def _merge(target: dict[str, Any], key: str, value: Any) -> None:
+    """``target[key] = value``, but a mapping merges into a mapping already there (deeply)."""
+    existing = target.get(key)
+    if isinstance(value, dict) and isinstance(existing, dict):
+        for inner_key, inner_value in value.items():
+            _merge(existing, str(inner_key), inner_value)
+    else:
+        target[key] = value
+
+
 def _set_nested(values: dict[str, Any], dotted_key: str, value: Any) -> None:
-    """Set ``values[a][b] = value`` for ``dotted_key == "a.b"``, creating sections."""
+    """Set ``values[a][b] = value`` for ``dotted_key == "a.b"``, creating sections; a mapping
+    value merges into the section (``teacher={epochs: 2}`` keeps the other teacher keys)."""
     *sections, key = dotted_key.split(".")
+    if not key or any(not section for section in sections):
+        raise ConfigError(f"{dotted_key}: not a key")
     target = values
     for section in sections:
         existing = target.setdefault(section, {})
         if not isinstance(existing, dict):
             raise ConfigError(f"{dotted_key}: {section} is not a section")
         target = existing
-    target[key] = value
+    _merge(target, key, value)
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -265,9 +363,9 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     if not sep or not key.strip():
         raise ConfigError(f"--set {text!r}: expected key=value")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
-        value = raw
+        value = yaml_value(raw) if raw.strip() else ""
+    except InputError as error:
+        raise ConfigError(f"--set {text!r}: {error}") from None
     return key.strip(), value
 
 

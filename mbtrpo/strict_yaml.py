@@ -3,7 +3,13 @@
 - :class:`StrictModel`: the pydantic base of every file format (unknown keys are errors, values
   are frozen, defaults are validated too);
 - :func:`describe`: a validation error as one line, ``field.path: message (got value)``;
-- :func:`read_yaml_mapping`: a YAML file's top-level mapping, every problem one line.
+- :func:`read_yaml_mapping`: a YAML file's top-level mapping, every problem one line;
+- :data:`Int`, :data:`Float`, :data:`Bool`: field types that take no other type for theirs
+  (``true`` is not 1, ``5.0`` is not an integer, no float is infinite or NaN).
+
+YAML is read by a safe loader with limits: duplicate keys are an error (they would silently
+keep the last value), and so are recursive aliases, documents of more than 100,000 values once
+aliases are expanded (an alias bomb), files over 1 MiB and nesting deeper than 50 levels.
 
 Every problem is an :class:`InputError` (or a subclass naming the kind of file), whose message
 is one line that names the file and the place, so that the CLI prints it and exits with code 2.
@@ -12,10 +18,21 @@ is one line that names the file and the place, so that the CLI prints it and exi
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Strict, ValidationError
+
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 50
+MAX_NODES = 100_000
+
+Int = Annotated[int, Strict()]
+"""An integer field: booleans and floats are refused."""
+Float = Annotated[float, Strict()]
+"""A float field: integers are taken, booleans are refused (and infinities, via the models)."""
+Bool = Annotated[bool, Strict()]
+"""A boolean field: only ``true`` and ``false``."""
 
 
 class InputError(ValueError):
@@ -25,7 +42,9 @@ class InputError(ValueError):
 class StrictModel(BaseModel):
     """Base of every validated file format: unknown keys are errors, instances are frozen."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 def describe(error: ValidationError) -> str:
@@ -47,6 +66,89 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+class _LimitedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without duplicate keys or recursive aliases, with limits on depth
+    and on the size of the document once its aliases are expanded (no alias bombs)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self.depth = 0
+        self.expanded = 0  # nodes composed so far, each alias counted as its whole subtree
+        self.subtree_sizes: dict[int, int] = {}
+        self.open_anchors: set[str] = set()
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()  # type: ignore[no-untyped-call]
+        if isinstance(event, yaml.AliasEvent):
+            if event.anchor in self.open_anchors:
+                raise _Refused(f"recursive alias *{event.anchor}", event.start_mark)
+            node = super().compose_node(parent, index)
+            self._count(self.subtree_sizes.get(id(node), 1), event)
+            return node
+        anchor = getattr(event, "anchor", None)
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise _Refused(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+        if anchor is not None:
+            self.open_anchors.add(anchor)
+        before = self.expanded
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+            self.open_anchors.discard(anchor or "")
+        self._count(1, event)
+        self.subtree_sizes[id(node)] = self.expanded - before
+        return node
+
+    def _count(self, nodes: int, event: Any) -> None:
+        self.expanded += nodes
+        if self.expanded > MAX_NODES:
+            raise _Refused(f"more than {MAX_NODES} values once aliases expand", event.start_mark)
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+                seen.add(key)
+            except TypeError:  # an unhashable key: the constructor says so below
+                continue
+            if duplicate:
+                raise _Refused(f"duplicate key {key!r}", key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
+class _Refused(yaml.YAMLError):
+    def __init__(self, problem: str, mark: Any) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.problem_mark = mark
+
+
+def _load(text: str) -> Any:
+    loader = _LimitedLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+def yaml_value(text: str) -> Any:
+    """One YAML value (a ``--set`` value): ``5``, ``true``, ``[1, 2]``, ``{epochs: 2}``.
+
+    Text that is not valid YAML is taken as the string it is; what the loader refuses
+    (duplicate keys, recursive aliases, alias bombs, deep nesting) raises :class:`InputError`.
+    """
+    try:
+        return _load(text)
+    except _Refused as refused:
+        raise InputError(f"not accepted: {refused.problem}") from None
+    except (yaml.YAMLError, RecursionError):
+        return text
+
+
 def read_yaml_mapping(
     path: str | Path, what: str, error: type[InputError] = InputError
 ) -> dict[str, Any]:
@@ -57,17 +159,26 @@ def read_yaml_mapping(
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as file:
+            data = file.read(MAX_FILE_BYTES + 1)  # bounded: /dev/zero must not hang us
+        if len(data) > MAX_FILE_BYTES:
+            raise error(f"{what} {path}: larger than {MAX_FILE_BYTES} bytes")
+        text = data.decode("utf-8")
     except OSError as problem:
         raise error(f"{what} {path}: cannot read ({problem.strerror})") from None
     except UnicodeDecodeError:
-        raise error(f"{what} {path}: not a text file") from None
+        raise error(f"{what} {path}: not UTF-8 text") from None
     try:
-        values = yaml.safe_load(text)
+        values = _load(text)
+    except _Refused as refused:
+        line = refused.problem_mark.line + 1
+        raise error(f"{what} {path}: {refused.problem} (line {line})") from None
     except yaml.YAMLError as problem:
         mark = getattr(problem, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise error(f"{what} {path}: not valid YAML{where}") from None
+    except RecursionError:
+        raise error(f"{what} {path}: nested too deeply") from None
     if values is None:
         return {}
     if not isinstance(values, dict):

@@ -59,6 +59,26 @@ def connect(address: str | None) -> str:
     return "local"
 
 
+def check_resources(cpus_per_trial: float, gpus_per_trial: float) -> None:
+    """Refuse a trial size that no node of the cluster can hold (Tune would wait forever)."""
+    import ray
+
+    nodes: list[dict[str, Any]] = ray.nodes()  # type: ignore[no-untyped-call]
+    alive = [node.get("Resources", {}) for node in nodes if node.get("Alive")]
+    most_cpus = max((float(r.get("CPU", 0)) for r in alive), default=0.0)
+    most_gpus = max((float(r.get("GPU", 0)) for r in alive), default=0.0)
+    if cpus_per_trial > most_cpus:
+        raise SweepError(
+            f"cpus_per_trial {cpus_per_trial:g}: no node has that many CPUs (most: "
+            f"{most_cpus:g}); trials would wait forever"
+        )
+    if gpus_per_trial > most_gpus:
+        raise SweepError(
+            f"gpus_per_trial {gpus_per_trial:g}: no node has that many GPUs (most: "
+            f"{most_gpus:g}); trials would wait forever"
+        )
+
+
 def check_storage(out: str, local: bool) -> None:
     """Refuse a head-local results path when trials may run on other machines."""
     if local or is_uri(out):
@@ -200,6 +220,7 @@ def run_sweep(
     todo = plan(sweep, store, resume)
     where = connect(address)
     check_storage(out, local=where == "local" or shared_storage)
+    check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial)
     skipped = len(sweep.configs) - len(todo)
     print(
         f"sweep {sweep.name}: {len(sweep.configs)} runs, {skipped} already finished, "

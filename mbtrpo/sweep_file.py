@@ -34,7 +34,7 @@ from pydantic import Field, ValidationError
 
 from mbtrpo.config import ConfigError, ExperimentConfig, build_from_base
 from mbtrpo.method_table import MethodName
-from mbtrpo.strict_yaml import InputError, StrictModel, describe, read_yaml_mapping
+from mbtrpo.strict_yaml import InputError, Int, StrictModel, describe, read_yaml_mapping
 
 
 class SweepFileError(InputError):
@@ -46,7 +46,7 @@ class Grid(StrictModel):
 
     tasks: list[str] = Field(min_length=1)
     methods: list[MethodName] = Field(min_length=1)
-    seeds: list[int] = Field(min_length=1)
+    seeds: list[Int] = Field(min_length=1)
     set: dict[str, Any] = Field(default_factory=dict)
     """Dotted configuration overrides applied to this grid's runs."""
 
@@ -65,7 +65,7 @@ class SweepSpec(StrictModel):
     cpus_per_trial: float = Field(1.0, gt=0)
     gpus_per_trial: float = Field(0.0, ge=0)
     """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
-    max_failures: int = Field(2, ge=0)
+    max_failures: Int = Field(2, ge=0, le=100)
 
 
 def read_spec_file(path: Path, what: str) -> dict[str, Any]:

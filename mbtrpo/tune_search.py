@@ -37,12 +37,12 @@ import pandas as pd
 import yaml
 from pydantic import Field, ValidationError
 
-from mbtrpo.config import ConfigError, ExperimentConfig, build_from_base
+from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_base
 from mbtrpo.method_table import MethodName
 from mbtrpo.methods import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
-from mbtrpo.strict_yaml import StrictModel, describe
-from mbtrpo.sweep import SweepError, connect
+from mbtrpo.strict_yaml import Int, StrictModel, describe
+from mbtrpo.sweep import SweepError, check_resources, connect
 from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_spec_file
 from mbtrpo.trial import run_trial
 
@@ -81,8 +81,8 @@ class Objective(StrictModel):
 
 
 class Budget(StrictModel):
-    trials: int = Field(gt=0)
-    max_concurrent: int = Field(2, gt=0)
+    trials: Int = Field(gt=0, le=10_000)
+    max_concurrent: Int = Field(2, gt=0)
 
 
 class Scheduler(StrictModel):
@@ -96,7 +96,7 @@ class TuneSpec(StrictModel):
     description: str = ""
     task: str = "pothole"
     method: MethodName
-    seed: int = Field(0, ge=0)
+    seed: Int = Field(0, ge=0, lt=SEED_LIMIT)
     imports: list[str] = Field(default_factory=list)
     base: dict[str, Any] = Field(default_factory=dict)
     search_space: dict[str, Distribution] = Field(min_length=1)
@@ -219,8 +219,9 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     experiment_dir = root / "_tune" / spec.name
     if experiment_dir.exists() and not resume:
         raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
-    store.initialise()
     connect(address)
+    check_resources(spec.cpus_per_trial, spec.gpus_per_trial)
+    store.initialise()
     storage = optuna.storages.JournalStorage(JournalFileBackend(str(root / "optuna.journal")))
     searcher = ConcurrencyLimiter(
         OptunaSearch(
@@ -253,7 +254,14 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
         )
     trainable = tune.with_resources(
         tune.with_parameters(
-            _tune_trial, spec_json=spec.model_dump_json(), out=str(root), imports=spec.imports
+            _tune_trial,
+            spec_json=spec.model_dump_json(),
+            out=str(root),
+            # Workers import from "/": the tune file's relative paths are made absolute here.
+            imports=[
+                str((Path(path).parent / entry).resolve()) if entry.endswith(".py") else entry
+                for entry in spec.imports
+            ],
         ),
         {"cpu": spec.cpus_per_trial, "gpu": spec.gpus_per_trial},
     )
