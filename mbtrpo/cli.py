@@ -5,6 +5,7 @@
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume]
     mbtrpo summary RESULTS_DIR
+    mbtrpo check RESULTS_DIR [--repair]
     mbtrpo report RESULTS_DIR [--out DIR]
 
 Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
@@ -30,6 +31,7 @@ from mbtrpo.config import (
 )
 from mbtrpo.method_table import METHODS
 from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.store_check import verify_store
 
 if TYPE_CHECKING:
     from mbtrpo.learner import Evaluation
@@ -108,11 +110,20 @@ def _parser() -> argparse.ArgumentParser:
 
     summary = commands.add_parser("summary", help="print a results directory at a glance")
     summary.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
+
+    check = commands.add_parser("check", help="list damaged and leftover files of a store")
+    check.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
+    check.add_argument(
+        "--repair",
+        action="store_true",
+        help="move damaged and leftover files into RESULTS_DIR/_quarantine (never deletes)",
+    )
     return parser
 
 
 def _fail(message: str) -> NoReturn:
-    print(f"mbtrpo: error: {message}", file=sys.stderr)
+    for line in message.splitlines() or [""]:  # a damaged store: one line per damaged file
+        print(f"mbtrpo: error: {line}", file=sys.stderr)
     raise SystemExit(EXIT_BAD_INPUT)
 
 
@@ -150,6 +161,7 @@ def _run(args: argparse.Namespace) -> int:
         config = build_config(file_values, overrides, assignments)
         device_of(config)  # a device this machine lacks is bad input, before any write
         store = ResultStore.open(args.out)
+        verify_store(store.root)
     except (ConfigError, ResultsError) as error:
         _fail(str(error))
 
@@ -250,9 +262,43 @@ def _summary(args: argparse.Namespace) -> int:
 
     try:
         store = ResultStore.open(args.results, create=False)
+        verify_store(store.root)
+        table = summary_table(store)
     except ResultsError as error:
         _fail(str(error))
-    print(format_summary(summary_table(store)))
+    print(format_summary(table))
+    return EXIT_OK
+
+
+def _check(args: argparse.Namespace) -> int:
+    from mbtrpo.store_check import check_store, quarantine
+
+    try:
+        store = ResultStore.open(args.results, create=False)
+    except ResultsError as error:
+        _fail(str(error))
+    problems = check_store(store.root)
+    for problem in problems:
+        kind = "damaged" if problem.damage else "leftover"
+        print(f"{kind}: {problem.line()}")
+    if not problems:
+        print(f"{store.root}: sound")
+        return EXIT_OK
+    if not args.repair:
+        damaged = sum(p.damage for p in problems)
+        print(
+            f"{damaged} damaged, {len(problems) - damaged} leftover; "
+            f"`mbtrpo check {args.results} --repair` moves them aside"
+        )
+        return EXIT_RUN_FAILED if damaged else EXIT_OK
+    moved = quarantine(store.root, problems)
+    for source, destination in moved:
+        print(f"moved {source} -> {destination}")
+    left = [p for p in check_store(store.root) if p.damage]
+    if left:
+        print(f"still damaged after repair: {len(left)} files", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    print(f"{store.root}: sound; {len(moved)} files moved aside, none deleted")
     return EXIT_OK
 
 
@@ -265,6 +311,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _sweep(args)
     if args.command == "summary":
         return _summary(args)
+    if args.command == "check":
+        return _check(args)
     if args.command == "tune":
         return _tune(args)
     if args.command == "report":

@@ -119,7 +119,9 @@ def atomic_write_table(table: pa.Table, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
     try:
-        pq.write_table(table, temporary)
+        # Page checksums: `mbtrpo check` then detects a flipped bit in the data, not only in
+        # the metadata.
+        pq.write_table(table, temporary, write_page_checksum=True)
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)

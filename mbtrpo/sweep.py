@@ -28,6 +28,7 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.methods import Progress
 from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
 from mbtrpo.trial import run_trial
 
@@ -215,6 +216,7 @@ def run_sweep(
     out = str(Path(out).resolve())
     try:
         store = ResultStore.open(out)
+        verify_store(store.root)
     except ResultsError as error:
         raise SweepError(str(error)) from None
     todo = plan(sweep, store, resume)

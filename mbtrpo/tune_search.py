@@ -41,6 +41,7 @@ from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_
 from mbtrpo.method_table import MethodName
 from mbtrpo.methods import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
+from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, connect
 from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_spec_file
@@ -214,6 +215,7 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     root = Path(out or f"results/{spec.name}").resolve()
     try:
         store = ResultStore.open(root)
+        verify_store(store.root)
     except ResultsError as error:
         raise SweepError(str(error)) from None
     experiment_dir = root / "_tune" / spec.name

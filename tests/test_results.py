@@ -101,7 +101,7 @@ def test_unknown_columns_are_rejected(tmp_path: Path) -> None:
 
 
 def test_a_crash_while_writing_leaves_no_file(tmp_path: Path, monkeypatch) -> None:
-    def crash(table: pa.Table, where: Path) -> None:
+    def crash(table: pa.Table, where: Path, **options: object) -> None:
         Path(where).write_bytes(b"PAR1 half a file")
         raise OSError("disk full")
 

@@ -21,6 +21,7 @@ import pyarrow as pa
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.method_table import MBMF, MBTRPO, METHODS, TRPO
 from mbtrpo.results import TABLES, ResultsError, ResultStore
+from mbtrpo.store_check import verify_store
 from mbtrpo.variants import Variant
 
 IGNORED_KEYS = ("seed", "experiment", "threads")
@@ -82,6 +83,7 @@ def _derived(runs: pd.DataFrame) -> pd.DataFrame:
 def load(results_dir: str | Path) -> ReportData:
     """Read ``results_dir``; :class:`ResultsError` (one line) if it is unusable or holds no runs."""
     store = ResultStore.open(results_dir, create=False)
+    verify_store(store.root)
     tables: dict[str, pd.DataFrame] = {}
     for name in TABLES:
         try:

@@ -1,0 +1,193 @@
+"""A result store that checks itself: ``mbtrpo check DIR [--repair]``, and the check that
+``summary``, ``report``, ``run`` and ``sweep`` make before they read.
+
+What a sound store holds (see :mod:`mbtrpo.results`): under ``runs/``, ``curves/`` and
+``episodes/`` only ``task=T/method=M/<run id>.parquet`` files, each readable, with its table's
+columns and only rows of the run its name says; one file per run id and table; and for every
+``ok`` run its curves and episodes files. Anything else is a *damage*: counting it would give
+wrong numbers, so the commands refuse the store and name each damaged file on a line.
+
+Two things are *leftovers*, not damage, because an interrupted (or still running) run leaves
+them and every documented reader skips them: hidden ``.tmp`` files of an unfinished write
+(pyarrow and DuckDB globs over ``*.parquet`` skip them) and curves or episodes files of a run
+without a ``runs`` row (the ``runs`` row is the commit record: join on it, as the commands do).
+
+``--repair`` moves every damaged file and leftover into ``_quarantine/<time>/`` under the store,
+keeping its relative path: nothing is deleted. A run whose files were moved is no longer
+finished, so ``sweep --resume`` or ``run`` runs it again.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import re
+import shutil
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mbtrpo.results import SCHEMAS, TABLES, ResultsError
+
+QUARANTINE = "_quarantine"
+_RUN_ID = re.compile(r"[0-9a-f]{16}")
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One file of a store that is damaged (``damage``) or left over by an interrupted run."""
+
+    path: Path
+    what: str
+    damage: bool
+
+    def line(self) -> str:
+        return f"{self.path}: {self.what}"
+
+
+@dataclass(frozen=True)
+class _RunFile:
+    table: str
+    task: str
+    method: str
+    run_id: str
+    path: Path
+
+
+def _shape(root: Path, table: str, path: Path) -> _RunFile | Problem:
+    """The run a file belongs to by its place in the tree, or why it does not belong there."""
+    parts = path.relative_to(root / table).parts
+    if path.name.startswith(".") and path.name.endswith(".tmp"):
+        return Problem(path, "temporary file of an unfinished write", damage=False)
+    expected = f"expected {table}/task=<task>/method=<method>/<run id>.parquet"
+    if len(parts) != 3 or not path.name.endswith(".parquet"):
+        return Problem(path, f"not a file of the store ({expected})", damage=True)
+    task, method, name = parts
+    run_id = name.removesuffix(".parquet")
+    if not (
+        task.startswith("task=") and method.startswith("method=") and _RUN_ID.fullmatch(run_id)
+    ):
+        return Problem(path, f"not a file of the store ({expected})", damage=True)
+    return _RunFile(table, task.removeprefix("task="), method.removeprefix("method="), run_id, path)
+
+
+def _content(file: _RunFile) -> tuple[list[str], Problem | None]:
+    """The statuses of a runs file (empty for other tables), or the problem with its content."""
+    try:
+        table = pq.read_table(file.path, page_checksum_verification=True)
+    except (pa.ArrowException, OSError) as error:
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        return [], Problem(file.path, f"unreadable Parquet ({first[:120]})", damage=True)
+    columns = set(table.column_names)
+    expected = set(SCHEMAS[file.table].names)
+    if "run_id" not in columns or not columns <= expected:
+        owner = next(
+            (name for name, schema in SCHEMAS.items() if columns <= set(schema.names)), None
+        )
+        found = f"{owner} columns" if owner else "foreign columns"
+        return [], Problem(file.path, f"holds {found}, not {file.table} columns", damage=True)
+    try:
+        table.cast(pa.schema([SCHEMAS[file.table].field(name) for name in table.column_names]))
+    except (pa.ArrowException, ValueError):
+        return [], Problem(file.path, f"columns of the wrong types for {file.table}", damage=True)
+    ids = set(table.column("run_id").to_pylist())
+    if ids - {file.run_id}:
+        others = ", ".join(sorted(str(i) for i in ids - {file.run_id}))[:60]
+        return [], Problem(
+            file.path, f"holds rows of run {others}, not of {file.run_id} (a copy?)", damage=True
+        )
+    if file.table != "runs":
+        return [], None
+    statuses = [str(s) for s in table.column("status").to_pylist()] if "status" in columns else []
+    if len(statuses) != 1:
+        return [], Problem(file.path, f"{len(statuses)} runs rows; a run has one", damage=True)
+    return statuses, None
+
+
+def check_store(root: str | Path) -> list[Problem]:
+    """Every damaged file and leftover of the store at ``root`` (empty: the store is sound)."""
+    root = Path(root)
+    problems: list[Problem] = []
+    files: dict[str, dict[str, list[_RunFile]]] = {table: defaultdict(list) for table in TABLES}
+    status: dict[tuple[str, str, str], str] = {}
+    # Files in a run's place, readable or not (a damaged one is named once, not also missing).
+    placed: dict[str, set[tuple[str, str, str]]] = {table: set() for table in TABLES}
+    for table in TABLES:
+        directory = root / table
+        if not directory.is_dir():
+            continue
+        for path in sorted(p for p in directory.rglob("*") if p.is_file() or p.is_symlink()):
+            shaped = _shape(root, table, path)
+            if isinstance(shaped, Problem):
+                problems.append(shaped)
+                continue
+            placed[table].add((shaped.task, shaped.method, shaped.run_id))
+            statuses, problem = _content(shaped)
+            if problem is not None:
+                problems.append(problem)
+                continue
+            files[table][shaped.run_id].append(shaped)
+            if table == "runs":
+                status[(shaped.task, shaped.method, shaped.run_id)] = statuses[0]
+    for table in TABLES:
+        for run_id, copies in files[table].items():
+            if len(copies) > 1:
+                problems += [
+                    Problem(c.path, f"run {run_id} has {len(copies)} {table} files", damage=True)
+                    for c in copies[1:]
+                ]
+    for key, state in sorted(status.items()):
+        missing = [t for t in ("curves", "episodes") if key not in placed[t]]
+        if state == "ok" and missing:
+            task, method, run_id = key
+            path = root / "runs" / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
+            problems.append(
+                Problem(path, f"run {run_id} is ok but its {' and '.join(missing)} files are "
+                        "missing", damage=True)
+            )  # fmt: skip
+    for table in ("curves", "episodes"):
+        for copies in files[table].values():
+            for f in copies:
+                if (f.task, f.method, f.run_id) not in status:
+                    problems.append(
+                        Problem(f.path, "no runs row: rows of an interrupted run", damage=False)
+                    )
+    return problems
+
+
+def verify_store(root: str | Path) -> None:
+    """Raise :class:`ResultsError` naming each damaged file on a line (leftovers are fine)."""
+    damaged = [p for p in check_store(root) if p.damage]
+    if not damaged:
+        return
+    lines = [f"damaged results: {p.line()}" for p in damaged]
+    lines[-1] += f" (`mbtrpo check {root} --repair` moves damaged files aside)"
+    raise ResultsError("\n".join(lines))
+
+
+def quarantine(root: str | Path, problems: list[Problem]) -> list[tuple[Path, Path]]:
+    """Move the files of ``problems`` into ``root/_quarantine/<UTC time>/``; nothing is deleted.
+
+    Returns ``(from, to)`` per moved file. A file in a run's place takes the run's other files
+    with it: a run is whole or not in the store (it then counts as unfinished and runs again).
+    """
+    root = Path(root)
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S%f")
+    target = root / QUARANTINE / stamp
+    paths = {p.path for p in problems}
+    for path in list(paths):
+        relative = path.relative_to(root)
+        if len(relative.parts) == 4 and path.name.endswith(".parquet"):
+            for table in TABLES:
+                sibling = root / table / Path(*relative.parts[1:])
+                if sibling.exists():
+                    paths.add(sibling)
+    moved = []
+    for path in sorted(paths):
+        destination = target / path.relative_to(root)
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(path), destination)
+        moved.append((path, destination))
+    return moved

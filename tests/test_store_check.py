@@ -1,0 +1,143 @@
+"""A damaged store is named file by file (exit 2), never counted; `check --repair` restores it."""
+
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from mbtrpo.cli import main
+from tests.conftest import TINY_CLI_FLAGS
+
+RUN = ["run", "--method", "rs-planner", "--epochs", "1", "--quiet", *TINY_CLI_FLAGS]
+RUN += ["--set", "teacher.steps_per_epoch=420"]  # past the 400-step limit: episodes end
+
+
+@pytest.fixture(scope="module")
+def pristine(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("store") / "r"
+    for seed in ("0", "1"):
+        assert main([*RUN, "--seed", seed, "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture
+def store(pristine: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "r"
+    shutil.copytree(pristine, copy)
+    return copy
+
+
+def _files(store: Path, table: str) -> list[Path]:
+    return sorted((store / table).rglob("*.parquet"))
+
+
+def _copy_episodes_under_another_name(store: Path) -> Path:
+    first = _files(store, "episodes")[0]
+    copy = first.with_name("0123456789abcdef.parquet")
+    shutil.copy(first, copy)
+    return copy
+
+
+def _delete_curves_and_episodes(store: Path) -> Path:
+    run = _files(store, "runs")[0]
+    for table in ("curves", "episodes"):
+        (store / table / run.relative_to(store / "runs")).unlink()
+    return run
+
+
+def _curves_in_place_of_runs(store: Path) -> Path:
+    run = _files(store, "runs")[0]
+    shutil.copy(store / "curves" / run.relative_to(store / "runs"), run)
+    return run
+
+
+def _truncated(store: Path) -> Path:
+    path = _files(store, "curves")[0]
+    path.write_bytes(path.read_bytes()[:100])
+    return path
+
+
+def _zero_bytes(store: Path) -> Path:
+    path = _files(store, "runs")[1]
+    path.write_bytes(b"")
+    return path
+
+
+def _bit_flipped(store: Path) -> Path:
+    path = _files(store, "episodes")[1]
+    import pyarrow.parquet as pq
+
+    chunk = pq.ParquetFile(path).metadata.row_group(0).column(1)
+    last_byte = chunk.data_page_offset + chunk.total_compressed_size - 1
+    data = bytearray(path.read_bytes())
+    data[last_byte] ^= 0x10  # the end of a data page (pages carry checksums)
+    path.write_bytes(bytes(data))
+    return path
+
+
+def _stray_notes(store: Path) -> Path:
+    path = store / "curves" / "notes.txt"
+    path.write_text("my notes\n")
+    return path
+
+
+DAMAGES = {
+    "copy under another name": _copy_episodes_under_another_name,
+    "curves and episodes deleted": _delete_curves_and_episodes,
+    "curves file as a runs file": _curves_in_place_of_runs,
+    "truncated": _truncated,
+    "zero bytes": _zero_bytes,
+    "bit flipped": _bit_flipped,
+    "stray notes.txt": _stray_notes,
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGES))
+def test_a_damaged_store_is_named_and_refused_then_repaired(
+    damage: str, store: Path, capsys
+) -> None:
+    damaged = DAMAGES[damage](store)
+    capsys.readouterr()
+    for argv in (["summary", str(store)], [*RUN, "--seed", "0", "--out", str(store)]):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(damaged) in err[0], err
+
+    assert main(["check", str(store)]) == 1
+    assert str(damaged) in capsys.readouterr().out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert "sound" in capsys.readouterr().out
+    assert damaged.exists() is False or (damaged.name == "notes.txt" and not damaged.exists())
+    assert any((store / "_quarantine").rglob(damaged.name))  # moved aside, not deleted
+    assert main(["summary", str(store)]) == 0
+    # The store is usable again: a run whose files were moved aside runs again.
+    assert main([*RUN, "--seed", "0", "--out", str(store)]) == 0
+    assert main([*RUN, "--seed", "1", "--out", str(store)]) == 0
+    runs = pd.read_parquet(store / "runs")
+    assert sorted(runs["seed"]) == [0, 1] and (runs["status"] == "ok").all()
+
+
+def test_leftovers_of_an_interrupted_run_are_listed_but_do_not_block(store: Path, capsys) -> None:
+    run = _files(store, "runs")[0]
+    run.unlink()  # as if killed between the curves and the runs writes
+    temporary = run.parent / f".{run.name}.abc.tmp"
+    temporary.write_bytes(b"partial")
+    assert main(["summary", str(store)]) == 0
+    assert "| 1 |" in capsys.readouterr().out  # one finished run counted
+    assert main(["check", str(store)]) == 0
+    out = capsys.readouterr().out
+    assert "leftover" in out and "no runs row" in out and str(temporary) in out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert not temporary.exists()
+    assert main(["check", str(store)]) == 0 and "sound" in capsys.readouterr().out
+
+
+def test_check_of_a_sound_store_and_of_no_store(store: Path, tmp_path: Path, capsys) -> None:
+    assert main(["check", str(store)]) == 0
+    assert "sound" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_info:
+        main(["check", str(tmp_path / "nothing")])
+    assert exit_info.value.code == 2
