@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 import uuid
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -110,6 +111,39 @@ class ResultsError(ValueError):
     """A results directory that cannot be used; the message is one line."""
 
 
+MAX_ROOT_LENGTH = 3800
+"""Longest results path: a run's files add about 120 characters below it (PATH_MAX is 4096)."""
+
+
+def _check_names(root: Path) -> None:
+    """Refuse a path the file system would refuse (too long), before touching it."""
+    absolute = root.absolute()
+    if len(str(absolute)) > MAX_ROOT_LENGTH:
+        raise ResultsError(f"results directory {root}: path longer than {MAX_ROOT_LENGTH}")
+    for part in absolute.parts:
+        if len(part.encode()) > 255:
+            raise ResultsError(f"results directory {root}: a name longer than 255 bytes")
+
+
+def _probe_writable(root: Path) -> None:
+    """Fail now, not after hours of work, if ``root`` cannot be created or written.
+
+    Creates and removes an unnamed temporary file in ``root`` or in its nearest existing
+    parent (nothing is left behind), so that a read-only file system is caught even as root.
+    """
+    existing = root.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ResultsError(f"results directory {root}: {existing} is a file, not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as error:
+        raise ResultsError(f"results directory {root}: {existing} is not writable "
+                           f"({error.strerror})") from None  # fmt: skip
+
+
 def atomic_write_table(table: pa.Table, path: Path) -> None:
     """Write ``table`` to ``path`` so that readers see the whole file or none of it.
 
@@ -142,12 +176,16 @@ class ResultStore:
         ``create=False``, if it does not exist.
         """
         root = Path(root)
+        _check_names(root)
         if root.exists() and not root.is_dir():
             raise ResultsError(f"results directory {root} is a file")
         if not root.exists():
             if not create:
                 raise ResultsError(f"results directory {root} does not exist")
+            _probe_writable(root)
             return cls(root)
+        if create:
+            _probe_writable(root)
         marker = root / MARKER_FILE
         if not marker.exists():
             if any(root.iterdir()):

@@ -51,10 +51,14 @@ class Grid(StrictModel):
     """Dotted configuration overrides applied to this grid's runs."""
 
 
+SAFE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
+"""What a sweep or search name may be: it names directories (``results/<name>``, Tune's)."""
+
+
 class SweepSpec(StrictModel):
     """The contents of one sweep file (before includes are resolved)."""
 
-    name: str = Field(min_length=1)
+    name: str = Field(pattern=SAFE_NAME)
     description: str = ""
     experiment: str | None = None
     """Experiment name of the runs; defaults to ``name``."""
@@ -89,12 +93,23 @@ def import_task_modules(imports: list[str], relative_to: Path) -> None:
                 raise SweepFileError(f"imports: cannot load {entry} ({path})")
             module = importlib.util.module_from_spec(spec)
             sys.modules[name] = module
-            spec.loader.exec_module(module)
+            try:
+                spec.loader.exec_module(module)
+            except Exception as error:  # a user's module: any failure is bad input, one line
+                del sys.modules[name]
+                raise SweepFileError(f"imports: {entry} failed: {_one_line(error)}") from None
         else:
             try:
                 importlib.import_module(entry)
-            except ImportError as error:
-                raise SweepFileError(f"imports: cannot import {entry} ({error})") from None
+            except Exception as error:
+                raise SweepFileError(
+                    f"imports: cannot import {entry} ({_one_line(error)})"
+                ) from None
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return f"{type(error).__name__}: {text[:200]}" if text else type(error).__name__
 
 
 class Sweep:

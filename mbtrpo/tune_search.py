@@ -44,7 +44,7 @@ from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
 from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, connect
-from mbtrpo.sweep_file import SweepFileError, import_task_modules, read_spec_file
+from mbtrpo.sweep_file import SAFE_NAME, SweepFileError, import_task_modules, read_spec_file
 from mbtrpo.trial import run_trial
 
 if TYPE_CHECKING:
@@ -93,7 +93,7 @@ class Scheduler(StrictModel):
 
 
 class TuneSpec(StrictModel):
-    name: str = Field(min_length=1)
+    name: str = Field(pattern=SAFE_NAME)
     description: str = ""
     task: str = "pothole"
     method: MethodName

@@ -10,6 +10,7 @@ planners or the teacher changes.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,12 +63,23 @@ TaskFactory = Callable[[], Task]
 _REGISTRY: dict[str, TaskFactory] = {}
 
 
+TASK_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]{0,63}")
+"""What a task name may be (it names a directory of the result store)."""
+
+
 def register_task(name: str, factory: TaskFactory) -> None:
     """Make a task available by name to configs and ``mbtrpo run --task NAME``.
 
     ``factory`` is called each time the task is needed (it may build tensors or layouts).
-    Registering a name twice replaces the earlier factory.
+    Registering a name twice replaces the earlier factory. A name is 1–64 lower-case letters,
+    digits, ``-``, ``_`` or ``.``, starting with a letter or digit: it becomes a directory name
+    of the result store (``task=NAME``). Raises :class:`ValueError` for another name.
     """
+    if not TASK_NAME.fullmatch(name):
+        raise ValueError(
+            f"task name {name!r}: use 1-64 lower-case letters, digits, '-', '_' or '.', "
+            "starting with a letter or digit"
+        )
     _REGISTRY[name] = factory
 
 
