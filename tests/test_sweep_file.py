@@ -139,3 +139,21 @@ def test_a_head_local_path_is_refused_when_the_cluster_has_other_nodes(monkeypat
     check_storage("/home/me/results", local=True)  # --shared-storage or a local Ray
     monkeypatch.setattr(ray, "nodes", lambda: nodes[:1])
     check_storage("/home/me/results", local=False)  # a one-node cluster is fine
+
+
+def test_a_trial_size_no_node_holds_is_refused(monkeypatch) -> None:
+    import ray
+
+    from mbtrpo.sweep import SweepError, check_resources
+
+    nodes = [
+        {"Alive": True, "Resources": {"CPU": 2.0}},
+        {"Alive": True, "Resources": {"CPU": 8.0, "GPU": 1.0}},
+        {"Alive": False, "Resources": {"CPU": 64.0}},
+    ]
+    monkeypatch.setattr(ray, "nodes", lambda: nodes)
+    check_resources(8, 0.5)
+    with pytest.raises(SweepError, match="cpus_per_trial 1000: no node has that many CPUs"):
+        check_resources(1000, 0)
+    with pytest.raises(SweepError, match="gpus_per_trial 2: no node has that many GPUs"):
+        check_resources(1, 2)
