@@ -2,10 +2,13 @@
 
     mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
+               [--import MODULE_OR_FILE.py ...]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume]
     mbtrpo summary RESULTS_DIR
     mbtrpo check RESULTS_DIR [--repair]
+    mbtrpo evaluate RESULTS_DIR RUN_ID [--episodes N] [--teacher] [--stochastic] [--seed N]
+    mbtrpo render RESULTS_DIR RUN_ID --out FILE.gif [--teacher] [--stochastic] [--seed N]
     mbtrpo report RESULTS_DIR [--out DIR]
 
 Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
@@ -81,6 +84,7 @@ def _parser() -> argparse.ArgumentParser:
         help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_import(run)
 
     sweep = commands.add_parser("sweep", help="run a sweep file's experiments as Ray Tune trials")
     sweep.add_argument("file", metavar="FILE.yaml", help="a sweep file (see sweeps/)")
@@ -111,6 +115,14 @@ def _parser() -> argparse.ArgumentParser:
     summary = commands.add_parser("summary", help="print a results directory at a glance")
     summary.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
 
+    evaluate = commands.add_parser("evaluate", help="re-evaluate a saved teacher or policy")
+    _add_replay_arguments(evaluate)
+    evaluate.add_argument("--episodes", type=int, default=5, help="episodes (default: 5)")
+
+    render = commands.add_parser("render", help="render one episode of a saved run")
+    _add_replay_arguments(render)
+    render.add_argument("--out", required=True, metavar="FILE.gif|FILE.png", help="image file")
+
     check = commands.add_parser("check", help="list damaged and leftover files of a store")
     check.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
     check.add_argument(
@@ -121,9 +133,48 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_import(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE_OR_FILE.py",
+        help="import a module or .py file that registers tasks, e.g. examples/pendulum_task.py",
+    )
+
+
+def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
+    parser.add_argument("run_id", metavar="RUN_ID", help="the run (see the runs table)")
+    parser.add_argument("--seed", type=int, default=0, help="first episode's reset seed")
+    parser.add_argument(
+        "--teacher", action="store_true", help="play the teacher (planner) of a learner method"
+    )
+    parser.add_argument(
+        "--stochastic", action="store_true", help="sample the policy's actions (not its mean)"
+    )
+    _add_import(parser)
+
+
+def _import_tasks(imports: list[str]) -> None:
+    """Import the user's task modules (paths relative to the current directory)."""
+    from mbtrpo.sweep_file import SweepFileError, import_task_modules
+
+    try:
+        import_task_modules(imports, Path.cwd())
+    except SweepFileError as error:
+        _fail(str(error).replace("imports:", "--import:", 1))
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters escaped: a user's ``\r`` must not break the line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _fail(message: str) -> NoReturn:
-    for line in message.splitlines() or [""]:  # a damaged store: one line per damaged file
-        print(f"mbtrpo: error: {line}", file=sys.stderr)
+    for line in message.split("\n"):  # a damaged store: one line per damaged file
+        print(f"mbtrpo: error: {_printable(line)}", file=sys.stderr)
     raise SystemExit(EXIT_BAD_INPUT)
 
 
@@ -147,6 +198,7 @@ def _run(args: argparse.Namespace) -> int:
     from mbtrpo.methods import Progress, device_of
     from mbtrpo.pipeline import run_experiment
 
+    _import_tasks(args.imports)
     overrides: dict[str, Any] = {}
     for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
         if value is not None:
@@ -270,6 +322,55 @@ def _summary(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _load_for_replay(args: argparse.Namespace) -> Any:
+    from mbtrpo.artifacts import load_run
+
+    _import_tasks(args.imports)
+    if args.seed < 0:
+        _fail(f"--seed {args.seed}: must be >= 0")
+    try:
+        run = load_run(args.results, args.run_id)
+    except (ResultsError, ConfigError) as error:
+        _fail(str(error))
+    if args.teacher and run.planner is None:
+        _fail(f"run {args.run_id} ({run.config.method}) has no teacher")
+    return run
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from mbtrpo.replay import evaluate_run
+
+    if args.episodes <= 0 or args.episodes > 1000:
+        _fail(f"--episodes {args.episodes}: must be in 1..1000")
+    run = _load_for_replay(args)
+    returns = evaluate_run(run, args.episodes, args.seed, args.teacher, args.stochastic)
+    who = "teacher" if args.teacher or run.policy is None else "policy"
+    mode = "stochastic" if args.stochastic else "deterministic"
+    spread = f" ± {np.std(returns, ddof=1):.1f}" if len(returns) > 1 else ""
+    print(
+        f"run {args.run_id} ({run.config.method} on {run.config.task}, {who}, {mode}): "
+        f"return {np.mean(returns):.1f}{spread} over {len(returns)} episodes"
+    )
+    return EXIT_OK
+
+
+def _render(args: argparse.Namespace) -> int:
+    from mbtrpo.replay import render_run
+
+    out = Path(args.out)
+    if out.suffix.lower() not in (".gif", ".png"):
+        _fail(f"--out {out}: write a .gif (the episode) or a .png (its last frame)")
+    run = _load_for_replay(args)
+    try:
+        frames = render_run(run, out, args.seed, args.teacher, args.stochastic)
+    except ValueError as error:
+        _fail(str(error))
+    print(f"{out}: one episode of run {args.run_id}, {frames} frames")
+    return EXIT_OK
+
+
 def _check(args: argparse.Namespace) -> int:
     from mbtrpo.store_check import check_store, quarantine
 
@@ -313,6 +414,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _summary(args)
     if args.command == "check":
         return _check(args)
+    if args.command == "evaluate":
+        return _evaluate(args)
+    if args.command == "render":
+        return _render(args)
     if args.command == "tune":
         return _tune(args)
     if args.command == "report":

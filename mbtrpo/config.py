@@ -220,6 +220,9 @@ class ExperimentConfig(StrictModel):
     """Where the dynamics model trains and the planners run: ``auto`` takes CUDA when torch sees
     a GPU (and the CPU for int8 planning). The TRPO learner always runs on the CPU, which suits
     its small MLPs. Not part of the run id: it changes float rounding, not the experiment."""
+    artifacts: Bool = True
+    """Keep what the run trained (model, cloned policy, TRPO policy) beside its rows
+    (:mod:`mbtrpo.artifacts`). Not part of the run id: it changes what is kept, not the run."""
     dynamics: DynamicsConfig = DynamicsConfig()
     random_shooting: RandomShootingConfig = RandomShootingConfig()
     effective_action: EffectiveActionConfig = EffectiveActionConfig()
@@ -317,6 +320,7 @@ class ExperimentConfig(StrictModel):
             k: v for k, v in self.model_dump(mode="json").items() if k not in self.unused_sections()
         }
         used.pop("device")  # where a run executes, not what it computes
+        used.pop("artifacts")  # what is kept, not what is computed
         for section, key, default in _HASHED_WHEN_CHANGED:
             if used.get(section, {}).get(key) == default:
                 del used[section][key]

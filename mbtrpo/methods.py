@@ -25,6 +25,7 @@ from torch import Tensor
 
 from mbtrpo.config import ExperimentConfig
 from mbtrpo.devices import resolve_device
+from mbtrpo.dynamics import DeltaDynamicsModel as DynamicsModel
 from mbtrpo.learner import (
     Evaluation,
     LearnerResult,
@@ -97,11 +98,22 @@ class Progress:
 
 
 @dataclass
+class TrainedObjects:
+    """What a method trained (None where the method has no such stage), for its artefacts."""
+
+    model: DynamicsModel | None = None
+    cloned: ClonedPolicy | None = None
+    trpo: TRPO | None = None
+
+
+@dataclass
 class MethodRows:
-    """What a method produced, as table rows (``run_id`` is added by the store)."""
+    """What a method produced: table rows (``run_id`` is added by the store) and what it
+    trained."""
 
     curves: list[CurveRow] = field(default_factory=list)
     episodes: list[EpisodeRow] = field(default_factory=list)
+    trained: TrainedObjects = field(default_factory=TrainedObjects)
 
 
 def device_of(config: ExperimentConfig) -> torch.device:
@@ -239,6 +251,7 @@ def _warm_started_trpo(
                 bc_validation_loss=epoch.validation_loss,
             )
         )
+    rows.trained.cloned = cloned
     model = build_trpo(task, learner, seeds.learner, config.transfer.log_std)
     warm_start(model, cloned)
     if learner.critic_pretraining and learner.critic_pretrain_epochs > 0:
@@ -307,6 +320,7 @@ def run_method(
     if method.planner is not None:
         teacher = teacher_of(task, config, device, progress.on_epoch)
         rows = teacher_rows(teacher)
+        rows.trained.model = teacher.model
     if not method.learner:
         return rows
 
@@ -318,6 +332,7 @@ def run_method(
         model = _warm_started_trpo(task, config, teacher, seeds, rows)
     result = train(model, task, config.learner, seeds.evaluation, progress.on_evaluation)
     learner_rows(result, spent, rows)
+    rows.trained.trpo = model
     env = model.get_env()
     if env is not None:
         env.close()

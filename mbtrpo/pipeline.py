@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from mbtrpo.artifacts import write_artifacts
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.devices import device_label
 from mbtrpo.methods import Progress, device_of, run_method
@@ -209,6 +210,9 @@ def run_experiment(
         store.write_run(run_row)
         return summarise(store, config, run_id)
 
+    # Artefacts before the runs row: a run counts as finished only once everything is written.
+    if config.artifacts:
+        run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)
     run_row |= {
         "status": "ok",
         "finished_at": dt.datetime.now(dt.UTC),

@@ -57,6 +57,7 @@ RUNS_SCHEMA = pa.schema(
         ("wall_time_s", pa.float64()),
         ("host", pa.string()),
         ("device", pa.string()),  # where the model and planners ran: "cpu", "cuda (<GPU name>)"
+        ("artifacts", pa.string()),  # the run's artefact folder, relative; null: none kept
     ]
 )
 

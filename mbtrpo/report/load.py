@@ -24,7 +24,7 @@ from mbtrpo.results import TABLES, ResultsError, ResultStore
 from mbtrpo.store_check import verify_store
 from mbtrpo.variants import Variant
 
-IGNORED_KEYS = ("seed", "experiment", "threads")
+IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
 """Configuration keys that do not make runs different settings."""
 
 LABELS = {name: method.label for name, method in METHODS.items()}

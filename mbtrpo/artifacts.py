@@ -1,0 +1,223 @@
+"""What a run trained, kept: written beside its rows, loaded back as objects.
+
+A run's artefacts live in one folder of the results directory::
+
+    artifacts/task=pothole/method=mbtrpo/<run_id>/
+        config.json          the run's full configuration (planner constants included)
+        dynamics.pt          the dynamics model with its normaliser  (methods with a teacher)
+        cloned_policy.pt     the behaviour-cloned Gaussian policy     (mbmf, mbtrpo)
+        trpo.zip             the TRPO policy in sb3's own format      (trpo, mbmf, mbtrpo)
+        vecnormalize.pkl     its observation normaliser (sb3 VecNormalize), when it has one
+
+The folder is written under a hidden temporary name and renamed into place before the run's
+``runs`` row (the commit record), whose ``artifacts`` column names it. ``artifacts: false`` in a
+configuration (or a sweep's ``base``) switches them off. :func:`load_run` reads a run back::
+
+    from mbtrpo.artifacts import load_run
+    run = load_run("results/demo", "86a1d7e53a80c051")
+    run.planner.plan(torch.tensor([5.0, 5.0]))      # the saved teacher's planner
+    run.policy.predict(run.normalise(observation))  # the saved TRPO policy
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import torch
+from sb3_contrib import TRPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.dynamics import DeltaDynamicsModel
+from mbtrpo.methods import Seeds, TrainedObjects, make_planner
+from mbtrpo.planners import Planner
+from mbtrpo.planning_model import PlanningModel
+from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.tasks import Task, make_task
+from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
+
+ARTIFACTS = "artifacts"
+
+
+def artifact_dir(task: str, method: str, run_id: str) -> Path:
+    """A run's artefact folder, relative to the results directory."""
+    return Path(ARTIFACTS) / f"task={task}" / f"method={method}" / run_id
+
+
+def write_artifacts(
+    root: Path, config: ExperimentConfig, run_id: str, trained: TrainedObjects
+) -> str:
+    """Write ``trained`` into the run's folder atomically; returns its path relative to ``root``.
+
+    An earlier folder of the same run id (an unfinished run being run again) is replaced.
+    """
+    relative = artifact_dir(config.task, config.method, run_id)
+    final = root / relative
+    final.parent.mkdir(parents=True, exist_ok=True)
+    staging = final.parent / f".{run_id}.{uuid.uuid4().hex}.tmp"
+    staging.mkdir()
+    try:
+        (staging / "config.json").write_text(config.model_dump_json(indent=2) + "\n")
+        if trained.model is not None:
+            trained.model.save(staging / "dynamics.pt")
+        if trained.cloned is not None:
+            _save_cloned(trained.cloned, staging / "cloned_policy.pt")
+        if trained.trpo is not None:
+            trained.trpo.save(staging / "trpo.zip")
+            env = trained.trpo.get_env()
+            if isinstance(env, VecNormalize):
+                env.save(str(staging / "vecnormalize.pkl"))
+        if final.exists():  # an unfinished run's folder: move it out of the way, then drop it
+            old = final.parent / f".{run_id}.{uuid.uuid4().hex}.old"
+            os.replace(final, old)
+            shutil.rmtree(old)
+        os.replace(staging, final)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+    return str(relative)
+
+
+def _save_cloned(cloned: ClonedPolicy, path: Path) -> None:
+    policy = cloned.policy
+    first = next(module for module in policy.latent if isinstance(module, torch.nn.Linear))
+    widths = [m.out_features for m in policy.latent if isinstance(m, torch.nn.Linear)]
+    torch.save(
+        {
+            "state_dim": first.in_features,
+            "action_dim": policy.mean_head.out_features,
+            "hidden_sizes": widths,
+            "log_std": float(policy.log_std[0]),
+            "state_dict": policy.state_dict(),
+            "statistics": {
+                "mean": cloned.statistics.mean,
+                "var": cloned.statistics.var,
+                "count": cloned.statistics.count,
+            },
+        },
+        path,
+    )
+
+
+def _load_cloned(path: Path) -> tuple[GaussianPolicy, ObservationStatistics]:
+    saved = torch.load(path, weights_only=True, map_location="cpu")
+    policy = GaussianPolicy(
+        saved["state_dim"], saved["action_dim"], tuple(saved["hidden_sizes"]), saved["log_std"]
+    )
+    policy.load_state_dict(saved["state_dict"])
+    stats = saved["statistics"]
+    return policy.eval(), ObservationStatistics(stats["mean"], stats["var"], int(stats["count"]))
+
+
+@dataclass
+class LoadedRun:
+    """A finished run read back: its configuration and what it trained, ready to use."""
+
+    run_id: str
+    config: ExperimentConfig
+    task: Task
+    model: DeltaDynamicsModel | None
+    """The dynamics model (CPU, eval mode); None for ``trpo``."""
+    planner: Planner | None
+    """The teacher's planner over ``model`` with the run's constants (its random stream is
+    seeded from the run's planner seed); None for ``trpo``."""
+    cloned_policy: GaussianPolicy | None
+    cloned_statistics: ObservationStatistics | None
+    policy: TRPO | None
+    """The final TRPO policy (sb3); None for teacher-only methods."""
+    normaliser: VecNormalize | None
+    """The policy's observation normaliser (statistics frozen); None without one."""
+
+    def normalise(self, observations: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+        """Observations ``[B, S]`` as the TRPO policy sees them."""
+        if self.normaliser is None:
+            return observations
+        normalised = self.normaliser.normalize_obs(observations)
+        assert isinstance(normalised, np.ndarray)
+        return normalised
+
+
+def find_run(store: ResultStore, run_id: str) -> pd.Series:
+    """The ``runs`` row of ``run_id``; :class:`ResultsError` when absent or not finished."""
+    runs = store.read("runs")
+    match = runs[runs["run_id"] == run_id]
+    if match.empty:
+        raise ResultsError(f"{store.root} holds no run {run_id}")
+    row = match.iloc[0]
+    if row["status"] != "ok":
+        raise ResultsError(f"run {run_id} did not finish (status {row['status']})")
+    return row
+
+
+def load_run(results: str | Path, run_id: str) -> LoadedRun:
+    """Load run ``run_id`` of the results directory ``results`` back as objects.
+
+    Raises :class:`ResultsError` (one line) when the run is absent, unfinished or has no
+    artefacts (written with ``artifacts: false`` or before they existed), and
+    :class:`~mbtrpo.config.ConfigError` when its task is not registered in this process
+    (import the module that registers it first).
+    """
+    store = ResultStore.open(results, create=False)
+    row = find_run(store, run_id)
+    folder = row.get("artifacts")
+    if folder is None or pd.isna(folder):
+        raise ResultsError(f"run {run_id} kept no artefacts (artifacts: false, or older mbtrpo)")
+    directory = store.root / str(folder)
+    if not directory.is_dir():
+        raise ResultsError(f"run {run_id}: its artefacts {directory} are missing")
+    config = ExperimentConfig.from_stored((directory / "config.json").read_text())
+    task = make_task(_registered(config.task))
+    model = planner = None
+    if (directory / "dynamics.pt").exists():
+        model = DeltaDynamicsModel.load(directory / "dynamics.pt").eval()
+        kind = config.method_record.planner
+        assert kind is not None
+        env = task.make_env()
+        space = env.action_space
+        env.close()
+        assert isinstance(space, gym.spaces.Box)
+        factory = make_planner(
+            kind, config, task, Seeds.of(config.seed).planner, torch.device("cpu")
+        )
+        planner = factory(
+            PlanningModel(model, config.dynamics.planning_precision),
+            torch.as_tensor(space.low, dtype=torch.float32),
+            torch.as_tensor(space.high, dtype=torch.float32),
+        )
+    cloned_policy = cloned_statistics = None
+    if (directory / "cloned_policy.pt").exists():
+        cloned_policy, cloned_statistics = _load_cloned(directory / "cloned_policy.pt")
+    policy = normaliser = None
+    if (directory / "trpo.zip").exists():
+        policy = TRPO.load(directory / "trpo.zip", device="cpu")
+        if (directory / "vecnormalize.pkl").exists():
+            venv = DummyVecEnv([_env_maker(task)])
+            normaliser = VecNormalize.load(str(directory / "vecnormalize.pkl"), venv)
+            normaliser.training = False
+    return LoadedRun(
+        run_id, config, task, model, planner, cloned_policy, cloned_statistics, policy, normaliser
+    )
+
+
+def _registered(task: str) -> str:
+    from mbtrpo.config import ConfigError
+    from mbtrpo.tasks import task_names
+
+    if task not in task_names():
+        raise ConfigError(
+            f"task {task!r} is not registered here; pass --import with the module that registers it"
+        )
+    return task
+
+
+def _env_maker(task: Task) -> Callable[[], gym.Env[Any, Any]]:
+    return lambda: task.make_env()
