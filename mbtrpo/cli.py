@@ -2,7 +2,7 @@
 
     mbtrpo run --task pothole --method eff-planner [--seed N] [--epochs N] [--no-aggregation]
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
-               [--import MODULE_OR_FILE.py ...]
+               [--import MODULE_OR_FILE.py ...] [--tensorboard DIR]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume]
     mbtrpo summary RESULTS_DIR
@@ -84,6 +84,11 @@ def _parser() -> argparse.ArgumentParser:
         help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="log the teacher's epochs, the evaluations and sb3's updates for TensorBoard",
+    )
     _add_import(run)
 
     sweep = commands.add_parser("sweep", help="run a sweep file's experiments as Ray Tune trials")
@@ -199,6 +204,12 @@ def _run(args: argparse.Namespace) -> int:
     from mbtrpo.pipeline import run_experiment
 
     _import_tasks(args.imports)
+    if args.tensorboard:
+        from mbtrpo.tracking import check_available
+
+        problem = check_available(["tensorboard"])
+        if problem is not None:
+            _fail(problem)
     overrides: dict[str, Any] = {}
     for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
         if value is not None:
@@ -229,15 +240,20 @@ def _run(args: argparse.Namespace) -> int:
         disable=args.quiet or finished,
         leave=False,
     ) as bar:
+        from mbtrpo.tasks import make_task
+
+        task = make_task(config.task)
 
         def on_epoch(metrics: EpochMetrics) -> None:
-            bar.set_postfix(
-                epoch=metrics.epoch,
-                reward=f"{metrics.reward:.0f}",
-                goals=metrics.goals,
-                collisions=metrics.collisions,
-            )
+            shown: dict[str, Any] = {"epoch": metrics.epoch, "reward": f"{metrics.reward:.0f}"}
+            if task.goal is not None:  # only the metrics the task defines
+                shown["goals"] = metrics.goals
+            if task.collision is not None:
+                shown["collisions"] = metrics.collisions
+            bar.set_postfix(shown)
             bar.update()
+            if board is not None:
+                board.on_epoch(metrics)
 
         def on_evaluation(evaluation: Evaluation) -> None:
             bar.set_postfix(
@@ -245,8 +261,23 @@ def _run(args: argparse.Namespace) -> int:
                 eval_return=f"{evaluation.return_mean:.1f}",
             )
             bar.update()
+            if board is not None:
+                board.on_evaluation(evaluation)
 
-        summary = run_experiment(config, store, Progress(on_epoch, on_evaluation))
+        board = None
+        tensorboard_dir = None
+        if args.tensorboard and not finished:
+            from mbtrpo.tracking import RunBoard
+
+            run_name = f"{config.task}-{config.method}-seed{config.seed}-{config.run_id()}"
+            board = RunBoard(Path(args.tensorboard), run_name)
+            tensorboard_dir = str(board.directory)
+        try:
+            progress = Progress(on_epoch, on_evaluation, tensorboard_dir)
+            summary = run_experiment(config, store, progress)
+        finally:
+            if board is not None:
+                board.close()
 
     if summary.status != "ok":
         print(f"{label}: failed: {summary.error}; recorded in {args.out}", file=sys.stderr)

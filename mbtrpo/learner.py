@@ -249,16 +249,20 @@ def train(
     config: LearnerConfig,
     eval_seed: int,
     on_evaluation: Callable[[Evaluation], None] | None = None,
+    tensorboard_dir: str | None = None,
 ) -> LearnerResult:
     """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
 
     The evaluation environment is reset with ``eval_seed`` before each evaluation's first
-    episode, so that every evaluation sees the same starts.
+    episode, so that every evaluation sees the same starts. With ``tensorboard_dir``, sb3 logs
+    its training statistics there (``learner_1/``).
 
     sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to
     a multiple of ``n_steps × n_envs``.
     """
     result = LearnerResult()
     callback = _Progress(task, config, eval_seed, result, on_evaluation)
-    model.learn(total_timesteps=config.timesteps, callback=callback)
+    if tensorboard_dir is not None:  # sb3's own TensorBoard logging (it draws no random numbers)
+        model.tensorboard_log = tensorboard_dir
+    model.learn(total_timesteps=config.timesteps, callback=callback, tb_log_name="learner")
     return result

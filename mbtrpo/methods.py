@@ -95,6 +95,8 @@ class Progress:
 
     on_epoch: Callable[[EpochMetrics], None] | None = None
     on_evaluation: Callable[[Evaluation], None] | None = None
+    tensorboard_dir: str | None = None
+    """Where sb3 writes the learner's TensorBoard logs (None: nowhere)."""
 
 
 @dataclass
@@ -330,7 +332,14 @@ def run_method(
     else:
         spent = teacher.pretrain_samples + len(teacher.planner_data)
         model = _warm_started_trpo(task, config, teacher, seeds, rows)
-    result = train(model, task, config.learner, seeds.evaluation, progress.on_evaluation)
+    result = train(
+        model,
+        task,
+        config.learner,
+        seeds.evaluation,
+        progress.on_evaluation,
+        progress.tensorboard_dir,
+    )
     learner_rows(result, spent, rows)
     rows.trained.trpo = model
     env = model.get_env()

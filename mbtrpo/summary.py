@@ -15,14 +15,32 @@ import pandas as pd
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
-from mbtrpo.variants import Variant
+from mbtrpo.variants import Variant, distinguishing, setting_id
 
 
-def _variant_label(run_id: str, stored_config: str) -> str:
-    try:
-        return Variant.of(ExperimentConfig.from_stored(stored_config)).label
-    except ConfigError as error:
-        raise ResultsError(f"run {run_id}: {error}") from None
+def _labels(runs: pd.DataFrame) -> list[str]:
+    """Each run's line: its variant's label, and where two settings of one experiment and
+    task share that label, the settings that tell them apart (never one merged line)."""
+    configs = []
+    for run_id, text in zip(runs["run_id"], runs["config"], strict=True):
+        try:
+            configs.append(ExperimentConfig.from_stored(str(text)))
+        except ConfigError as error:
+            raise ResultsError(f"run {run_id}: {error}") from None
+    labels = [Variant.of(config).label for config in configs]
+    settings = [setting_id(config) for config in configs]
+    groups: dict[tuple[str, str, str], dict[str, ExperimentConfig]] = {}
+    for config, label, setting in zip(configs, labels, settings, strict=True):
+        groups.setdefault((config.experiment, config.task, label), {})[setting] = config
+    suffix: dict[str, str] = {}
+    for by_setting in groups.values():
+        if len(by_setting) > 1:
+            texts = distinguishing(list(by_setting.values()))
+            suffix |= dict(zip(by_setting, texts, strict=True))
+    return [
+        f"{label} [{suffix[setting]}]" if setting in suffix else label
+        for label, setting in zip(labels, settings, strict=True)
+    ]
 
 
 def _mean_std(values: np.ndarray) -> str:
@@ -44,10 +62,7 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
     runs = runs[runs["status"] == "ok"].copy()
     if runs.empty:
         return pd.DataFrame()
-    runs["variant"] = [
-        _variant_label(str(run_id), str(text))
-        for run_id, text in zip(runs["run_id"], runs["config"], strict=True)
-    ]
+    runs["variant"] = _labels(runs)
     curves = store.read("curves")
     curves = curves[curves["stage"] == Stage.TEACHER]
     episodes = store.read("episodes")

@@ -30,6 +30,7 @@ from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
+from mbtrpo.tracking import tune_callbacks
 from mbtrpo.trial import run_trial
 
 if TYPE_CHECKING:
@@ -135,6 +136,12 @@ def _trial(params: dict[str, Any]) -> None:
             "error": summary.error or "",
         }
     )
+
+
+def _trial_name(trial: Any) -> str:
+    """``task/method/seedN`` (and the run id): what a tracker shows for the trial."""
+    config = ExperimentConfig.model_validate_json(trial.config["config"])
+    return f"{config.task}/{config.method}/seed{config.seed}/{config.run_id()}"
 
 
 def _label(config: ExperimentConfig) -> str:
@@ -258,13 +265,17 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
         tune_config=tune.TuneConfig(
             reuse_actors=False,
             trial_dirname_creator=lambda trial: f"trial-{trial.trial_id}",
+            trial_name_creator=_trial_name,
         ),
         run_config=tune.RunConfig(
             name=f"{sweep.name}-{stamp}",
             storage_path=str(Path(out) / "_tune"),
             failure_config=tune.FailureConfig(max_failures=sweep.max_failures),
             verbose=0,
-            callbacks=[_progress_callback(len(todo))],
+            callbacks=[
+                _progress_callback(len(todo)),
+                *tune_callbacks(sweep.tracking, Path(out), sweep.name, sweep.mlflow_tracking_uri),
+            ],
         ),
     )
     grid = tuner.fit()

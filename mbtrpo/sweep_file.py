@@ -16,6 +16,7 @@ A sweep file looks like::
     cpus_per_trial: 1
     gpus_per_trial: 0               # e.g. 0.25: four trials share a GPU (with device auto/cuda)
     max_failures: 2                 # retries of a trial whose worker dies
+    tracking: [mlflow]              # live tracking: tensorboard, mlflow (Ray Tune's callbacks)
 
 Every problem — a missing or unreadable file, bad YAML, an unknown key, a bad value, a config
 value that the experiment configuration rejects — raises :class:`SweepFileError` with a one-line
@@ -35,6 +36,7 @@ from pydantic import Field, ValidationError
 from mbtrpo.config import ConfigError, ExperimentConfig, build_from_base
 from mbtrpo.method_table import MethodName
 from mbtrpo.strict_yaml import InputError, Int, StrictModel, describe, read_yaml_mapping
+from mbtrpo.tracking import Tracker, check_available
 
 
 class SweepFileError(InputError):
@@ -70,6 +72,10 @@ class SweepSpec(StrictModel):
     gpus_per_trial: float = Field(0.0, ge=0)
     """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
     max_failures: Int = Field(2, ge=0, le=100)
+    tracking: list[Tracker] = Field(default_factory=list)
+    """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``."""
+    mlflow_tracking_uri: str | None = None
+    """MLflow's tracking URI; default ``MLFLOW_TRACKING_URI``, else a file store in OUT/mlruns."""
 
 
 def read_spec_file(path: Path, what: str) -> dict[str, Any]:
@@ -123,6 +129,8 @@ class Sweep:
         cpus_per_trial: float,
         max_failures: int,
         gpus_per_trial: float = 0.0,
+        tracking: list[str] | None = None,
+        mlflow_tracking_uri: str | None = None,
     ) -> None:
         self.name = name
         self.configs = configs
@@ -131,6 +139,8 @@ class Sweep:
         self.cpus_per_trial = cpus_per_trial
         self.gpus_per_trial = gpus_per_trial
         self.max_failures = max_failures
+        self.tracking = tracking or []
+        self.mlflow_tracking_uri = mlflow_tracking_uri
 
 
 def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:
@@ -166,6 +176,9 @@ def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
         spec = SweepSpec.model_validate(values)
     except ValidationError as error:
         raise SweepFileError(f"sweep file {path}: {describe(error)}") from None
+    unavailable = check_available(list(spec.tracking))
+    if unavailable is not None:
+        raise SweepFileError(f"sweep file {path}: {unavailable}")
     imports = [
         str((path.parent / entry).resolve()) if entry.endswith(".py") else entry
         for entry in spec.imports
@@ -188,4 +201,6 @@ def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
         spec.cpus_per_trial,
         spec.max_failures,
         spec.gpus_per_trial,
+        list(spec.tracking),
+        spec.mlflow_tracking_uri,
     )

@@ -45,6 +45,7 @@ from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, connect
 from mbtrpo.sweep_file import SAFE_NAME, SweepFileError, import_task_modules, read_spec_file
+from mbtrpo.tracking import Tracker, check_available, tune_callbacks
 from mbtrpo.trial import run_trial
 
 if TYPE_CHECKING:
@@ -107,6 +108,9 @@ class TuneSpec(StrictModel):
     cpus_per_trial: float = Field(1.0, gt=0)
     gpus_per_trial: float = Field(0.0, ge=0)
     """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
+    tracking: list[Tracker] = Field(default_factory=list)
+    """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``."""
+    mlflow_tracking_uri: str | None = None
 
 
 def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
@@ -127,6 +131,9 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
         spec = TuneSpec.model_validate(values)
     except ValidationError as error:
         raise SweepFileError(f"tune file {path}: {describe(error)}") from None
+    unavailable = check_available(list(spec.tracking))
+    if unavailable is not None:
+        raise SweepFileError(f"tune file {path}: {unavailable}")
     import_task_modules(spec.imports, path.parent)
     space = {}
     for key, distribution in spec.search_space.items():
@@ -279,7 +286,14 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
                 scheduler=scheduler,
                 num_samples=spec.budget.trials,
             ),
-            run_config=tune.RunConfig(name=spec.name, storage_path=str(root / "_tune"), verbose=1),
+            run_config=tune.RunConfig(
+                name=spec.name,
+                storage_path=str(root / "_tune"),
+                verbose=1,
+                callbacks=tune_callbacks(
+                    list(spec.tracking), root, spec.name, spec.mlflow_tracking_uri
+                ),
+            ),
         )
     grid = tuner.fit()
     _write_outcome(root, spec, grid)

@@ -8,13 +8,23 @@ One definition for the summary table, the report's selections and the analysis s
 
 A variant's label is the method's name with each switch away from its default in brackets, for
 example ``eff-planner (no aggregation)`` or ``trpo (log std 0)``.
+
+A *setting* is finer: the whole configuration without the seed, the experiment name, the thread
+count, the artefact switch and the sections the method never reads. Runs of one setting differ
+only by seed; only they are averaged together (:func:`setting_of`, :func:`distinguishing`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
+from typing import Any
 
 from mbtrpo.config import ExperimentConfig, LearnerConfig, TeacherConfig
+
+IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
+"""Configuration keys that do not make runs different settings."""
 
 _DEFAULT_AGGREGATION = TeacherConfig().aggregation
 _DEFAULT_CRITIC_PRETRAINING = LearnerConfig().critic_pretraining
@@ -70,3 +80,35 @@ class Variant:
         """``method`` or ``method (mark, mark)``."""
         marks = self.marks
         return f"{self.method} ({', '.join(marks)})" if marks else self.method
+
+
+def setting_of(config: ExperimentConfig) -> dict[str, Any]:
+    """The configuration that makes runs comparable: no seed, experiment, threads, unused parts."""
+    values = json.loads(config.canonical_json())
+    unused = config.unused_sections()
+    return {k: v for k, v in values.items() if k not in IGNORED_KEYS and k not in unused}
+
+
+def setting_id(config: ExperimentConfig) -> str:
+    """A short id of :func:`setting_of` (8 hex digits), shown in the report."""
+    canonical = json.dumps(setting_of(config), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()[:8]
+
+
+def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            flat |= _flat(value, f"{prefix}{key}.")
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def distinguishing(configs: list[ExperimentConfig]) -> list[str]:
+    """For settings that share a variant label: each one's settings that differ among them,
+    as ``key=value`` text (empty text for a single setting)."""
+    flats = [_flat(setting_of(config)) for config in configs]
+    keys = sorted({key for flat in flats for key in flat})
+    differing = [k for k in keys if len({json.dumps(f.get(k)) for f in flats}) > 1]
+    return [", ".join(f"{k}={json.dumps(f.get(k))}" for k in differing) for f in flats]

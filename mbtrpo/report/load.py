@@ -9,8 +9,6 @@ of one setting differ only by seed, and only such runs are averaged together.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,10 +20,7 @@ from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.method_table import MBMF, MBTRPO, METHODS, TRPO
 from mbtrpo.results import TABLES, ResultsError, ResultStore
 from mbtrpo.store_check import verify_store
-from mbtrpo.variants import Variant
-
-IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
-"""Configuration keys that do not make runs different settings."""
+from mbtrpo.variants import Variant, setting_id
 
 LABELS = {name: method.label for name, method in METHODS.items()}
 """How the report names each method (the paper's names; :mod:`mbtrpo.method_table`)."""
@@ -45,19 +40,6 @@ class ReportData:
     """Runs whose status is not ``ok``."""
     curves: pd.DataFrame
     episodes: pd.DataFrame
-
-
-def setting_of(config: ExperimentConfig) -> dict[str, Any]:
-    """The configuration that makes runs comparable: no seed, experiment, threads, unused parts."""
-    values = json.loads(config.canonical_json())
-    unused = config.unused_sections()
-    return {k: v for k, v in values.items() if k not in IGNORED_KEYS and k not in unused}
-
-
-def setting_id(config: ExperimentConfig) -> str:
-    """A short id of :func:`setting_of` (8 hex digits), shown in the report."""
-    canonical = json.dumps(setting_of(config), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canonical.encode()).hexdigest()[:8]
 
 
 def _stored(run_id: Any, text: Any) -> ExperimentConfig:

@@ -11,7 +11,8 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.method_table import MBMF, MBTRPO, TRPO
 from mbtrpo.report.document import Block, Bullets, Code, Heading, Paragraph, Table
 from mbtrpo.report.learning import TaskLearners, aggregate_table, improvement_table, transfer_table
-from mbtrpo.report.load import ReportData, Selection, setting_of
+from mbtrpo.report.load import ReportData, Selection
+from mbtrpo.variants import setting_of
 
 
 def _join(values: Sequence[object]) -> str:

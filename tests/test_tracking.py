@@ -1,0 +1,57 @@
+"""Live tracking: TensorBoard for a run, MLflow through Ray Tune's callback for a sweep."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from mbtrpo.cli import main
+from tests.conftest import TINY_CLI_FLAGS
+from tests.sweep_helpers import REPO, write_sweep
+
+
+def test_a_run_logs_teacher_epochs_evaluations_and_sb3_updates(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    board = tmp_path / "tb"
+    argv = ["run", "--method", "mbtrpo", "--epochs", "2", "--out", str(tmp_path / "r")]
+    assert main([*argv, "--quiet", "--tensorboard", str(board), *TINY_CLI_FLAGS]) == 0
+    (run_dir,) = board.iterdir()
+    assert run_dir.name.startswith("pothole-mbtrpo-seed0-")
+    ours = EventAccumulator(str(run_dir)).Reload()
+    assert [e.step for e in ours.Scalars("teacher/reward")] == [1, 2]
+    assert [e.step for e in ours.Scalars("learner/eval_return_mean")] == [0, 256, 512]
+    (sb3_dir,) = [p for p in run_dir.iterdir() if p.is_dir()]  # sb3's own: learner_1
+    sb3 = EventAccumulator(str(sb3_dir)).Reload()
+    assert any(tag.startswith("train/") for tag in sb3.Tags()["scalars"])
+
+
+def test_a_sweep_with_mlflow_leaves_one_mlflow_run_per_trial(tmp_path: Path) -> None:
+    grid = {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0, 1]}
+    uri = (tmp_path / "mlruns").as_uri()
+    path = write_sweep(
+        tmp_path / "tracked.yaml", [grid], tracking=["mlflow"], mlflow_tracking_uri=uri
+    )
+    env = {**os.environ, "MLFLOW_ALLOW_FILE_STORE": "true"}
+    finished = subprocess.run(
+        [sys.executable, "-m", "mbtrpo", "sweep", str(path), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=REPO,
+        env=env,
+    )
+    assert finished.returncode == 0, finished.stdout + finished.stderr
+
+    os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(uri)
+    experiment = client.get_experiment_by_name("tracked")
+    assert experiment is not None
+    runs = client.search_runs([experiment.experiment_id])
+    names = sorted(run.info.run_name for run in runs)
+    assert len(runs) == 2
+    assert names[0].startswith("pothole/rs-planner/seed0/")
+    assert names[1].startswith("pothole/rs-planner/seed1/")
+    assert all("goals" in run.data.metrics for run in runs)
