@@ -85,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(
+        "--force", action="store_true", help="run again even if this configuration is finished"
+    )
+    run.add_argument(
         "--tensorboard",
         metavar="DIR",
         help="log the teacher's epochs, the evaluations and sb3's updates for TensorBoard",
@@ -232,7 +235,17 @@ def _run(args: argparse.Namespace) -> int:
 
     label = f"{config.method} on {config.task} (seed {config.seed})"
     # No bar for a run that is already finished: it would only flash before the summary line.
-    finished = store.is_finished(config.task, config.method, config.run_id())
+    finished = store.is_finished(config.task, config.method, config.run_id()) and not args.force
+    if finished:
+        from mbtrpo.pipeline import code_version
+
+        run = store.read_run("runs", config.task, config.method, config.run_id()).iloc[0]
+        if str(run["code_version"]) != code_version():
+            print(
+                f"note: run {config.run_id()} was made by code {run['code_version']}, this is "
+                f"{code_version()}; --force runs it again",
+                file=sys.stderr,
+            )
     with tqdm(
         total=_progress_total(config),
         desc=label,
@@ -274,7 +287,7 @@ def _run(args: argparse.Namespace) -> int:
             tensorboard_dir = str(board.directory)
         try:
             progress = Progress(on_epoch, on_evaluation, tensorboard_dir)
-            summary = run_experiment(config, store, progress)
+            summary = run_experiment(config, store, progress, force=args.force)
         finally:
             if board is not None:
                 board.close()

@@ -33,7 +33,40 @@ from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 from mbtrpo.tasks import make_task
 
-PACKAGES = ("mbtrpo", "torch", "gymnasium", "numpy", "pandas", "pyarrow", "pydantic")
+PACKAGES = (
+    "mbtrpo",
+    "torch",
+    "gymnasium",
+    "mujoco",
+    "numpy",
+    "scipy",
+    "pandas",
+    "pyarrow",
+    "pydantic",
+    "stable-baselines3",
+    "sb3-contrib",
+    "ray",
+    "optuna",
+)
+CPU_FEATURES = ("avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile")
+"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic)."""
+
+
+def cpu_description() -> str:
+    """The CPU model and its vector extensions, e.g. ``Intel Xeon ... (avx2, avx512f)``."""
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:
+        pass
+    present = [flag for flag in CPU_FEATURES if flag in flags]
+    return f"{model} ({', '.join(present)})" if present else model
 
 
 @functools.cache
@@ -56,8 +89,9 @@ def code_version() -> str:
 
 @functools.cache
 def package_versions() -> str:
-    """JSON object of the versions of Python and the packages that shape the results."""
-    versions = {"python": platform.python_version()}
+    """JSON object of the versions of Python and the packages that shape the results, and of
+    the CPU (``cpu``: runs on different CPUs differ in speed, and int8 kernels differ)."""
+    versions = {"python": platform.python_version(), "cpu": cpu_description()}
     for package in PACKAGES:
         try:
             versions[package] = metadata.version(package)
@@ -179,14 +213,16 @@ def run_experiment(
     config: ExperimentConfig,
     store: ResultStore,
     progress: Progress | None = None,
+    force: bool = False,
 ) -> RunSummary:
-    """Run ``config`` and write its rows to ``store``; a finished run is not run again.
+    """Run ``config`` and write its rows to ``store``; a finished run is not run again unless
+    ``force`` (its files and artefacts are then replaced, each atomically, never duplicated).
 
     A run that raises is recorded with status ``failed`` and its error (no curves or episodes)
     and reported in the summary; interrupting it (Ctrl-C) writes nothing.
     """
     run_id = config.run_id()
-    if store.is_finished(config.task, config.method, run_id):
+    if not force and store.is_finished(config.task, config.method, run_id):
         return dataclasses.replace(summarise(store, config, run_id), skipped=True)
 
     torch.set_num_threads(config.threads)

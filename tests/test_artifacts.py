@@ -112,3 +112,26 @@ def test_a_user_task_runs_from_the_command_line(tmp_path: Path, capsys) -> None:
     printed = capsys.readouterr().out
     assert "eff-planner on pendulum" in printed
     assert "goal" not in printed and "collision" not in printed  # Pendulum defines neither
+
+
+def test_force_runs_a_finished_run_again_replacing_its_rows(tmp_path: Path, capsys) -> None:
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "r"
+    argv = ["run", "--method", "rs-planner", "--epochs", "1", "--out", str(out), "--quiet"]
+    assert main([*argv, *TINY_CLI_FLAGS]) == 0
+    (runs_file,) = (out / "runs").rglob("*.parquet")
+    table = pq.read_table(runs_file)
+    index = table.schema.get_field_index("code_version")
+    pq.write_table(table.set_column(index, "code_version", [["an-older-commit"]]), runs_file)
+    capsys.readouterr()
+    assert main([*argv, *TINY_CLI_FLAGS]) == 0
+    captured = capsys.readouterr()
+    assert "already finished" in captured.out
+    assert "was made by code an-older-commit" in captured.err and "--force" in captured.err
+    assert main([*argv, *TINY_CLI_FLAGS, "--force"]) == 0
+    assert "already finished" not in capsys.readouterr().out
+    runs = pd.read_parquet(out / "runs")
+    assert len(runs) == 1 and runs["code_version"].iloc[0] != "an-older-commit"
+    curves = pd.read_parquet(out / "curves")
+    assert not curves.duplicated(["run_id", "stage", "step"]).any()
