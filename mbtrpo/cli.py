@@ -277,6 +277,11 @@ def _run(args: argparse.Namespace) -> int:
             if board is not None:
                 board.on_evaluation(evaluation)
 
+        pretrain_epochs = config.dynamics.pretrain_epochs
+
+        def on_pretrain_epoch(epoch: int, loss: float) -> None:
+            bar.set_postfix(model_pretraining=f"{epoch}/{pretrain_epochs}", loss=f"{loss:.3f}")
+
         board = None
         tensorboard_dir = None
         if args.tensorboard and not finished:
@@ -286,7 +291,7 @@ def _run(args: argparse.Namespace) -> int:
             board = RunBoard(Path(args.tensorboard), run_name)
             tensorboard_dir = str(board.directory)
         try:
-            progress = Progress(on_epoch, on_evaluation, tensorboard_dir)
+            progress = Progress(on_epoch, on_evaluation, tensorboard_dir, on_pretrain_epoch)
             summary = run_experiment(config, store, progress, force=args.force)
         finally:
             if board is not None:

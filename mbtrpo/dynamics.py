@@ -7,6 +7,8 @@ statistics are buffers of the module, recomputed from the training data at every
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,6 +122,7 @@ def fit(
     epochs: int,
     generator: torch.Generator,
     optimizer: torch.optim.Optimizer | None = None,
+    on_epoch: Callable[[int, float], None] | None = None,
 ) -> FitResult:
     """Train ``model`` on ``data`` for ``epochs`` passes of shuffled minibatches (Equation 2).
 
@@ -128,7 +131,8 @@ def fit(
     inputs and targets, as in the paper's preprocessing. Passing the same ``optimizer`` across
     calls keeps Adam's moments when fine-tuning. Training runs on the model's device; the
     shuffling and the noise are drawn from the CPU ``generator`` whatever the device, so that a
-    seed draws the same numbers everywhere.
+    seed draws the same numbers everywhere. ``on_epoch(epoch, loss)`` is called after each pass
+    (1-based), for progress.
     """
     if len(data) == 0:
         raise ValueError("cannot fit the dynamics model on an empty data set")
@@ -151,10 +155,11 @@ def fit(
         return nn.functional.mse_loss(model(x), y)
 
     model.train()
-    losses = list(
-        minibatch_epochs(len(data), config.batch_size, epochs, generator, optimizer, loss_of)
-    )
-    last_epoch_loss = losses[-1]
+    last_epoch_loss = math.nan
+    passes = minibatch_epochs(len(data), config.batch_size, epochs, generator, optimizer, loss_of)
+    for epoch, last_epoch_loss in enumerate(passes, start=1):
+        if on_epoch is not None:
+            on_epoch(epoch, last_epoch_loss)
     model.eval()
     return FitResult(epochs=epochs, final_loss=last_epoch_loss)
 

@@ -97,6 +97,8 @@ class Progress:
     on_evaluation: Callable[[Evaluation], None] | None = None
     tensorboard_dir: str | None = None
     """Where sb3 writes the learner's TensorBoard logs (None: nowhere)."""
+    on_pretrain_epoch: Callable[[int, float], None] | None = None
+    """Called with (pass, loss) after each pass of the dynamics model's pretraining."""
 
 
 @dataclass
@@ -150,6 +152,7 @@ def teacher_of(
     config: ExperimentConfig,
     device: torch.device | None = None,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
+    on_pretrain_epoch: Callable[[int, float], None] | None = None,
 ) -> TeacherResult:
     """Run ``config.method``'s teacher on ``task`` (the method must have one); ``device``
     defaults to :func:`device_of` ``config``."""
@@ -170,6 +173,7 @@ def teacher_of(
         device,
         seeds.teacher(),
         on_epoch,
+        on_pretrain_epoch,
     )
 
 
@@ -320,7 +324,7 @@ def run_method(
     teacher = None
     rows = MethodRows()
     if method.planner is not None:
-        teacher = teacher_of(task, config, device, progress.on_epoch)
+        teacher = teacher_of(task, config, device, progress.on_epoch, progress.on_pretrain_epoch)
         rows = teacher_rows(teacher)
         rows.trained.model = teacher.model
     if not method.learner:

@@ -149,7 +149,8 @@ def _label(config: ExperimentConfig) -> str:
 
 
 def _progress_callback(total: int) -> Any:
-    """A Tune callback printing one line per trial event (the live view)."""
+    """A Tune callback printing one line per trial event (the live view): start, every teacher
+    epoch and learner evaluation, retry, end."""
     from ray import tune
 
     class Lines(tune.Callback):
@@ -164,6 +165,22 @@ def _progress_callback(total: int) -> Any:
             self, iteration: int, trials: list[Any], trial: Any, **info: Any
         ) -> None:
             self._say(trial, "started")
+
+        def on_trial_result(
+            self, iteration: int, trials: list[Any], trial: Any, result: dict[str, Any], **info: Any
+        ) -> None:
+            if result.get("stage") == str(Stage.TEACHER):
+                self._say(
+                    trial,
+                    f"epoch {result['epoch']}: reward {result['reward']:.0f}, "
+                    f"goals {result['goals']}, collisions {result['collisions']}",
+                )
+            elif result.get("stage") == str(Stage.LEARNER):
+                self._say(
+                    trial,
+                    f"{result['learner_samples']} TRPO steps: eval return "
+                    f"{result['eval_return']:.1f}",
+                )
 
         def on_trial_recover(
             self, iteration: int, trials: list[Any], trial: Any, **info: Any

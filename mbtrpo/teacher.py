@@ -129,8 +129,15 @@ class _Model:
     generator: torch.Generator
     config: DynamicsConfig
 
-    def fit(self, data: Transitions, epochs: int) -> FitResult:
-        return fit(self.network, data, self.config, epochs, self.generator, self.optimizer)
+    def fit(
+        self,
+        data: Transitions,
+        epochs: int,
+        on_epoch: Callable[[int, float], None] | None = None,
+    ) -> FitResult:
+        return fit(
+            self.network, data, self.config, epochs, self.generator, self.optimizer, on_epoch
+        )
 
 
 def _pretrained_model(
@@ -139,6 +146,7 @@ def _pretrained_model(
     config: DynamicsConfig,
     device: torch.device,
     seeds: TeacherSeeds,
+    on_pretrain_epoch: Callable[[int, float], None] | None,
 ) -> tuple[_Model, FitResult]:
     """A new model on ``device``, fitted to D_rand (no fit when D_rand is empty)."""
     state_dim = int(random_data.states.shape[1])
@@ -152,7 +160,7 @@ def _pretrained_model(
     )
     if len(random_data) == 0:
         return model, FitResult(epochs=0, final_loss=math.nan)
-    return model, model.fit(random_data, config.pretrain_epochs)
+    return model, model.fit(random_data, config.pretrain_epochs, on_pretrain_epoch)
 
 
 @dataclass
@@ -259,6 +267,7 @@ def run_teacher(
     device: torch.device,
     seeds: TeacherSeeds,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
+    on_pretrain_epoch: Callable[[int, float], None] | None = None,
 ) -> TeacherResult:
     """Run the model-based teacher on ``task``; deterministic per seeds.
 
@@ -271,11 +280,14 @@ def run_teacher(
         device: where the model trains and the planner runs.
         seeds: the random streams.
         on_epoch: called with each epoch's metrics as it ends.
+        on_pretrain_epoch: called with (pass, loss) after each pass of the model's pretraining.
     """
     env = task.make_env()
     action_low, action_high = _box_bounds(env)
     random_data = collect_random(env, pretrain_samples, seeds.random_data)
-    model, pretrain = _pretrained_model(random_data, action_low.shape[0], dynamics, device, seeds)
+    model, pretrain = _pretrained_model(
+        random_data, action_low.shape[0], dynamics, device, seeds, on_pretrain_epoch
+    )
     # The planners call the model's planning form, re-derived after every fit.
     planning_model = PlanningModel(model.network, dynamics.planning_precision)
     planner = make_planner(planning_model, action_low.to(device), action_high.to(device))

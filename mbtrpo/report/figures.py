@@ -29,7 +29,18 @@ from mbtrpo.report.series import (
 
 COLOURS = {name: method.colour for name, method in METHODS.items()}
 TASK_NAMES = {"pothole": "Pothole", "halfcheetah": "HalfCheetah"}
-EPOCH_AXIS = "epoch (512 real steps each)"
+
+
+def _epoch_steps(selections: list[Selection]) -> str:
+    """The epoch length of the planner runs behind a figure, as text (``512``, ``256 or 512``)."""
+    lengths = sorted({int(n) for s in selections if not s.empty for n in s.runs["steps_per_epoch"]})
+    return " or ".join(str(n) for n in lengths) if lengths else "512"
+
+
+def _epoch_axis(selections: list[Selection]) -> str:
+    return f"epoch ({_epoch_steps(selections)} real steps each)"
+
+
 BAND_TEXT = "lines: mean over seeds; bands: 95% stratified bootstrap interval of that mean"
 
 
@@ -131,14 +142,15 @@ def planner_reward(data: ReportData, task: str, key: str, out: Path) -> FigureRe
             lines.append(_Line(b, COLOURS[TRPO.name]))
     title = f"Fig. {key[3:]} — {name}: reward per epoch"
     caption = (
-        f"{title}. Summed real reward of each epoch of 512 real steps; {BAND_TEXT} "
+        f"{title}. Summed real reward of each epoch of {_epoch_steps(planners)} real steps; "
+        f"{BAND_TEXT} "
         f"(seeds — {_seed_text([*planners, trpo]) or 'none'}; the paper used 3). "
         "The planners' epochs come after the random samples that pretrained their model "
         "(not counted on this axis). TRPO has no per-step rewards in the results: its curve "
         "spreads each training episode's return evenly over the episode's steps and sums it per "
         "512 samples of TRPO's counter, over the planners' epochs."
     )
-    axes = (EPOCH_AXIS, "summed real reward per epoch")
+    axes = (_epoch_axis(planners), "summed real reward per epoch")
     return _finish(key, title, caption, [*planners, trpo], lines, axes, notes, out)
 
 
@@ -153,12 +165,13 @@ def aggregation(data: ReportData, out: Path) -> FigureResult:
             lines.append(_Line(b, colour))
     title = "Fig. 6 — Pothole: aggregation"
     caption = (
-        f"{title}. Effective-action planner, summed real reward per epoch of 512 real steps, "
+        f"{title}. Effective-action planner, summed real reward per epoch of "
+        f"{_epoch_steps([with_agg, without])} real steps, "
         f"model fine-tuned on D_rand ∪ D_RL or on D_RL alone; {BAND_TEXT} "
         f"(seeds — {_seed_text([with_agg, without]) or 'none'}; the paper used 3)."
     )
     notes = _missing([with_agg, without])
-    axes = (EPOCH_AXIS, "summed real reward per epoch")
+    axes = (_epoch_axis([with_agg, without]), "summed real reward per epoch")
     return _finish("fig6", title, caption, [with_agg, without], lines, axes, notes, out)
 
 
@@ -173,11 +186,12 @@ def collisions(data: ReportData, out: Path) -> FigureResult:
     title = "Fig. 7 — Pothole: collisions per epoch"
     caption = (
         f"{title}. Real steps with a collision (wall contact or inside a pothole) in each epoch "
-        f"of 512 real steps; {BAND_TEXT} (seeds — {_seed_text(planners) or 'none'}; the paper "
+        f"of {_epoch_steps(planners)} real steps; {BAND_TEXT} (seeds — "
+        f"{_seed_text(planners) or 'none'}; the paper "
         "used 3)."
     )
     notes = _missing(planners)
-    axes = (EPOCH_AXIS, "collision steps per epoch")
+    axes = (_epoch_axis(planners), "collision steps per epoch")
     return _finish("fig7", title, caption, planners, lines, axes, notes, out)
 
 
