@@ -104,6 +104,11 @@ def _parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="finish a sweep that was started before"
     )
     sweep.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the runs finished and to run, estimate their CPU time; run nothing",
+    )
+    sweep.add_argument(
         "--shared-storage",
         action="store_true",
         help="--out is a mount that every cluster node reaches",
@@ -334,11 +339,60 @@ def _sweep(args: argparse.Namespace) -> int:
     try:
         sweep = load_sweep(args.file)
         out = args.out or f"results/{sweep.name}"
+        if args.dry_run:
+            return _dry_run(sweep, out)
         outcome = run_sweep(sweep, out, args.address, args.resume, args.shared_storage)
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
     print_summary(str(Path(out).resolve()), outcome)
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
+
+
+def _dry_run(sweep: Any, out: str) -> int:
+    """List what a sweep would run and estimate its CPU time; writes nothing, starts no Ray."""
+    import os
+
+    import pandas as pd
+
+    from mbtrpo.estimate import estimate_seconds, rates_from
+    from mbtrpo.tasks import make_task
+
+    root = Path(out)
+    if root.exists():
+        try:
+            store = ResultStore.open(root, create=False)
+            verify_store(store.root)
+            runs = store.read("runs")
+        except ResultsError as error:
+            _fail(str(error))
+    else:
+        runs = pd.DataFrame({"run_id": [], "status": [], "config": [], "wall_time_s": []})
+    status = dict(zip(runs["run_id"], runs["status"], strict=True))
+    pretrain = {c.task: make_task(c.task).pretrain_samples for c in sweep.configs}
+    rates = rates_from(runs, pretrain)
+    total, sources, rows = 0.0, set(), []
+    for config in sweep.configs:
+        done = status.get(config.run_id()) == "ok"
+        seconds, used = (
+            (0.0, []) if done else estimate_seconds(config, rates, pretrain[config.task])
+        )
+        total += seconds
+        sources |= set(used)
+        state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
+        rows.append(
+            f"  {config.task}/{config.method}/seed{config.seed} ({config.run_id()}): {state}"
+        )
+    print(f"sweep {sweep.name}: {len(sweep.configs)} runs; results in {root}")
+    print("\n".join(rows))
+    for source in sorted(sources):
+        print(f"  rate: {source}")
+    cores = os.cpu_count() or 1
+    slots = max(1, int(cores // sweep.cpus_per_trial))
+    print(
+        f"estimate: {total / 3600:.1f} CPU-hours, about {total / 3600 / slots:.1f} h here "
+        f"({slots} trials at a time on {cores} cores); rough: see mbtrpo/estimate.py"
+    )
+    return EXIT_OK
 
 
 def _tune(args: argparse.Namespace) -> int:

@@ -3,9 +3,11 @@
 from pathlib import Path
 
 import pytest
+import yaml
 
 from mbtrpo.cli import main
 from mbtrpo.sweep_file import SweepFileError, load_sweep
+from tests.conftest import TINY
 from tests.sweep_helpers import REPO, write_sweep
 
 
@@ -157,3 +159,28 @@ def test_a_trial_size_no_node_holds_is_refused(monkeypatch) -> None:
         check_resources(1000, 0)
     with pytest.raises(SweepError, match="gpus_per_trial 2: no node has that many GPUs"):
         check_resources(1, 2)
+
+
+def test_dry_run_lists_finished_and_pending_runs_and_writes_nothing(tmp_path: Path, capsys) -> None:
+    from tests.conftest import TINY_CLI_FLAGS
+
+    out = tmp_path / "out"
+    argv = ["run", "--method", "rs-planner", "--epochs", "1", "--out", str(out), "--quiet"]
+    assert main([*argv, *TINY_CLI_FLAGS, "--set", "experiment=dry"]) == 0
+    spec = {
+        "name": "dry",
+        "base": {k: v for k, v in TINY.items() if k != "teacher.epochs"} | {"teacher.epochs": 1},
+        "grids": [{"tasks": ["pothole"], "methods": ["rs-planner", "trpo"], "seeds": [0]}],
+    }
+    path = tmp_path / "dry.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    before = sorted(out.rglob("*"))
+    capsys.readouterr()
+    assert main(["sweep", str(path), "--out", str(out), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "pothole/rs-planner/seed0" in printed and ": finished" in printed
+    assert "pothole/trpo/seed0" in printed and "to run, ~" in printed
+    assert "random_shooting on pothole" not in printed  # only the rates of runs to run
+    assert "TRPO on pothole: 0.67 ms/step (default)" in printed
+    assert "estimate:" in printed and "CPU-hours" in printed
+    assert sorted(out.rglob("*")) == before
