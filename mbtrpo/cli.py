@@ -33,9 +33,9 @@ from mbtrpo.config import (
     read_config_file,
 )
 from mbtrpo.method_table import METHODS
-from mbtrpo.results import ResultsError, ResultStore
-from mbtrpo.store_check import verify_store
 
+# The results modules (pyarrow, pandas) and the stages (torch) load inside the commands that
+# use them, so that `mbtrpo --help` and bad-input errors come back at once.
 if TYPE_CHECKING:
     from mbtrpo.learner import Evaluation
     from mbtrpo.teacher import EpochMetrics
@@ -210,6 +210,8 @@ def _progress_total(config: ExperimentConfig) -> int:
 def _run(args: argparse.Namespace) -> int:
     from mbtrpo.methods import Progress, device_of
     from mbtrpo.pipeline import run_experiment
+    from mbtrpo.results import ResultsError, ResultStore
+    from mbtrpo.store_check import verify_store
 
     _import_tasks(args.imports)
     if args.tensorboard:
@@ -355,6 +357,8 @@ def _dry_run(sweep: Any, out: str) -> int:
     import pandas as pd
 
     from mbtrpo.estimate import estimate_seconds, rates_from
+    from mbtrpo.results import ResultsError, ResultStore
+    from mbtrpo.store_check import verify_store
     from mbtrpo.tasks import make_task
 
     root = Path(out)
@@ -413,6 +417,8 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _summary(args: argparse.Namespace) -> int:
+    from mbtrpo.results import ResultsError, ResultStore
+    from mbtrpo.store_check import verify_store
     from mbtrpo.summary import format_summary, summary_table
 
     try:
@@ -427,6 +433,7 @@ def _summary(args: argparse.Namespace) -> int:
 
 def _load_for_replay(args: argparse.Namespace) -> Any:
     from mbtrpo.artifacts import load_run
+    from mbtrpo.results import ResultsError
 
     _import_tasks(args.imports)
     if args.seed < 0:
@@ -475,6 +482,7 @@ def _render(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from mbtrpo.results import ResultsError, ResultStore
     from mbtrpo.store_check import check_store, quarantine
 
     try:

@@ -20,9 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 from torch import Tensor
 
+from mbtrpo.environments import HALFCHEETAH_ENV_ID
 from mbtrpo.tasks.base import Task
 
-ENV_ID = "mbtrpo/HalfCheetah-v5"
+ENV_ID = HALFCHEETAH_ENV_ID
 CONTROL_COST_WEIGHT = 0.1
 FORWARD_REWARD_WEIGHT = 1.0
 VELOCITY_INDEX = 17

@@ -9,10 +9,11 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from mbtrpo.environments import POTHOLE_ENV_ID
 from mbtrpo.tasks.base import Task
 from mbtrpo.tasks.pothole_env import COLLISION_PENALTY, WORLD_SIZE, PotholeLayout
 
-ENV_ID = "mbtrpo/Pothole-v0"
+ENV_ID = POTHOLE_ENV_ID
 
 
 class PotholeRules:
