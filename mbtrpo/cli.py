@@ -215,11 +215,16 @@ def _run(args: argparse.Namespace) -> int:
 
     _import_tasks(args.imports)
     if args.tensorboard:
+        from mbtrpo.results import ResultsError, probe_writable
         from mbtrpo.tracking import check_available
 
         problem = check_available(["tensorboard"])
         if problem is not None:
             _fail(problem)
+        try:
+            probe_writable(Path(args.tensorboard))
+        except ResultsError as error:
+            _fail(str(error).replace("results directory", "--tensorboard", 1))
     overrides: dict[str, Any] = {}
     for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
         if value is not None:
@@ -342,19 +347,22 @@ def _sweep(args: argparse.Namespace) -> int:
         sweep = load_sweep(args.file)
         out = args.out or f"results/{sweep.name}"
         if args.dry_run:
-            return _dry_run(sweep, out)
+            return _dry_run(sweep, out, args.resume)
         outcome = run_sweep(sweep, out, args.address, args.resume, args.shared_storage)
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
-    print_summary(str(Path(out).resolve()), outcome)
+    from mbtrpo.results import ResultsError
+
+    try:  # the work is done: a summary that cannot be made is a line, never a traceback
+        print_summary(str(Path(out).resolve()), outcome)
+    except ResultsError as error:
+        print(f"mbtrpo: no summary: {_printable(str(error))}", file=sys.stderr)
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
 
 
-def _dry_run(sweep: Any, out: str) -> int:
+def _dry_run(sweep: Any, out: str, resume: bool) -> int:
     """List what a sweep would run and estimate its CPU time; writes nothing, starts no Ray."""
     import os
-
-    import pandas as pd
 
     from mbtrpo.estimate import estimate_seconds, rates_from
     from mbtrpo.results import ResultsError, ResultStore
@@ -362,16 +370,14 @@ def _dry_run(sweep: Any, out: str) -> int:
     from mbtrpo.tasks import make_task
 
     root = Path(out)
-    if root.exists():
-        try:
-            store = ResultStore.open(root, create=False)
-            verify_store(store.root)
-            runs = store.read("runs")
-        except ResultsError as error:
-            _fail(str(error))
-    else:
-        runs = pd.DataFrame({"run_id": [], "status": [], "config": [], "wall_time_s": []})
+    try:
+        store = ResultStore.open(root)  # probes --out as the sweep would; writes nothing
+        verify_store(store.root)
+        runs = store.read("runs")
+    except ResultsError as error:
+        _fail(str(error))
     status = dict(zip(runs["run_id"], runs["status"], strict=True))
+    present = sum(config.run_id() in status for config in sweep.configs)
     pretrain = {c.task: make_task(c.task).pretrain_samples for c in sweep.configs}
     rates = rates_from(runs, pretrain)
     total, sources, rows = 0.0, set(), []
@@ -387,6 +393,8 @@ def _dry_run(sweep: Any, out: str) -> int:
             f"  {config.task}/{config.method}/seed{config.seed} ({config.run_id()}): {state}"
         )
     print(f"sweep {sweep.name}: {len(sweep.configs)} runs; results in {root}")
+    if present and not resume:
+        print(f"note: {root} already holds {present} of them: the sweep needs --resume")
     print("\n".join(rows))
     for source in sorted(sources):
         print(f"  rate: {source}")
@@ -468,14 +476,21 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _render(args: argparse.Namespace) -> int:
     from mbtrpo.replay import render_run
+    from mbtrpo.results import ResultsError, probe_writable
 
     out = Path(args.out)
     if out.suffix.lower() not in (".gif", ".png"):
         _fail(f"--out {out}: write a .gif (the episode) or a .png (its last frame)")
+    if out.is_dir():
+        _fail(f"--out {out}: is a directory")
+    try:
+        probe_writable(out.parent)  # before the episode, not after it
+    except ResultsError as error:
+        _fail(str(error).replace("results directory", "--out", 1))
     run = _load_for_replay(args)
     try:
         frames = render_run(run, out, args.seed, args.teacher, args.stochastic)
-    except ValueError as error:
+    except (ValueError, OSError) as error:
         _fail(str(error))
     print(f"{out}: one episode of run {args.run_id}, {frames} frames")
     return EXIT_OK

@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar, cast
 
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
 
@@ -37,6 +37,9 @@ from mbtrpo.strict_yaml import (
 STORED = "stored"
 """Validation context of a configuration read back from the result store (see
 :meth:`ExperimentConfig.from_stored`)."""
+
+
+StrictModelT = TypeVar("StrictModelT", bound=StrictModel)
 
 
 class ConfigError(InputError):
@@ -231,7 +234,9 @@ class ExperimentConfig(StrictModel):
     learner: LearnerConfig = LearnerConfig()
 
     @model_validator(mode="after")
-    def _runnable(self) -> ExperimentConfig:
+    def _runnable(self, info: ValidationInfo) -> ExperimentConfig:
+        if isinstance(info.context, dict) and info.context.get(STORED, False):
+            return self  # a finished run is judged by the rules it ran under
         method = method_named(self.method)
         if method.transfers and self.teacher.epochs == 0:
             raise ValueError(
@@ -290,12 +295,24 @@ class ExperimentConfig(StrictModel):
         """A configuration read back from the ``config`` column of the result store.
 
         Settings added since the run was stored take their defaults; the task need not be
-        registered in this process. Raises :class:`ConfigError` when ``text`` does not validate.
+        registered in this process; and the rules added since (bounds, cross-field checks) do
+        not refuse a run that an earlier version accepted and finished: such a configuration is
+        read back as stored, without validation. Raises :class:`ConfigError` when ``text`` is
+        not a JSON object of configuration sections.
         """
         try:
             return cls.model_validate_json(text, context={STORED: True})
         except ValidationError as error:
-            raise ConfigError(f"stored configuration: {describe(error)}") from None
+            problem = describe(error)
+        try:
+            values = json.loads(text)
+        except ValueError:
+            values = None
+        if not isinstance(values, dict) or any(
+            name in values and not isinstance(values[name], dict) for name in CONFIG_SECTIONS
+        ):
+            raise ConfigError(f"stored configuration: {problem}") from None
+        return _constructed(cls, values)
 
     @property
     def method_record(self) -> Method:
@@ -326,6 +343,21 @@ class ExperimentConfig(StrictModel):
                 del used[section][key]
         canonical = json.dumps(used, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def _constructed(model: type[StrictModelT], values: dict[str, Any]) -> StrictModelT:
+    """``model`` from ``values`` without validation (stored configurations only), sections
+    included; missing keys take their defaults."""
+    fields: dict[str, Any] = {}
+    for name, field in model.model_fields.items():
+        if name not in values:
+            continue
+        section = field.annotation
+        if isinstance(section, type) and issubclass(section, StrictModel):
+            fields[name] = _constructed(section, values[name])
+        else:
+            fields[name] = values[name]
+    return cast(StrictModelT, model.model_construct(**fields))
 
 
 _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (

@@ -108,6 +108,3 @@ def _known_method(name: str) -> str:
 
 MethodName = Annotated[str, AfterValidator(_known_method)]
 """A pydantic field type: the name of a method of :data:`METHODS`."""
-
-LEARNER_METHODS: tuple[Method, ...] = tuple(m for m in METHODS.values() if m.learner)
-"""Methods that end with a TRPO learner, in table order."""

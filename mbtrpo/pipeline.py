@@ -177,7 +177,21 @@ def _run_row(
         "started_at": started_at,
         "host": socket.gethostname(),
         "device": device,
+        "node_id": _ray_node_id(),
     }
+
+
+def _ray_node_id() -> str | None:
+    """The Ray node this process runs on (a sweep trial's worker), or None outside Ray."""
+    import sys
+
+    if "ray" not in sys.modules:  # never import Ray just to find out
+        return None
+    import ray
+
+    if not ray.is_initialized():
+        return None
+    return str(ray.get_runtime_context().get_node_id())
 
 
 def _device(config: ExperimentConfig) -> tuple[torch.device | ConfigError, str]:
@@ -225,6 +239,8 @@ def run_experiment(
     if not force and store.is_finished(config.task, config.method, run_id):
         return dataclasses.replace(summarise(store, config, run_id), skipped=True)
 
+    if force:  # the run is unfinished from here on: a kill leaves nothing counted as finished
+        store.unfinish(config.task, config.method, run_id)
     torch.set_num_threads(config.threads)
     device, label = _device(config)
     run_row = _run_row(config, run_id, label, dt.datetime.now(dt.UTC))
@@ -233,6 +249,9 @@ def run_experiment(
         if isinstance(device, ConfigError):
             raise device
         rows = run_method(make_task(config.task), config, device, progress)
+        # Artefacts before the runs row: a run is finished only once everything is written.
+        if config.artifacts:
+            run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)
     except Exception as error:
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
@@ -246,9 +265,6 @@ def run_experiment(
         store.write_run(run_row)
         return summarise(store, config, run_id)
 
-    # Artefacts before the runs row: a run counts as finished only once everything is written.
-    if config.artifacts:
-        run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)
     run_row |= {
         "status": "ok",
         "finished_at": dt.datetime.now(dt.UTC),

@@ -78,7 +78,8 @@ def evaluate_run(
 def render_run(
     run: LoadedRun, out: Path, seed: int, teacher: bool = False, stochastic: bool = False
 ) -> int:
-    """Render one episode into ``out`` (``.gif``: every frame; ``.png``: the last one).
+    """Render one episode into ``out`` (``.gif``: every frame, at most 200 kept evenly; ``.png``:
+    the last one).
 
     Returns the number of frames. The task's environment must support
     ``render_mode="rgb_array"``.
@@ -106,7 +107,7 @@ def render_run(
     if out.suffix.lower() == ".png":
         frames[-1].save(temporary)
     else:
-        step = max(1, len(frames) // 200)  # at most ~200 frames: a GIF a browser plays
+        step = -(-len(frames) // 200)  # at most 200 frames: a GIF a browser plays
         kept = frames[::step]
         kept[0].save(temporary, save_all=True, append_images=kept[1:], duration=50, loop=0)
     temporary.replace(out)

@@ -58,6 +58,7 @@ RUNS_SCHEMA = pa.schema(
         ("host", pa.string()),
         ("device", pa.string()),  # where the model and planners ran: "cpu", "cuda (<GPU name>)"
         ("artifacts", pa.string()),  # the run's artefact folder, relative; null: none kept
+        ("node_id", pa.string()),  # the Ray node that ran it (a sweep trial); null outside Ray
     ]
 )
 
@@ -126,7 +127,7 @@ def _check_names(root: Path) -> None:
             raise ResultsError(f"results directory {root}: a name longer than 255 bytes")
 
 
-def _probe_writable(root: Path) -> None:
+def probe_writable(root: Path) -> None:
     """Fail now, not after hours of work, if ``root`` cannot be created or written.
 
     Creates and removes an unnamed temporary file in ``root`` or in its nearest existing
@@ -183,10 +184,10 @@ class ResultStore:
         if not root.exists():
             if not create:
                 raise ResultsError(f"results directory {root} does not exist")
-            _probe_writable(root)
+            probe_writable(root)
             return cls(root)
         if create:
-            _probe_writable(root)
+            probe_writable(root)
         marker = root / MARKER_FILE
         if not marker.exists():
             if any(root.iterdir()):
@@ -234,6 +235,11 @@ class ResultStore:
             return False
         status: list[str] = pq.read_table(path, columns=["status"]).column("status").to_pylist()
         return status == ["ok"]
+
+    def unfinish(self, task: str, method: str, run_id: str) -> None:
+        """Remove a run's ``runs`` row (its commit record), so that it counts as unfinished
+        while it is run again (``--force``); its other files are replaced by that run."""
+        self._path("runs", task, method, run_id).unlink(missing_ok=True)
 
     def write_run(
         self,

@@ -32,6 +32,12 @@ import pyarrow.parquet as pq
 from mbtrpo.results import SCHEMAS, TABLES, ResultsError
 
 QUARANTINE = "_quarantine"
+_KEY_COLUMNS = {
+    "runs": {"run_id", "status", "config"},
+    "curves": {"run_id", "stage", "step", "real_samples"},
+    "episodes": {"run_id", "stage", "episode", "episode_return"},
+}
+"""Columns that tell the tables apart (a curves file in a runs file's place, say)."""
 _RUN_ID = re.compile(r"[0-9a-f]{16}")
 
 
@@ -82,14 +88,15 @@ def _content(file: _RunFile) -> tuple[list[str], Problem | None]:
         return [], Problem(file.path, f"unreadable Parquet ({first[:120]})", damage=True)
     columns = set(table.column_names)
     expected = set(SCHEMAS[file.table].names)
-    if "run_id" not in columns or not columns <= expected:
-        owner = next(
-            (name for name, schema in SCHEMAS.items() if columns <= set(schema.names)), None
-        )
+    # A newer mbtrpo may add (nullable) columns within a schema version: extra columns are
+    # fine, but a file must hold this table's key columns.
+    if not _KEY_COLUMNS[file.table] <= columns:
+        owner = next((n for n, keys in _KEY_COLUMNS.items() if keys <= columns), None)
         found = f"{owner} columns" if owner else "foreign columns"
         return [], Problem(file.path, f"holds {found}, not {file.table} columns", damage=True)
+    known = [name for name in table.column_names if name in expected]
     try:
-        table.cast(pa.schema([SCHEMAS[file.table].field(name) for name in table.column_names]))
+        table.select(known).cast(pa.schema([SCHEMAS[file.table].field(n) for n in known]))
     except (pa.ArrowException, ValueError):
         return [], Problem(file.path, f"columns of the wrong types for {file.table}", damage=True)
     ids = set(table.column("run_id").to_pylist())

@@ -109,6 +109,8 @@ class _LimitedLoader(yaml.SafeLoader):
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         seen = set()
         for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *base`: merged, not a key
+                continue
             key = self.construct_object(key_node, deep=True)
             try:
                 duplicate = key in seen

@@ -57,7 +57,13 @@ def connect(address: str | None) -> str:
     if address:
         ray.init(address=address, log_to_driver=False)
         return address
-    ray.init(num_cpus=os.cpu_count() or 1, include_dashboard=False, log_to_driver=False)
+    # address="local": always a Ray of our own, never another one running on this machine.
+    ray.init(
+        address="local",
+        num_cpus=os.cpu_count() or 1,
+        include_dashboard=False,
+        log_to_driver=False,
+    )
     return "local"
 
 
@@ -88,12 +94,13 @@ def check_storage(out: str, local: bool) -> None:
     import ray
 
     nodes: list[dict[str, Any]] = ray.nodes()  # type: ignore[no-untyped-call]
-    hosts = {node["NodeManagerAddress"] for node in nodes if node.get("Alive")}
-    if len(hosts) > 1:
+    # Nodes, not hosts: two nodes on one machine may still run in separate containers.
+    alive = [node for node in nodes if node.get("Alive")]
+    if len(alive) > 1:
         raise SweepError(
-            f"--out {out} is a local path but the cluster has {len(hosts)} nodes: trials on other "
+            f"--out {out} is a local path but the cluster has {len(alive)} nodes: trials on other "
             "nodes would write where the head cannot read; use storage every node reaches "
-            "(a shared mount given with --shared-storage, or a URI such as s3://bucket/results)"
+            "(a shared mount, given with --shared-storage)"
         )
 
 

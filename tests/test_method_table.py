@@ -87,5 +87,12 @@ def test_stored_configurations_read_back_with_defaults_and_unregistered_tasks() 
     # ... but a new configuration must name a registered task.
     with pytest.raises(ConfigError, match="unknown task 'my-robot'"):
         build_config({"task": "my-robot"})
-    with pytest.raises(ConfigError, match=r"stored configuration: teacher\.epochs"):
-        ExperimentConfig.from_stored('{"teacher": {"epochs": -1}}')
+    # A run an earlier version accepted is read back as stored, not judged by newer rules.
+    old = '{"method": "trpo", "learner": {"n_steps": 512, "eval_every": 256}}'
+    assert ExperimentConfig.from_stored(old).learner.eval_every == 256
+    beyond = ExperimentConfig.from_stored('{"random_shooting": {"num_sequences": 1000000}}')
+    assert beyond.random_shooting.num_sequences == 1_000_000 and beyond.teacher.epochs == 30
+    with pytest.raises(ConfigError, match="stored configuration"):
+        ExperimentConfig.from_stored('{"teacher": 5}')
+    with pytest.raises(ConfigError, match="stored configuration"):
+        ExperimentConfig.from_stored("not json")

@@ -148,7 +148,7 @@ def planner_reward(data: ReportData, task: str, key: str, out: Path) -> FigureRe
         "The planners' epochs come after the random samples that pretrained their model "
         "(not counted on this axis). TRPO has no per-step rewards in the results: its curve "
         "spreads each training episode's return evenly over the episode's steps and sums it per "
-        "512 samples of TRPO's counter, over the planners' epochs."
+        "512 samples of TRPO's counter (the paper's epoch length), over the planners' epochs."
     )
     axes = (_epoch_axis(planners), "summed real reward per epoch")
     return _finish(key, title, caption, [*planners, trpo], lines, axes, notes, out)
