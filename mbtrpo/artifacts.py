@@ -161,11 +161,25 @@ def find_run(store: ResultStore, run_id: str) -> pd.Series:
 def load_run(results: str | Path, run_id: str) -> LoadedRun:
     """Load run ``run_id`` of the results directory ``results`` back as objects.
 
-    Raises :class:`ResultsError` (one line) when the run is absent, unfinished or has no
-    artefacts (written with ``artifacts: false`` or before they existed), and
+    Raises :class:`ResultsError` (one line) when the run is absent, unfinished, has no
+    artefacts (written with ``artifacts: false`` or before they existed) or damaged ones, and
     :class:`~mbtrpo.config.ConfigError` when its task is not registered in this process
     (import the module that registers it first).
     """
+    from mbtrpo.config import ConfigError
+
+    try:
+        return _load_run(results, run_id)
+    except (ResultsError, ConfigError):
+        raise
+    except Exception as error:  # a damaged file fails in torch's, sb3's or pickle's own way
+        text = " ".join(str(error).split())[:160]
+        raise ResultsError(
+            f"run {run_id}: its artefacts cannot be read ({type(error).__name__}: {text})"
+        ) from None
+
+
+def _load_run(results: str | Path, run_id: str) -> LoadedRun:
     store = ResultStore.open(results, create=False)
     row = find_run(store, run_id)
     folder = row.get("artifacts")

@@ -463,7 +463,10 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.episodes <= 0 or args.episodes > 1000:
         _fail(f"--episodes {args.episodes}: must be in 1..1000")
     run = _load_for_replay(args)
-    returns = evaluate_run(run, args.episodes, args.seed, args.teacher, args.stochastic)
+    try:
+        returns = evaluate_run(run, args.episodes, args.seed, args.teacher, args.stochastic)
+    except ValueError as error:  # e.g. a teacher-only run whose model was not kept
+        _fail(str(error))
     who = "teacher" if args.teacher or run.policy is None else "policy"
     mode = "stochastic" if args.stochastic else "deterministic"
     spread = f" ± {np.std(returns, ddof=1):.1f}" if len(returns) > 1 else ""

@@ -7,10 +7,12 @@ columns and only rows of the run its name says; one file per run id and table; a
 ``ok`` run its curves and episodes files. Anything else is a *damage*: counting it would give
 wrong numbers, so the commands refuse the store and name each damaged file on a line.
 
-Two things are *leftovers*, not damage, because an interrupted (or still running) run leaves
-them and every documented reader skips them: hidden ``.tmp`` files of an unfinished write
-(pyarrow and DuckDB globs over ``*.parquet`` skip them) and curves or episodes files of a run
-without a ``runs`` row (the ``runs`` row is the commit record: join on it, as the commands do).
+An ``ok`` run whose ``artifacts`` column names a folder must have it, with the files its method
+writes (:mod:`mbtrpo.artifacts`). Three things are *leftovers*, not damage, because an
+interrupted (or still running) run leaves them and every documented reader skips them: hidden
+``.tmp`` files of an unfinished write (pyarrow and DuckDB globs over ``*.parquet`` skip them),
+hidden artefact folders of an unfinished write, and curves or episodes files of a run without a
+``runs`` row (the ``runs`` row is the commit record: join on it, as the commands do).
 
 ``--repair`` moves every damaged file and leftover into ``_quarantine/<time>/`` under the store,
 keeping its relative path: nothing is deleted. A run whose files were moved is no longer
@@ -29,7 +31,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mbtrpo.method_table import METHODS
 from mbtrpo.results import SCHEMAS, TABLES, ResultsError
+
+ARTIFACTS = "artifacts"  # mbtrpo.artifacts.ARTIFACTS (not imported: that module loads torch)
 
 QUARANTINE = "_quarantine"
 _KEY_COLUMNS = {
@@ -79,13 +84,14 @@ def _shape(root: Path, table: str, path: Path) -> _RunFile | Problem:
     return _RunFile(table, task.removeprefix("task="), method.removeprefix("method="), run_id, path)
 
 
-def _content(file: _RunFile) -> tuple[list[str], Problem | None]:
-    """The statuses of a runs file (empty for other tables), or the problem with its content."""
+def _content(file: _RunFile) -> tuple[list[str], list[str | None], Problem | None]:
+    """The statuses and artefact folders of a runs file (empty for other tables), or the
+    problem with its content."""
     try:
         table = pq.read_table(file.path, page_checksum_verification=True)
     except (pa.ArrowException, OSError) as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
-        return [], Problem(file.path, f"unreadable Parquet ({first[:120]})", damage=True)
+        return [], [], Problem(file.path, f"unreadable Parquet ({first[:120]})", damage=True)
     columns = set(table.column_names)
     expected = set(SCHEMAS[file.table].names)
     # A newer mbtrpo may add (nullable) columns within a schema version: extra columns are
@@ -93,24 +99,50 @@ def _content(file: _RunFile) -> tuple[list[str], Problem | None]:
     if not _KEY_COLUMNS[file.table] <= columns:
         owner = next((n for n, keys in _KEY_COLUMNS.items() if keys <= columns), None)
         found = f"{owner} columns" if owner else "foreign columns"
-        return [], Problem(file.path, f"holds {found}, not {file.table} columns", damage=True)
+        return [], [], Problem(file.path, f"holds {found}, not {file.table} columns", damage=True)
     known = [name for name in table.column_names if name in expected]
     try:
         table.select(known).cast(pa.schema([SCHEMAS[file.table].field(n) for n in known]))
     except (pa.ArrowException, ValueError):
-        return [], Problem(file.path, f"columns of the wrong types for {file.table}", damage=True)
+        return [], [], Problem(file.path, f"columns of the wrong types for {file.table}", True)
     ids = set(table.column("run_id").to_pylist())
     if ids - {file.run_id}:
         others = ", ".join(sorted(str(i) for i in ids - {file.run_id}))[:60]
-        return [], Problem(
-            file.path, f"holds rows of run {others}, not of {file.run_id} (a copy?)", damage=True
+        return (
+            [],
+            [],
+            Problem(
+                file.path,
+                f"holds rows of run {others}, not of {file.run_id} (a copy?)",
+                damage=True,
+            ),
         )
     if file.table != "runs":
-        return [], None
-    statuses = [str(s) for s in table.column("status").to_pylist()] if "status" in columns else []
+        return [], [], None
+    statuses = [str(s) for s in table.column("status").to_pylist()]
     if len(statuses) != 1:
-        return [], Problem(file.path, f"{len(statuses)} runs rows; a run has one", damage=True)
-    return statuses, None
+        return [], [], Problem(file.path, f"{len(statuses)} runs rows; a run has one", True)
+    folders = table.column("artifacts").to_pylist() if "artifacts" in columns else [None]
+    return statuses, folders, None
+
+
+def _artifact_problems(root: Path, file: _RunFile, folder: str) -> list[Problem]:
+    """What is wrong with an ``ok`` run's artefact folder (nothing: an empty list)."""
+    path = root / folder
+    if not path.is_dir():
+        return [Problem(path, f"run {file.run_id}'s artefacts are missing", damage=True)]
+    method = METHODS.get(file.method)
+    wanted = ["config.json"]
+    if method is not None and method.planner is not None:
+        wanted.append("dynamics.pt")
+    if method is not None and method.transfers:
+        wanted.append("cloned_policy.pt")
+    if method is not None and method.learner:
+        wanted.append("trpo.zip")
+    missing = [name for name in wanted if not (path / name).is_file()]
+    if missing:
+        return [Problem(path, f"artefacts without {', '.join(missing)}", damage=True)]
+    return []
 
 
 def check_store(root: str | Path) -> list[Problem]:
@@ -131,13 +163,15 @@ def check_store(root: str | Path) -> list[Problem]:
                 problems.append(shaped)
                 continue
             placed[table].add((shaped.task, shaped.method, shaped.run_id))
-            statuses, problem = _content(shaped)
+            statuses, folders, problem = _content(shaped)
             if problem is not None:
                 problems.append(problem)
                 continue
             files[table][shaped.run_id].append(shaped)
             if table == "runs":
                 status[(shaped.task, shaped.method, shaped.run_id)] = statuses[0]
+                if statuses[0] == "ok" and folders[0] is not None:
+                    problems += _artifact_problems(root, shaped, str(folders[0]))
     for table in TABLES:
         for run_id, copies in files[table].items():
             if len(copies) > 1:
@@ -160,6 +194,14 @@ def check_store(root: str | Path) -> list[Problem]:
                 if (f.task, f.method, f.run_id) not in status:
                     problems.append(
                         Problem(f.path, "no runs row: rows of an interrupted run", damage=False)
+                    )
+    artifacts = root / ARTIFACTS
+    if artifacts.is_dir():
+        for partition in sorted(artifacts.glob("task=*/method=*")):
+            for entry in sorted(partition.iterdir()):
+                if entry.name.startswith(".") and entry.name.endswith((".tmp", ".old")):
+                    problems.append(
+                        Problem(entry, "artefacts of an unfinished write", damage=False)
                     )
     return problems
 
@@ -186,11 +228,17 @@ def quarantine(root: str | Path, problems: list[Problem]) -> list[tuple[Path, Pa
     paths = {p.path for p in problems}
     for path in list(paths):
         relative = path.relative_to(root)
-        if len(relative.parts) == 4 and path.name.endswith(".parquet"):
-            for table in TABLES:
-                sibling = root / table / Path(*relative.parts[1:])
-                if sibling.exists():
-                    paths.add(sibling)
+        if len(relative.parts) != 4 or relative.name.startswith("."):
+            continue
+        partition, name = Path(*relative.parts[1:3]), relative.parts[3]
+        run_id = name.removesuffix(".parquet")
+        for table in TABLES:
+            sibling = root / table / partition / f"{run_id}.parquet"
+            if sibling.exists():
+                paths.add(sibling)
+        folder = root / ARTIFACTS / partition / run_id
+        if folder.exists():
+            paths.add(folder)
     moved = []
     for path in sorted(paths):
         destination = target / path.relative_to(root)

@@ -67,24 +67,33 @@ def connect(address: str | None) -> str:
     return "local"
 
 
-def check_resources(cpus_per_trial: float, gpus_per_trial: float) -> None:
-    """Refuse a trial size that no node of the cluster can hold (Tune would wait forever)."""
+def check_resources(cpus_per_trial: float, gpus_per_trial: float, local: bool = True) -> None:
+    """Refuse a trial size that no node of a local Ray can hold (Tune would wait forever).
+
+    On a cluster (``local`` false) it is a warning line instead: an autoscaler may still add
+    a node that holds it.
+    """
     import ray
 
     nodes: list[dict[str, Any]] = ray.nodes()  # type: ignore[no-untyped-call]
     alive = [node.get("Resources", {}) for node in nodes if node.get("Alive")]
     most_cpus = max((float(r.get("CPU", 0)) for r in alive), default=0.0)
     most_gpus = max((float(r.get("GPU", 0)) for r in alive), default=0.0)
+    problems = []
     if cpus_per_trial > most_cpus:
-        raise SweepError(
+        problems.append(
             f"cpus_per_trial {cpus_per_trial:g}: no node has that many CPUs (most: "
             f"{most_cpus:g}); trials would wait forever"
         )
     if gpus_per_trial > most_gpus:
-        raise SweepError(
+        problems.append(
             f"gpus_per_trial {gpus_per_trial:g}: no node has that many GPUs (most: "
             f"{most_gpus:g}); trials would wait forever"
         )
+    if problems and local:
+        raise SweepError(problems[0])
+    for problem in problems:
+        print(f"warning: {problem}, unless the cluster's autoscaler adds such a node", flush=True)
 
 
 def check_storage(out: str, local: bool) -> None:
@@ -253,7 +262,7 @@ def run_sweep(
     todo = plan(sweep, store, resume)
     where = connect(address)
     check_storage(out, local=where == "local" or shared_storage)
-    check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial)
+    check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
     skipped = len(sweep.configs) - len(todo)
     print(
         f"sweep {sweep.name}: {len(sweep.configs)} runs, {skipped} already finished, "

@@ -228,8 +228,8 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     experiment_dir = root / "_tune" / spec.name
     if experiment_dir.exists() and not resume:
         raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
-    connect(address)
-    check_resources(spec.cpus_per_trial, spec.gpus_per_trial)
+    where = connect(address)
+    check_resources(spec.cpus_per_trial, spec.gpus_per_trial, local=where == "local")
     store.initialise()
     storage = optuna.storages.JournalStorage(JournalFileBackend(str(root / "optuna.journal")))
     searcher = ConcurrencyLimiter(

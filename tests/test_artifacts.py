@@ -135,3 +135,29 @@ def test_force_runs_a_finished_run_again_replacing_its_rows(tmp_path: Path, caps
     assert len(runs) == 1 and runs["code_version"].iloc[0] != "an-older-commit"
     curves = pd.read_parquet(out / "curves")
     assert not curves.duplicated(["run_id", "stage", "step"]).any()
+
+
+def test_damaged_artefacts_are_named_and_repaired(results: Path, tmp_path: Path, capsys) -> None:
+    import shutil
+
+    store = tmp_path / "r"
+    shutil.copytree(results, store)
+    run_id = _run_id(store, "mbtrpo")
+    folder = store / "artifacts" / "task=pothole" / "method=mbtrpo" / run_id
+    (folder / "dynamics.pt").write_bytes(b"truncated")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", str(store), run_id, "--teacher"])
+    assert exit_info.value.code == 2
+    assert "its artefacts cannot be read" in capsys.readouterr().err
+
+    (folder / "config.json").unlink()
+    assert main(["check", str(store)]) == 1
+    assert f"{folder}: artefacts without config.json" in capsys.readouterr().out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert (
+        not folder.exists()
+        and not (store / "runs")
+        .joinpath("task=pothole", "method=mbtrpo", f"{run_id}.parquet")
+        .exists()
+    )  # the run moved aside whole: it runs again on the next `run`
+    assert main(["check", str(store)]) == 0

@@ -159,6 +159,7 @@ def test_a_trial_size_no_node_holds_is_refused(monkeypatch) -> None:
         check_resources(1000, 0)
     with pytest.raises(SweepError, match="gpus_per_trial 2: no node has that many GPUs"):
         check_resources(1, 2)
+    check_resources(1000, 0, local=False)  # a cluster's autoscaler may add the node: a warning
 
 
 def test_dry_run_lists_finished_and_pending_runs_and_writes_nothing(tmp_path: Path, capsys) -> None:
