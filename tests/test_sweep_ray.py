@@ -61,7 +61,11 @@ def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
     assert finished.returncode == 0, finished.stdout + finished.stderr
     assert "4 ok, 0 failed" in finished.stdout
     assert finished.stdout.count(": started") == 4  # a line per trial
+    assert finished.stdout.count(": epoch 2: reward") == 4  # a line per teacher epoch
     _assert_complete(out, 4)
+    runs = pd.read_parquet(out / "runs")
+    assert runs["node_id"].notna().all()  # the Ray node that ran each trial
+    assert (runs["artifacts"].notna()).all()
 
     again = _sweep(str(path), "--out", str(out))
     assert again.returncode == 2 and "pass --resume" in again.stderr
