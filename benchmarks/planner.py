@@ -12,7 +12,8 @@ The planners call the model's planning form (mbtrpo.planning_model: normalisatio
 the layers), as the teacher does; (b) is also measured through the unfolded module, and (b) and
 (c) with int8 hidden layers, with the share of states where int8 picks float32's sequence.
 The last line is a JSON object with floor_ms, rs_plan_ms, eff_ms_per_step,
-eff_replans_per_step, naive_eff_ms_per_step and the ratios ratio_rs_over_floor (b/a),
+eff_replans_per_step, fresh_ms_per_step and fresh_replans_per_step (the literal fresh-set
+reading of Algorithm 1), naive_eff_ms_per_step and the ratios ratio_rs_over_floor (b/a),
 ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c), plus the int8 figures.
 
     python benchmarks/planner.py [--repeats 200] [--threads 1]
@@ -80,7 +81,11 @@ def _rs_plan_ms(model: NextStateModel, reward: RewardFn, repeats: int) -> float:
 
 
 def _eff_epoch(
-    model: NextStateModel, reward: RewardFn, env: Any, steps: int
+    model: NextStateModel,
+    reward: RewardFn,
+    env: Any,
+    steps: int,
+    config: EffectiveActionConfig | None = None,
 ) -> tuple[float, list[int], list[torch.Tensor]]:
     """(ms per step, re-plans per step, states) of the effective-action planner over an epoch."""
     planner = EffectiveActionPlanner(
@@ -88,7 +93,7 @@ def _eff_epoch(
         reward,
         -torch.ones(2),
         torch.ones(2),
-        EffectiveActionConfig(),
+        config or EffectiveActionConfig(),
         torch.Generator().manual_seed(2),
     )
     observation, _ = env.reset(seed=0)
@@ -160,6 +165,9 @@ def main() -> None:
     # (c) the effective-action planner over an epoch of real steps; the states are kept for (d).
     eff_ms, replans, states = _eff_epoch(planning, task.reward, env, args.steps)
     int8_eff_ms, int8_replans, _ = _eff_epoch(int8, task.reward, env, args.steps)
+    # The literal (fresh-set) reading of Algorithm 1 over an epoch of its own.
+    fresh = EffectiveActionConfig(replanning="fresh")
+    fresh_ms, fresh_replans, _ = _eff_epoch(planning, task.reward, env, args.steps, fresh)
     same_choice = _same_choice(planning, int8, task.reward, states)
 
     # The literal incremental evaluation (v new sequences per re-plan) on the same states.
@@ -190,6 +198,8 @@ def main() -> None:
         "rs_plan_ms": rs_ms,
         "eff_ms_per_step": eff_ms,
         "eff_replans_per_step": float(np.mean(replans)),
+        "fresh_ms_per_step": fresh_ms,
+        "fresh_replans_per_step": float(np.mean(fresh_replans)),
         "incremental_eff_ms_per_step": incremental_ms,
         "naive_eff_ms_per_step": naive_ms,
         "same_replans": naive_replans == replans == incremental_replans,

@@ -119,8 +119,20 @@ class EffectiveActionConfig(StrictModel):
     """v: new sequences added at each re-plan."""
     max_replans: Int = Field(30, ge=0, le=MAX_REPLANS)
     """Y: re-plans allowed in one state before the best action seen is executed."""
+    replanning: Literal["pool", "fresh"] = "pool"
+    """How Algorithm 1 re-plans (the paper can be read both ways): ``pool``, one growing pool
+    (re-plan i chooses among the first K + i·v sequences; the prose's reading), or ``fresh``,
+    line 14 read literally (re-plan i draws a new set of K + i·v sequences and tests Equation 5
+    on that set's best; the best sequence of all sets is applied after Y re-plans)."""
     horizon: Int = Field(10, gt=0, le=MAX_HORIZON)
     """H: length of each action sequence."""
+
+    def sequences_per_state(self) -> int:
+        """Sequences drawn in one state: the pool (K + Y·v), or all Y + 1 fresh sets."""
+        k, v, y = self.initial_sequences, self.added_sequences, self.max_replans
+        if self.replanning == "pool":
+            return k + y * v
+        return (y + 1) * k + v * y * (y + 1) // 2
 
 
 class TeacherConfig(StrictModel):
@@ -246,8 +258,7 @@ class ExperimentConfig(StrictModel):
         rs, eff = self.random_shooting, self.effective_action
         plan_size = {
             PlannerKind.RANDOM_SHOOTING: rs.num_sequences * rs.horizon,
-            PlannerKind.EFFECTIVE_ACTION: eff.horizon
-            * (eff.initial_sequences + eff.max_replans * eff.added_sequences),
+            PlannerKind.EFFECTIVE_ACTION: eff.horizon * eff.sequences_per_state(),
         }
         if method.planner is not None and plan_size[method.planner] > MAX_PLAN_SIZE:
             raise ValueError(
@@ -362,6 +373,7 @@ def _constructed(model: type[StrictModelT], values: dict[str, Any]) -> StrictMod
 
 _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("dynamics", "planning_precision", "float32"),
+    ("effective_action", "replanning", "pool"),
     ("learner", "n_envs", 1),
 )
 """Settings added after results were first stored: hashed into the run id only when set away

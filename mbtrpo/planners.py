@@ -10,7 +10,9 @@ device of the action bounds, so that sampling happens where the model runs.
 - :class:`EffectiveActionPlanner`: the paper's Algorithm 1. K=100 sequences first; while the best
   sequence's first action is not *effective* (its predicted reward is not > 0, Equation 5) and
   fewer than Y=30 re-plans happened, v=10 new sequences join the pool and the best is chosen
-  again. Only the new sequences are evaluated; earlier results are kept.
+  again. Only the new sequences are evaluated; earlier results are kept. With
+  ``replanning: fresh`` (line 14 read literally) re-plan i draws a new set of K + i·v
+  sequences instead (:func:`choose_fresh`).
 """
 
 from __future__ import annotations
@@ -147,6 +149,37 @@ def choose_from_evaluated_pool(
     return int(returns[: initial + max_replans * added].argmax()), max_replans
 
 
+def fresh_set_offsets(initial: int, added: int, max_replans: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of each fresh set in a state's draw: set i holds K + i·v sequences."""
+    offsets, start = [], 0
+    for replan in range(max_replans + 1):
+        stop = start + initial + replan * added
+        offsets.append((start, stop))
+        start = stop
+    return offsets
+
+
+def choose_fresh(
+    returns: Tensor, first_rewards: Tensor, initial: int, added: int, max_replans: int
+) -> tuple[int, int]:
+    """Algorithm 1 read literally, given every fresh set of the state already evaluated.
+
+    ``returns`` and ``first_rewards`` hold the Y + 1 sets one after the other
+    (:func:`fresh_set_offsets`). Re-plan i looks at set i alone: when its best sequence's first
+    action is effective (Equation 5) that sequence is applied; otherwise the best sequence of
+    all sets seen so far is kept, and after Y re-plans it is applied. Returns ``(index of the
+    chosen sequence, re-plans taken)``: the reference the planner must match exactly.
+    """
+    best, best_return = -1, -float("inf")
+    for replans, (start, stop) in enumerate(fresh_set_offsets(initial, added, max_replans)):
+        candidate = start + int(returns[start:stop].argmax())
+        if float(first_rewards[candidate]) > 0.0:
+            return candidate, replans
+        if float(returns[candidate]) > best_return:
+            best, best_return = candidate, float(returns[candidate])
+    return best, max_replans
+
+
 Evaluation = Literal["incremental", "chunked", "whole"]
 """How the effective-action planner evaluates its pool (the choice is the same for all three)."""
 
@@ -179,7 +212,7 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
     ) -> None:
         super().__init__(model, reward, action_low, action_high, config, generator)
         self.evaluation = evaluation
-        self.pool_size = config.initial_sequences + config.max_replans * config.added_sequences
+        self.pool_size = config.sequences_per_state()
         # Preallocated once: the pool's predicted returns and first rewards, refilled per plan.
         self._returns = torch.empty(self.pool_size, device=action_low.device)
         self._first_rewards = torch.empty(self.pool_size, device=action_low.device)
@@ -188,6 +221,8 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
         config = self.config
         initial, added = config.initial_sequences, config.added_sequences
         pool = sample_sequences(self.pool_size, config.horizon, self.low, self.high, self.generator)
+        if config.replanning == "fresh":
+            return self._plan_fresh(state, pool)
         if self.evaluation == "whole":
             returns, first_rewards = evaluate_sequences(self.model, self.reward, state, pool)
             best, replans = choose_from_evaluated_pool(
@@ -222,3 +257,24 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
                 best_return, best_first = float(returns[best]), float(first_rewards[best])
             replans += 1
         return Plan(pool[best, 0], best_return, best_first, replans)
+
+    def _plan_fresh(self, state: Tensor, sets: Tensor) -> Plan:
+        """The literal reading: set i (drawn with the others up front, so that the random
+        numbers consumed do not depend on the re-plans) is evaluated only when re-plan i
+        happens, in one batched call per horizon step; its choice is :func:`choose_fresh`'s."""
+        config = self.config
+        offsets = fresh_set_offsets(
+            config.initial_sequences, config.added_sequences, config.max_replans
+        )
+        best, best_return, best_first = -1, -float("inf"), 0.0
+        for replans, (start, stop) in enumerate(offsets):
+            returns, first_rewards = evaluate_sequences(
+                self.model, self.reward, state, sets[start:stop]
+            )
+            index = int(returns.argmax())
+            candidate_return, candidate_first = float(returns[index]), float(first_rewards[index])
+            if candidate_first > 0.0:
+                return Plan(sets[start + index, 0], candidate_return, candidate_first, replans)
+            if candidate_return > best_return:
+                best, best_return, best_first = start + index, candidate_return, candidate_first
+        return Plan(sets[best, 0], best_return, best_first, config.max_replans)

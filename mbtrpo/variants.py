@@ -4,7 +4,8 @@ One definition for the summary table, the report's selections and the analysis s
 
 - ``teacher.aggregation`` off (methods with a teacher): the paper's ablation;
 - ``learner.critic_pretraining`` on (methods that transfer into a learner);
-- ``learner.log_std_init`` away from its default (TRPO from scratch): its initial exploration.
+- ``learner.log_std_init`` away from its default (TRPO from scratch): its initial exploration;
+- ``effective_action.replanning`` (effective-action teachers): the reading of Algorithm 1.
 
 A variant's label is the method's name with each switch away from its default in brackets, for
 example ``eff-planner (no aggregation)`` or ``trpo (log std 0)``.
@@ -21,7 +22,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from mbtrpo.config import ExperimentConfig, LearnerConfig, TeacherConfig
+from mbtrpo.config import EffectiveActionConfig, ExperimentConfig, LearnerConfig, TeacherConfig
+from mbtrpo.method_table import PlannerKind
 
 IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
 """Configuration keys that do not make runs different settings."""
@@ -29,6 +31,7 @@ IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
 _DEFAULT_AGGREGATION = TeacherConfig().aggregation
 _DEFAULT_CRITIC_PRETRAINING = LearnerConfig().critic_pretraining
 _DEFAULT_LOG_STD = LearnerConfig().log_std_init
+_DEFAULT_REPLANNING = EffectiveActionConfig().replanning
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,7 @@ class Variant:
     aggregation: bool | None = None
     critic_pretraining: bool | None = None
     log_std_init: float | None = None
+    replanning: str | None = None
 
     @staticmethod
     def of(config: ExperimentConfig) -> Variant:
@@ -50,6 +54,9 @@ class Variant:
             critic_pretraining=config.learner.critic_pretraining if method.transfers else None,
             log_std_init=config.learner.log_std_init
             if method.learner and not method.transfers
+            else None,
+            replanning=config.effective_action.replanning
+            if method.planner is PlannerKind.EFFECTIVE_ACTION
             else None,
         )
 
@@ -73,6 +80,8 @@ class Variant:
             )
         if self.log_std_init is not None and self.log_std_init != _DEFAULT_LOG_STD:
             marks.append(f"log std {self.log_std_init:g}")
+        if self.replanning is not None and self.replanning != _DEFAULT_REPLANNING:
+            marks.append(f"{self.replanning} re-planning")
         return marks
 
     @property

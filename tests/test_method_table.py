@@ -96,3 +96,16 @@ def test_stored_configurations_read_back_with_defaults_and_unregistered_tasks() 
         ExperimentConfig.from_stored('{"teacher": 5}')
     with pytest.raises(ConfigError, match="stored configuration"):
         ExperimentConfig.from_stored("not json")
+
+
+def test_the_replanning_reading_is_a_variant_of_effective_action_teachers() -> None:
+    fresh = {"effective_action.replanning": "fresh"}
+    assert Variant.of(build_config(overrides={"method": "eff-planner", **fresh})).label == (
+        "eff-planner (fresh re-planning)"
+    )
+    assert Variant.of(build_config(overrides={"method": "mbtrpo", **fresh})).label == (
+        "mbtrpo (fresh re-planning)"
+    )
+    assert Variant.of(build_config(overrides={"method": "rs-planner", **fresh})).label == (
+        "rs-planner"
+    )

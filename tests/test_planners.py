@@ -208,3 +208,48 @@ def test_same_seed_same_actions() -> None:
                 torch.stack([planner.plan(torch.tensor([5.0, 5.0 + i])).action for i in range(5)])
             )
         torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
+
+
+def test_fresh_reference_choice_on_hand_made_sets() -> None:
+    from mbtrpo.planners import choose_fresh, fresh_set_offsets
+
+    # K=2, v=1, Y=2: sets [0, 2), [2, 5), [5, 9).
+    assert fresh_set_offsets(2, 1, 2) == [(0, 2), (2, 5), (5, 9)]
+    returns = torch.tensor([1.0, 2.0, 5.0, 3.0, 0.0, 4.0, 0.0, 0.0, 0.0])
+    first = torch.tensor([0.5, -1.0, -1.0, 9.0, 9.0, 0.3, 0.0, 0.0, 0.0])
+    # Set 0's best (index 1) is not effective, set 1's best (index 2) neither, set 2's (5) is.
+    assert choose_fresh(returns, first, 2, 1, 2) == (5, 2)
+    # Nothing effective: the best of all sets (index 2, return 5) after Y re-plans.
+    assert choose_fresh(returns, -first.abs(), 2, 1, 2) == (2, 2)
+    # Unlike the pool reading, an effective set best ends the state even if an earlier set
+    # held a better sequence.
+    first_effective_late = torch.tensor([0.5, -1.0, -1.0, 9.0, 9.0, 0.3, 0.0, 0.0, 0.0])
+    returns_late = torch.tensor([1.0, 8.0, 5.0, 3.0, 0.0, 4.0, 0.0, 0.0, 0.0])
+    assert choose_fresh(returns_late, first_effective_late, 2, 1, 2) == (5, 2)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_fresh_planner_matches_the_literal_reference(seed: int) -> None:
+    from mbtrpo.planners import choose_fresh, sample_sequences
+
+    rules = PotholeRules(PotholeLayout())
+    config = EffectiveActionConfig(
+        initial_sequences=12, added_sequences=3, max_replans=5, horizon=6, replanning="fresh"
+    )
+    planner = EffectiveActionPlanner(
+        ExactPotholeDynamics(), rules.reward, LOW, HIGH, config, _generator(seed)
+    )
+    reference_stream = _generator(seed)
+    replans_seen = set()
+    for step in range(25):
+        state = torch.tensor([5.0 + step % 7, 5.0 + (step * 3) % 11])
+        plan = planner.plan(state)
+        sets = sample_sequences(
+            config.sequences_per_state(), config.horizon, LOW, HIGH, reference_stream
+        )
+        returns, first = evaluate_sequences(ExactPotholeDynamics(), rules.reward, state, sets)
+        index, replans = choose_fresh(returns, first, 12, 3, 5)
+        assert plan.replans == replans
+        torch.testing.assert_close(plan.action, sets[index, 0], rtol=0, atol=0)
+        replans_seen.add(replans)
+    assert len(replans_seen) > 1  # the test exercised re-planning, not only first sets

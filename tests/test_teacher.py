@@ -69,3 +69,22 @@ def test_metrics_are_consistent() -> None:
 def test_random_shooting_never_replans() -> None:
     result = teacher_of(make_task("pothole"), tiny_config(method="rs-planner"))
     assert set(result.replans_per_step) == {0}
+
+
+def test_the_fresh_reading_runs_end_to_end_and_records_its_replans(tmp_path) -> None:
+    import pandas as pd
+
+    from mbtrpo.cli import main
+    from tests.conftest import TINY_CLI_FLAGS
+
+    out = tmp_path / "r"
+    argv = ["run", "--task", "pothole", "--method", "eff-planner", "--out", str(out), "--quiet"]
+    flags = [*TINY_CLI_FLAGS, "--set", "effective_action.replanning=fresh"]
+    assert main([*argv, "--epochs", "2", *flags]) == 0
+    teacher = pd.read_parquet(out / "curves").query("stage == 'teacher'")
+    assert teacher["replans"].notna().all() and (teacher["replans"] >= 0).all()
+    assert (teacher["replans"] <= 48 * 4).all()  # at most Y = 4 re-plans per step
+    # The reading enters the run id; the default (pool) keeps the ids stored before it existed.
+    config = tiny_config(method="eff-planner")
+    fresh = tiny_config(method="eff-planner", **{"effective_action.replanning": "fresh"})
+    assert config.run_id() != fresh.run_id()
