@@ -3,6 +3,7 @@
 These start real Ray processes (a local Ray per sweep, one head for the job test) and stop them.
 """
 
+import contextlib
 import os
 import signal
 import socket
@@ -13,7 +14,6 @@ from pathlib import Path
 
 import pandas as pd
 import psutil
-import pytest
 
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 
@@ -50,8 +50,18 @@ def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
     assert not teacher.duplicated(["run_id", "step"]).any()
 
 
-def _kill_ray_leftovers() -> None:
-    subprocess.run([RAY, "stop", "--force"], capture_output=True, timeout=120)
+def _kill_tree(root_pid: int) -> None:
+    """Kill a process and every descendant it has now (its own local Ray included): only what
+    this test started, never another Ray on the machine."""
+    try:
+        root = psutil.Process(root_pid)
+        tree = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return
+    for process in tree:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.kill()
+    psutil.wait_procs(tree, timeout=30)
 
 
 def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
@@ -209,12 +219,9 @@ def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
                 break
             time.sleep(0.2)
         assert finished, "no run finished before the deadline"
-        os.killpg(driver.pid, signal.SIGKILL)
-        driver.wait(timeout=30)
     finally:
-        if driver.poll() is None:
-            os.killpg(driver.pid, signal.SIGKILL)
-        _kill_ray_leftovers()
+        _kill_tree(driver.pid)  # the driver and the local Ray it started, nothing else
+        driver.wait(timeout=30)
     done_before = len(table_counts(out)["runs"])
     assert 1 <= done_before < 6
     resumed = _sweep(str(path), "--out", str(out), "--resume")
@@ -240,9 +247,3 @@ def test_a_trial_that_fails_for_good_is_recorded_and_the_others_go_on(tmp_path: 
     assert runs.loc["pothole", "status"] == "ok"
     assert runs.loc["broken", "status"] == "failed"
     assert "DoesNotExist" in runs.loc["broken", "error"]
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _no_ray_left_behind():
-    yield
-    _kill_ray_leftovers()
