@@ -41,11 +41,9 @@ from mbtrpo.dynamics import DeltaDynamicsModel
 from mbtrpo.methods import Seeds, TrainedObjects, make_planner
 from mbtrpo.planners import Planner
 from mbtrpo.planning_model import PlanningModel
-from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.results import ARTIFACTS, ResultsError, ResultStore
 from mbtrpo.tasks import Task, make_task
 from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
-
-ARTIFACTS = "artifacts"
 
 
 def artifact_dir(task: str, method: str, run_id: str) -> Path:

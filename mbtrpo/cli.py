@@ -222,9 +222,9 @@ def _run(args: argparse.Namespace) -> int:
         if problem is not None:
             _fail(problem)
         try:
-            probe_writable(Path(args.tensorboard))
+            probe_writable(Path(args.tensorboard), "--tensorboard")
         except ResultsError as error:
-            _fail(str(error).replace("results directory", "--tensorboard", 1))
+            _fail(str(error))
     overrides: dict[str, Any] = {}
     for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
         if value is not None:
@@ -378,7 +378,7 @@ def _dry_run(sweep: Any, out: str, resume: bool) -> int:
         _fail(str(error))
     status = dict(zip(runs["run_id"], runs["status"], strict=True))
     present = sum(config.run_id() in status for config in sweep.configs)
-    pretrain = {c.task: make_task(c.task).pretrain_samples for c in sweep.configs}
+    pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
     rates = rates_from(runs, pretrain)
     total, sources, rows = 0.0, set(), []
     for config in sweep.configs:
@@ -487,9 +487,9 @@ def _render(args: argparse.Namespace) -> int:
     if out.is_dir():
         _fail(f"--out {out}: is a directory")
     try:
-        probe_writable(out.parent)  # before the episode, not after it
+        probe_writable(out.parent, "--out")  # before the episode, not after it
     except ResultsError as error:
-        _fail(str(error).replace("results directory", "--out", 1))
+        _fail(str(error))
     run = _load_for_replay(args)
     try:
         frames = render_run(run, out, args.seed, args.teacher, args.stochastic)

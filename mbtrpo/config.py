@@ -249,7 +249,7 @@ class ExperimentConfig(StrictModel):
     def _runnable(self, info: ValidationInfo) -> ExperimentConfig:
         if isinstance(info.context, dict) and info.context.get(STORED, False):
             return self  # a finished run is judged by the rules it ran under
-        method = method_named(self.method)
+        method = self.method_record
         if method.transfers and self.teacher.epochs == 0:
             raise ValueError(
                 f"method {self.method} clones the planner's transitions: teacher.epochs must "

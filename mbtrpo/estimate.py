@@ -13,6 +13,7 @@ each rate came from.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import pandas as pd
 
@@ -67,26 +68,33 @@ class Rates:
 
 def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
     """Rates measured on the finished runs of ``runs`` (the store's ``runs`` table)."""
-    steps: dict[tuple[str, PlannerKind], list[float]] = {}
-    learned: dict[str, list[float]] = {}
+    # key -> [wall seconds, steps, runs], over runs that have only that kind of step
+    totals: dict[Any, list[float]] = {}
     for _, run in runs[runs["status"] == "ok"].iterrows():
         try:
             config = ExperimentConfig.from_stored(str(run["config"]))
         except ValueError:
             continue
         method = config.method_record
-        wall = float(run["wall_time_s"])
         if method.planner is not None and not method.learner:
+            key: Any = (config.task, method.planner)
             count = planner_steps(config, pretrain_samples.get(config.task, 0))
-            totals = steps.setdefault((config.task, method.planner), [0.0, 0.0, 0.0])
-            totals[0], totals[1], totals[2] = totals[0] + wall, totals[1] + count, totals[2] + 1
         elif method.planner is None and method.learner:
-            totals = learned.setdefault(config.task, [0.0, 0.0, 0.0])
-            count = learner_steps(config)
-            totals[0], totals[1], totals[2] = totals[0] + wall, totals[1] + count, totals[2] + 1
+            key, count = config.task, learner_steps(config)
+        else:
+            continue
+        total = totals.setdefault(key, [0.0, 0.0, 0.0])
+        total[0], total[1], total[2] = (
+            total[0] + float(run["wall_time_s"]),
+            total[1] + count,
+            total[2] + 1,
+        )
+    measured = {
+        k: (t[0] / t[1], f"{int(t[2])} runs in the store") for k, t in totals.items() if t[1]
+    }
     return Rates(
-        {k: (t[0] / t[1], f"{int(t[2])} runs in the store") for k, t in steps.items() if t[1]},
-        {k: (t[0] / t[1], f"{int(t[2])} runs in the store") for k, t in learned.items() if t[1]},
+        {k: v for k, v in measured.items() if isinstance(k, tuple)},
+        {k: v for k, v in measured.items() if isinstance(k, str)},
     )
 
 

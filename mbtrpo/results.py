@@ -37,6 +37,8 @@ SCHEMA_VERSION = 1
 MARKER_FILE = "_mbtrpo.json"
 MARKER_FORMAT = "mbtrpo-results"
 TABLES = ("runs", "curves", "episodes")
+ARTIFACTS = "artifacts"
+"""The folder of the runs' artefacts (:mod:`mbtrpo.artifacts`), beside the tables."""
 
 PARTITION_SCHEMA = pa.schema([("task", pa.string()), ("method", pa.string())])
 """Columns encoded in the directory names (``task=.../method=...``)."""
@@ -127,8 +129,9 @@ def _check_names(root: Path) -> None:
             raise ResultsError(f"results directory {root}: a name longer than 255 bytes")
 
 
-def probe_writable(root: Path) -> None:
-    """Fail now, not after hours of work, if ``root`` cannot be created or written.
+def probe_writable(root: Path, what: str = "results directory") -> None:
+    """Fail now, not after hours of work, if ``root`` cannot be created or written; ``what``
+    names it in the message (``results directory``, ``--out``, ...).
 
     Creates and removes an unnamed temporary file in ``root`` or in its nearest existing
     parent (nothing is left behind), so that a read-only file system is caught even as root.
@@ -137,12 +140,12 @@ def probe_writable(root: Path) -> None:
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir():
-        raise ResultsError(f"results directory {root}: {existing} is a file, not a directory")
+        raise ResultsError(f"{what} {root}: {existing} is a file, not a directory")
     try:
         with tempfile.TemporaryFile(dir=existing):
             pass
     except OSError as error:
-        raise ResultsError(f"results directory {root}: {existing} is not writable "
+        raise ResultsError(f"{what} {root}: {existing} is not writable "
                            f"({error.strerror})") from None  # fmt: skip
 
 

@@ -32,9 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mbtrpo.method_table import METHODS
-from mbtrpo.results import SCHEMAS, TABLES, ResultsError
-
-ARTIFACTS = "artifacts"  # mbtrpo.artifacts.ARTIFACTS (not imported: that module loads torch)
+from mbtrpo.results import ARTIFACTS, SCHEMAS, TABLES, ResultsError
 
 QUARANTINE = "_quarantine"
 _KEY_COLUMNS = {

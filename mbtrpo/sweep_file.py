@@ -113,6 +113,14 @@ def import_task_modules(imports: list[str], relative_to: Path) -> None:
                 ) from None
 
 
+def resolve_imports(imports: list[str], relative_to: Path) -> list[str]:
+    """``imports`` with ``.py`` paths made absolute (workers import from ``/``)."""
+    return [
+        str((relative_to / entry).resolve()) if entry.endswith(".py") else entry
+        for entry in imports
+    ]
+
+
 def _one_line(error: BaseException) -> str:
     text = " ".join(str(error).split())
     return f"{type(error).__name__}: {text[:200]}" if text else type(error).__name__
@@ -179,10 +187,7 @@ def load_sweep(path: str | Path, _seen: frozenset[Path] = frozenset()) -> Sweep:
     unavailable = check_available(list(spec.tracking))
     if unavailable is not None:
         raise SweepFileError(f"sweep file {path}: {unavailable}")
-    imports = [
-        str((path.parent / entry).resolve()) if entry.endswith(".py") else entry
-        for entry in spec.imports
-    ]
+    imports = resolve_imports(spec.imports, path.parent)
     import_task_modules(imports, path.parent)
     configs = _expand(spec, path)
     for included in spec.include:

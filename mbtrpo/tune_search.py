@@ -44,7 +44,13 @@ from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
 from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, connect
-from mbtrpo.sweep_file import SAFE_NAME, SweepFileError, import_task_modules, read_spec_file
+from mbtrpo.sweep_file import (
+    SAFE_NAME,
+    SweepFileError,
+    import_task_modules,
+    read_spec_file,
+    resolve_imports,
+)
 from mbtrpo.tracking import Tracker, check_available, tune_callbacks
 from mbtrpo.trial import run_trial
 
@@ -266,11 +272,7 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
             _tune_trial,
             spec_json=spec.model_dump_json(),
             out=str(root),
-            # Workers import from "/": the tune file's relative paths are made absolute here.
-            imports=[
-                str((Path(path).parent / entry).resolve()) if entry.endswith(".py") else entry
-                for entry in spec.imports
-            ],
+            imports=resolve_imports(spec.imports, Path(path).parent),
         ),
         {"cpu": spec.cpus_per_trial, "gpu": spec.gpus_per_trial},
     )
