@@ -38,11 +38,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from mbtrpo.config import ExperimentConfig
 from mbtrpo.dynamics import DeltaDynamicsModel
-from mbtrpo.methods import Seeds, TrainedObjects, make_planner
+from mbtrpo.methods import Seeds, TrainedObjects, make_planner, task_of
 from mbtrpo.planners import Planner
 from mbtrpo.planning_model import PlanningModel
 from mbtrpo.results import ARTIFACTS, ResultsError, ResultStore
-from mbtrpo.tasks import Task, make_task
+from mbtrpo.tasks import Task
 from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 
 
@@ -187,7 +187,11 @@ def _load_run(results: str | Path, run_id: str) -> LoadedRun:
     if not directory.is_dir():
         raise ResultsError(f"run {run_id}: its artefacts {directory} are missing")
     config = ExperimentConfig.from_stored((directory / "config.json").read_text())
-    task = make_task(_registered(config.task))
+    _registered(config.task)
+    try:
+        task = task_of(config)
+    except ValueError as error:
+        raise ResultsError(f"run {run_id}: {error}") from None
     model = planner = None
     if (directory / "dynamics.pt").exists():
         model = DeltaDynamicsModel.load(directory / "dynamics.pt").eval()

@@ -267,7 +267,7 @@ def _run(args: argparse.Namespace) -> int:
     ) as bar:
         from mbtrpo.tasks import make_task
 
-        task = make_task(config.task)
+        task = make_task(config.task, config.task_options)
 
         def on_epoch(metrics: EpochMetrics) -> None:
             shown: dict[str, Any] = {"epoch": metrics.epoch, "reward": f"{metrics.reward:.0f}"}
@@ -317,7 +317,7 @@ def _run(args: argparse.Namespace) -> int:
     if summary.planner_steps > 0:
         from mbtrpo.tasks import make_task
 
-        task = make_task(config.task)
+        task = make_task(config.task, config.task_options)
         teacher = []  # only the metrics the task defines (HalfCheetah has no goal, no collisions)
         if task.goal is not None:
             teacher.append(

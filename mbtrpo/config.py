@@ -223,6 +223,11 @@ class ExperimentConfig(StrictModel):
     """Free-form name grouping runs in the result store."""
     task: str = "pothole"
     """Registered task name (see ``mbtrpo.tasks.task_names()``)."""
+    task_options: dict[str, Any] = Field(default_factory=dict)
+    """Options handed to the task's factory, validated by the task's options model (Pothole:
+    ``layout``, ``pothole_ends_episode``, ``reward``; :mod:`mbtrpo.tasks.pothole_options`).
+    Stored with only the options set away from their defaults, so that an option at its
+    default leaves the run id alone."""
     method: MethodName = EFF_PLANNER.name
     """A teacher alone (``rs-planner``, ``eff-planner``) or a learner (``trpo`` from scratch,
     ``mbmf``: random-shooting teacher -> BC -> TRPO, ``mbtrpo``: effective-action teacher ->
@@ -244,6 +249,21 @@ class ExperimentConfig(StrictModel):
     teacher: TeacherConfig = TeacherConfig()
     transfer: TransferConfig = TransferConfig()
     learner: LearnerConfig = LearnerConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _options_of_the_task(cls, values: Any, info: ValidationInfo) -> Any:
+        if isinstance(info.context, dict) and info.context.get(STORED, False):
+            return values
+        if not isinstance(values, dict) or not isinstance(values.get("task_options", {}), dict):
+            return values  # the field's own validation names the problem
+        from mbtrpo.tasks import normalise_task_options, task_names
+
+        task = values.get("task", cls.model_fields["task"].default)
+        if not isinstance(task, str) or task not in task_names():
+            return values  # the task's validator names the problem
+        options = normalise_task_options(task, values.get("task_options", {}))
+        return {**values, "task_options": options}
 
     @model_validator(mode="after")
     def _runnable(self, info: ValidationInfo) -> ExperimentConfig:
@@ -349,6 +369,8 @@ class ExperimentConfig(StrictModel):
         }
         used.pop("device")  # where a run executes, not what it computes
         used.pop("artifacts")  # what is kept, not what is computed
+        if not used["task_options"]:  # added after results were first stored
+            del used["task_options"]
         for section, key, default in _HASHED_WHEN_CHANGED:
             if used.get(section, {}).get(key) == default:
                 del used[section][key]

@@ -38,7 +38,7 @@ from mbtrpo.learner import (
 from mbtrpo.method_table import PlannerKind
 from mbtrpo.planners import EffectiveActionPlanner, NextStateModel, Planner, RandomShootingPlanner
 from mbtrpo.records import CurveRow, EpisodeRow, Stage
-from mbtrpo.tasks.base import Task
+from mbtrpo.tasks.base import Task, make_task
 from mbtrpo.teacher import EpochMetrics, PlannerFactory, TeacherResult, TeacherSeeds, run_teacher
 from mbtrpo.transfer import ClonedPolicy, clone_behaviour
 
@@ -118,6 +118,11 @@ class MethodRows:
     curves: list[CurveRow] = field(default_factory=list)
     episodes: list[EpisodeRow] = field(default_factory=list)
     trained: TrainedObjects = field(default_factory=TrainedObjects)
+
+
+def task_of(config: ExperimentConfig) -> Task:
+    """The task of a run, built with its ``task_options``."""
+    return make_task(config.task, config.task_options)
 
 
 def device_of(config: ExperimentConfig) -> torch.device:

@@ -28,10 +28,9 @@ import torch
 from mbtrpo.artifacts import write_artifacts
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.devices import device_label
-from mbtrpo.methods import Progress, device_of, run_method
+from mbtrpo.methods import Progress, device_of, run_method, task_of
 from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
-from mbtrpo.tasks import make_task
 
 PACKAGES = (
     "mbtrpo",
@@ -248,7 +247,7 @@ def run_experiment(
     try:
         if isinstance(device, ConfigError):
             raise device
-        rows = run_method(make_task(config.task), config, device, progress)
+        rows = run_method(task_of(config), config, device, progress)
         # Artefacts before the runs row: a run is finished only once everything is written.
         if config.artifacts:
             run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)

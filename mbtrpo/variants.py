@@ -5,7 +5,8 @@ One definition for the summary table, the report's selections and the analysis s
 - ``teacher.aggregation`` off (methods with a teacher): the paper's ablation;
 - ``learner.critic_pretraining`` on (methods that transfer into a learner);
 - ``learner.log_std_init`` away from its default (TRPO from scratch): its initial exploration;
-- ``effective_action.replanning`` (effective-action teachers): the reading of Algorithm 1.
+- ``effective_action.replanning`` (effective-action teachers): the reading of Algorithm 1;
+- ``task_options`` away from the task's defaults (a layout, a reward reading, ...).
 
 A variant's label is the method's name with each switch away from its default in brackets, for
 example ``eff-planner (no aggregation)`` or ``trpo (log std 0)``.
@@ -43,6 +44,8 @@ class Variant:
     critic_pretraining: bool | None = None
     log_std_init: float | None = None
     replanning: str | None = None
+    task_options: str | None = None
+    """The task options set away from their defaults, as words (None: all at default)."""
 
     @staticmethod
     def of(config: ExperimentConfig) -> Variant:
@@ -58,6 +61,7 @@ class Variant:
             replanning=config.effective_action.replanning
             if method.planner is PlannerKind.EFFECTIVE_ACTION
             else None,
+            task_options=_options_in_words(config.task_options) or None,
         )
 
     @staticmethod
@@ -82,6 +86,8 @@ class Variant:
             marks.append(f"log std {self.log_std_init:g}")
         if self.replanning is not None and self.replanning != _DEFAULT_REPLANNING:
             marks.append(f"{self.replanning} re-planning")
+        if self.task_options is not None:
+            marks.append(self.task_options)
         return marks
 
     @property
@@ -91,9 +97,25 @@ class Variant:
         return f"{self.method} ({', '.join(marks)})" if marks else self.method
 
 
+def _options_in_words(options: dict[str, Any]) -> str:
+    """``{"layout": "offset", "reward": "timed"}`` -> ``"layout offset, reward timed"``; a
+    value that is not a plain word (a layout written out) is said as ``custom``."""
+    words = []
+    for key, value in sorted(options.items()):
+        if isinstance(value, bool):
+            words.append(key.replace("_", " ") if value else f"no {key.replace('_', ' ')}")
+        elif isinstance(value, (str, int, float)):
+            words.append(f"{key} {value}")
+        else:
+            words.append(f"custom {key}")
+    return ", ".join(words)
+
+
 def setting_of(config: ExperimentConfig) -> dict[str, Any]:
     """The configuration that makes runs comparable: no seed, experiment, threads, unused parts."""
     values = json.loads(config.canonical_json())
+    if not values["task_options"]:  # as before task options existed: setting ids stay the same
+        del values["task_options"]
     unused = config.unused_sections()
     return {k: v for k, v in values.items() if k not in IGNORED_KEYS and k not in unused}
 

@@ -11,12 +11,15 @@ planners or the teacher changes.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+from pydantic import BaseModel, ValidationError
 from torch import Tensor
+
+from mbtrpo.strict_yaml import describe
 
 BatchedReward = Callable[[Tensor, Tensor, Tensor], Tensor]
 """``reward(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (float)."""
@@ -58,19 +61,31 @@ class Task:
         return env
 
 
-TaskFactory = Callable[[], Task]
+TaskFactory = Callable[..., Task]
+"""``factory() -> Task``, or ``factory(options) -> Task`` for a task registered with options."""
 
-_REGISTRY: dict[str, TaskFactory] = {}
+
+@dataclass(frozen=True)
+class _Registered:
+    factory: TaskFactory
+    options: type[BaseModel] | None
+
+
+_REGISTRY: dict[str, _Registered] = {}
 
 
 TASK_NAME = re.compile(r"[a-z0-9][a-z0-9_.-]{0,63}")
 """What a task name may be (it names a directory of the result store)."""
 
 
-def register_task(name: str, factory: TaskFactory) -> None:
+def register_task(name: str, factory: TaskFactory, options: type[BaseModel] | None = None) -> None:
     """Make a task available by name to configs and ``mbtrpo run --task NAME``.
 
-    ``factory`` is called each time the task is needed (it may build tensors or layouts).
+    ``factory`` is called each time the task is needed (it may build tensors or layouts). With
+    ``options`` (a pydantic model, e.g. a :class:`~mbtrpo.strict_yaml.StrictModel`), a config's
+    ``task_options:`` mapping is validated by that model and ``factory(validated_options)`` is
+    called; without, the task takes no options and ``factory()`` is called.
+
     Registering a name twice replaces the earlier factory. A name is 1–64 lower-case letters,
     digits, ``-``, ``_`` or ``.``, starting with a letter or digit: it becomes a directory name
     of the result store (``task=NAME``). Raises :class:`ValueError` for another name.
@@ -80,7 +95,7 @@ def register_task(name: str, factory: TaskFactory) -> None:
             f"task name {name!r}: use 1-64 lower-case letters, digits, '-', '_' or '.', "
             "starting with a letter or digit"
         )
-    _REGISTRY[name] = factory
+    _REGISTRY[name] = _Registered(factory, options)
 
 
 def task_names() -> list[str]:
@@ -88,8 +103,45 @@ def task_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_task(name: str) -> Task:
-    """Build the registered task called ``name``; a KeyError names the known tasks."""
+def _registered(name: str) -> _Registered:
     if name not in _REGISTRY:
         raise KeyError(f"unknown task {name!r}; known tasks: {', '.join(task_names())}")
-    return _REGISTRY[name]()
+    return _REGISTRY[name]
+
+
+def task_options_model(name: str) -> type[BaseModel] | None:
+    """The options model of the registered task ``name`` (None: it takes no options)."""
+    return _registered(name).options
+
+
+def _validated(name: str, options: Mapping[str, Any] | None) -> BaseModel | None:
+    """``options`` validated by the options model of task ``name``; None for a task without."""
+    model = _registered(name).options
+    if model is None:
+        if options:
+            raise ValueError(f"task {name!r} takes no task_options (got {sorted(options)})")
+        return None
+    try:
+        return model.model_validate(dict(options or {}))
+    except ValidationError as error:
+        raise ValueError(f"task_options: {describe(error)}") from None
+
+
+def normalise_task_options(name: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` validated by the task's options model, as JSON values, keeping only those
+    set away from their defaults (so that an option at its default leaves the run id alone).
+
+    Raises :class:`ValueError` with a one-line message when the task takes no options or an
+    option is invalid, :class:`KeyError` for an unknown task.
+    """
+    validated = _validated(name, options)
+    return {} if validated is None else validated.model_dump(mode="json", exclude_defaults=True)
+
+
+def make_task(name: str, options: Mapping[str, Any] | None = None) -> Task:
+    """Build the registered task called ``name`` with its ``options`` (a ``task_options``
+    mapping, validated by the task's options model). A KeyError names the known tasks; a
+    ValueError names a bad option."""
+    validated = _validated(name, options)
+    factory = _registered(name).factory
+    return factory() if validated is None else factory(validated)

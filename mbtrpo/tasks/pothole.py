@@ -12,6 +12,7 @@ from torch import Tensor
 from mbtrpo.environments import POTHOLE_ENV_ID
 from mbtrpo.tasks.base import Task
 from mbtrpo.tasks.pothole_env import COLLISION_PENALTY, WORLD_SIZE, PotholeLayout
+from mbtrpo.tasks.pothole_options import PotholeOptions
 
 ENV_ID = POTHOLE_ENV_ID
 
@@ -24,8 +25,9 @@ class PotholeRules:
     tensors are cached per device and dtype and each call is a short chain of batched ops.
     """
 
-    def __init__(self, layout: PotholeLayout) -> None:
+    def __init__(self, layout: PotholeLayout, step_cost: float = 0.0) -> None:
         self.layout = layout
+        self.step_cost = step_cost
         self._cache: dict[tuple[torch.device, torch.dtype], tuple[Tensor, Tensor, Tensor]] = {}
 
     def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -62,24 +64,34 @@ class PotholeRules:
         return distance <= self.layout.goal_radius
 
     def reward(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
-        """Progress toward the goal minus 100 per wall contact and per pothole entry."""
+        """Progress toward the goal, minus the step cost, minus 100 per wall contact and per
+        pothole entry."""
         goal, _, _ = self._tensors(next_state)
         before = torch.linalg.vector_norm(state - goal, dim=-1)
         after = torch.linalg.vector_norm(next_state - goal, dim=-1)
         penalties = self.wall_contact(state, action, next_state).to(after.dtype)
         penalties.add_(self.pothole(state, action, next_state))  # 0, 1 or 2 per row
         reward: Tensor = (before - after).sub_(penalties, alpha=COLLISION_PENALTY)
+        if self.step_cost:  # skipped at 0 so that the default reading's rounding is unchanged
+            reward.sub_(self.step_cost)
         return reward
 
 
-def pothole_task(layout: PotholeLayout | None = None) -> Task:
-    """The Pothole task for a layout (the documented default layout when None)."""
-    layout = layout if layout is not None else PotholeLayout()
-    rules = PotholeRules(layout)
+def pothole_task(options: PotholeOptions | PotholeLayout | None = None) -> Task:
+    """The Pothole task for ``task_options`` (or a layout; the default layout when None)."""
+    if isinstance(options, PotholeLayout):
+        layout, step_cost = options, 0.0
+    else:
+        options = options if options is not None else PotholeOptions()
+        layout, step_cost = options.pothole_layout(), options.step_cost
+    rules = PotholeRules(layout, step_cost)
+    env_kwargs: dict[str, object] = {"layout": layout}
+    if step_cost:
+        env_kwargs["step_cost"] = step_cost
     return Task(
         name="pothole",
         env_id=ENV_ID,
-        env_kwargs={"layout": layout},
+        env_kwargs=env_kwargs,
         reward=rules.reward,
         collision=rules.collision,
         goal=rules.goal,

@@ -7,8 +7,12 @@ as a success.
 Reward of one transition (s, a, s'), all in position units:
 
     r = (‖s − g‖ − ‖s' − g‖)              progress toward the goal g (positive when closer)
+        − c                                 the step cost c of the reward reading (0 by default)
         − 100 · [s + a leaves the square]   wall contact (the move is clipped at the boundary)
         − 100 · [s' inside a pothole]       pothole entry (each step spent in a pothole counts)
+
+The paper states only the −100 penalties; the progress term and the step cost are readings
+(:mod:`mbtrpo.tasks.pothole_options`).
 
 An action that brings the agent closer to the goal without a collision therefore earns a positive
 reward, which is what the paper's effective-action test (Equation 5, r > 0) needs. The same
@@ -70,7 +74,9 @@ class PotholeLayout:
             if len(hole) != 3 or hole[2] <= 0:
                 raise ValueError(f"a pothole is (x, y, radius > 0), got {hole}")
         if self.inside_pothole(np.asarray(self.start, dtype=np.float32)):
-            raise ValueError("the start position lies inside a pothole")
+            raise ValueError(f"the start {list(self.start)} lies inside a pothole")
+        if self.inside_pothole(np.asarray(self.goal, dtype=np.float32)):
+            raise ValueError(f"the goal {list(self.goal)} lies inside a pothole")
 
     def pothole_array(self) -> NDArray[np.float32]:
         """Potholes as an array of shape (n_potholes, 3): x, y, radius."""
@@ -94,10 +100,16 @@ class PotholeEnv(gym.Env[Obs, Obs]):
     # gymnasium declares metadata as a mutable class attribute; we follow its convention.
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012
 
-    def __init__(self, layout: PotholeLayout | None = None, render_mode: str | None = None):
+    def __init__(
+        self,
+        layout: PotholeLayout | None = None,
+        render_mode: str | None = None,
+        step_cost: float = 0.0,
+    ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
         self.layout = layout if layout is not None else PotholeLayout()
+        self.step_cost = step_cost
         self.render_mode = render_mode
         self.observation_space = gym.spaces.Box(0.0, WORLD_SIZE, shape=(2,), dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -126,7 +138,7 @@ class PotholeEnv(gym.Env[Obs, Obs]):
         new_distance = np.linalg.norm(next_position - self._goal)
         reached_goal = bool(new_distance <= self.layout.goal_radius)
 
-        reward = float(old_distance - new_distance)
+        reward = float(old_distance - new_distance) - self.step_cost
         reward -= COLLISION_PENALTY * (float(wall_contact) + float(pothole))
 
         self._position = next_position
