@@ -5,7 +5,11 @@ seed's curve is compared with the baseline's curve of the same seed; the table g
 over seeds (and the seed count). Variants are :class:`mbtrpo.variants.Variant`'s labels: the
 method, with each compared switch away from its default in brackets.
 
-    python analysis/transfer_metrics_table.py RESULTS_DIR [--baseline trpo] [--threshold 50]
+    python analysis/transfer_metrics_table.py RESULTS_DIR [--baseline trpo] [--threshold 50] \
+        [--protocol deterministic|stochastic]
+
+The protocol says which evaluation episodes are read: the policy's mean action (deterministic,
+the default) or actions drawn from it (stochastic; runs made before it was recorded have none).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.method_table import method_named
 from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
-from mbtrpo.transfer_metrics import LearningCurve, transfer_metrics
+from mbtrpo.transfer_metrics import PROTOCOL_COLUMNS, LearningCurve, Protocol, transfer_metrics
 from mbtrpo.variants import Variant
 
 COLUMNS = {
@@ -54,12 +58,17 @@ def _mean_std(values: list[float]) -> str:
 
 
 def metrics_table(
-    store: ResultStore, baseline: str, threshold: float, final_points: int
+    store: ResultStore,
+    baseline: str,
+    threshold: float,
+    final_points: int,
+    protocol: Protocol = "deterministic",
 ) -> pd.DataFrame:
     runs = store.read("runs")
     runs = runs[runs["status"] == "ok"].copy()
     curves = store.read("curves")
-    learner_ids = set(curves.loc[curves["stage"] == Stage.LEARNER, "run_id"])
+    learner = curves[curves["stage"] == Stage.LEARNER]
+    learner_ids = set(learner.loc[learner[PROTOCOL_COLUMNS[protocol]].notna(), "run_id"])
     runs = runs[runs["run_id"].isin(learner_ids)]
     variants = [_variant(row) for _, row in runs.iterrows()]
     runs["variant"] = [variant.label for variant in variants]
@@ -75,8 +84,10 @@ def metrics_table(
                     continue
                 per_seed.append(
                     transfer_metrics(
-                        LearningCurve.from_curves(curves, target["run_id"]),
-                        LearningCurve.from_curves(curves, base.loc[target["seed"], "run_id"]),
+                        LearningCurve.from_curves(curves, target["run_id"], protocol),
+                        LearningCurve.from_curves(
+                            curves, base.loc[target["seed"], "run_id"], protocol
+                        ),
                         threshold,
                         final_points,
                     )
@@ -113,13 +124,19 @@ def main() -> int:
         default=3,
         help="evaluations averaged for asymptotic performance",
     )
+    parser.add_argument(
+        "--protocol",
+        choices=list(PROTOCOL_COLUMNS),
+        default="deterministic",
+        help="evaluation episodes read: the policy's mean action, or actions drawn from it",
+    )
     args = parser.parse_args()
     try:
         store = ResultStore.open(args.results, create=False)
     except ResultsError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    table = metrics_table(store, args.baseline, args.threshold, args.final_points)
+    table = metrics_table(store, args.baseline, args.threshold, args.final_points, args.protocol)
     if table.empty:
         print("no learner runs paired with the baseline by seed")
         return 0

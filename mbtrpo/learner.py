@@ -140,14 +140,20 @@ def pretrain_critic(
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Deterministic evaluation episodes at one point of training."""
+    """Evaluation episodes at one point of training, under both protocols: the policy's mean
+    action (deterministic) and actions drawn from the policy (stochastic)."""
 
     learner_samples: int
     return_mean: float
+    """Mean return of the deterministic episodes."""
     return_std: float
     episodes: int
+    """Episodes per protocol."""
     wall_time_s: float
     """Seconds since training started."""
+    stochastic_return_mean: float = math.nan
+    """Mean return of as many episodes with actions drawn from the policy."""
+    stochastic_return_std: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -166,15 +172,39 @@ class LearnerResult:
     learner_samples: int = 0
 
 
-def evaluate(model: BaseAlgorithm, env: gym.Env[Any, Any], episodes: int, seed: int) -> list[float]:
-    """Returns of ``episodes`` deterministic episodes of ``model``'s policy in ``env``."""
+def evaluate(
+    model: BaseAlgorithm,
+    env: gym.Env[Any, Any],
+    episodes: int,
+    seed: int,
+    deterministic: bool = True,
+) -> list[float]:
+    """Returns of ``episodes`` episodes of ``model``'s policy in ``env``, starting from
+    ``env.reset(seed=seed)``: the policy's mean action when ``deterministic``, else actions
+    drawn from the policy with torch's random stream seeded by ``seed`` *inside a fork* of it,
+    so that training after the evaluation draws exactly what it would have drawn without it."""
+    if deterministic:
+        return _episodes(model, env, episodes, seed, deterministic=True)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return _episodes(model, env, episodes, seed, deterministic=False)
+
+
+def _mean_std(returns: list[float]) -> tuple[float, float]:
+    """Mean and sample std (NaN for one episode) of returns."""
+    return float(np.mean(returns)), float(np.std(returns, ddof=1)) if len(returns) > 1 else math.nan
+
+
+def _episodes(
+    model: BaseAlgorithm, env: gym.Env[Any, Any], episodes: int, seed: int, deterministic: bool
+) -> list[float]:
     returns = []
     observation, _ = env.reset(seed=seed)
     for _ in range(episodes):
         total, done = 0.0, False
         while not done:
             normalised = normalise_for(model, np.asarray(observation)[None])
-            action, _ = model.predict(normalised, deterministic=True)
+            action, _ = model.predict(normalised, deterministic=deterministic)
             observation, reward, terminated, truncated, _ = env.step(action[0])
             total += float(reward)
             done = terminated or truncated
@@ -205,13 +235,19 @@ class _Progress(BaseCallback):
 
     def _evaluate(self) -> None:
         assert self.eval_env is not None
-        returns = evaluate(self.model, self.eval_env, self.config.eval_episodes, self.eval_seed)
+        episodes, seed = self.config.eval_episodes, self.eval_seed
+        mean, std = _mean_std(evaluate(self.model, self.eval_env, episodes, seed))
+        drawn_mean, drawn_std = _mean_std(
+            evaluate(self.model, self.eval_env, episodes, seed, deterministic=False)
+        )
         evaluation = Evaluation(
             learner_samples=self.num_timesteps,
-            return_mean=float(np.mean(returns)),
-            return_std=float(np.std(returns, ddof=1)) if len(returns) > 1 else math.nan,
-            episodes=len(returns),
+            return_mean=mean,
+            return_std=std,
+            episodes=episodes,
             wall_time_s=time.perf_counter() - self.started,
+            stochastic_return_mean=drawn_mean,
+            stochastic_return_std=drawn_std,
         )
         self.result.evaluations.append(evaluation)
         if self.on_evaluation is not None:

@@ -297,6 +297,8 @@ def learner_rows(result: LearnerResult, spent: int, rows: MethodRows) -> None:
                 eval_return_mean=evaluation.return_mean,
                 eval_return_std=evaluation.return_std,
                 eval_episodes=evaluation.episodes,
+                eval_stochastic_return_mean=evaluation.stochastic_return_mean,
+                eval_stochastic_return_std=evaluation.stochastic_return_std,
                 wall_time_s=evaluation.wall_time_s,
             )
         )

@@ -53,6 +53,8 @@ class CurveRow:
     eval_return_mean: float | None = None
     eval_return_std: float | None = None
     eval_episodes: int | None = None
+    eval_stochastic_return_mean: float | None = None
+    eval_stochastic_return_std: float | None = None
     wall_time_s: float | None = None
 
     def as_row(self) -> dict[str, Any]:

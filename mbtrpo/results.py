@@ -84,8 +84,12 @@ CURVES_SCHEMA = pa.schema(
         ("critic_loss", pa.float64()),  # critic pre-training MSE on the planner's returns
         ("eval_return_mean", pa.float64()),  # deterministic evaluation episodes
         ("eval_return_std", pa.float64()),
-        ("eval_episodes", pa.int64()),
+        ("eval_episodes", pa.int64()),  # per protocol
         ("wall_time_s", pa.float64()),
+        # Added later (nullable: earlier runs read as null): as many episodes with actions drawn
+        # from the policy.
+        ("eval_stochastic_return_mean", pa.float64()),
+        ("eval_stochastic_return_std", pa.float64()),
     ]
 )
 

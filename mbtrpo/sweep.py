@@ -134,6 +134,7 @@ def _trial(params: dict[str, Any]) -> None:
                 "stage": str(Stage.LEARNER),
                 "learner_samples": evaluation.learner_samples,
                 "eval_return": evaluation.return_mean,
+                "eval_stochastic_return": evaluation.stochastic_return_mean,
             }
         )
 

@@ -54,6 +54,9 @@ class RunBoard:
     def on_evaluation(self, evaluation: Evaluation) -> None:
         step = evaluation.learner_samples
         self.writer.add_scalar("learner/eval_return_mean", evaluation.return_mean, step)
+        self.writer.add_scalar(
+            "learner/eval_stochastic_return_mean", evaluation.stochastic_return_mean, step
+        )
         self.writer.flush()
 
     def close(self) -> None:

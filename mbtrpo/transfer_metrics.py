@@ -1,10 +1,12 @@
 """Transfer metrics of Taylor & Stone (2009), computed from learner curves of the result store.
 
 A learning curve here is a run's ``curves`` rows with ``stage == "learner"``: evaluation returns
-(``eval_return_mean``) at increasing sample counts. Two x axes exist: ``real_samples`` (every
-real step the method cost, teacher included: the honest axis) and ``learner_samples`` (TRPO's
-own counter: the learner's point of view). With a target (a transfer method) and a baseline
-(TRPO from scratch):
+at increasing sample counts, under one of two protocols (:data:`PROTOCOL_COLUMNS`): the
+policy's mean action (``deterministic``, ``eval_return_mean``, the default) or actions drawn
+from the policy (``stochastic``, ``eval_stochastic_return_mean``). Two x axes exist:
+``real_samples`` (every real step the method cost, teacher included: the honest axis) and
+``learner_samples`` (TRPO's own counter: the learner's point of view). With a target (a
+transfer method) and a baseline (TRPO from scratch):
 
 - **jumpstart**: target's first evaluation minus the baseline's (before any TRPO update);
 - **asymptotic performance**: mean of the last ``final_points`` evaluations, target minus
@@ -20,11 +22,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from mbtrpo.records import Stage
+
+Protocol = Literal["deterministic", "stochastic"]
+PROTOCOL_COLUMNS: dict[Protocol, str] = {
+    "deterministic": "eval_return_mean",
+    "stochastic": "eval_stochastic_return_mean",
+}
+"""The ``curves`` column of each evaluation protocol's mean return."""
 
 
 @dataclass(frozen=True)
@@ -36,16 +46,25 @@ class LearningCurve:
     returns: np.ndarray
 
     @staticmethod
-    def from_curves(curves: pd.DataFrame, run_id: str) -> LearningCurve:
-        """The learner curve of ``run_id`` from a ``curves`` table."""
+    def from_curves(
+        curves: pd.DataFrame, run_id: str, protocol: Protocol = "deterministic"
+    ) -> LearningCurve:
+        """The learner curve of ``run_id`` from a ``curves`` table, under ``protocol``.
+
+        Raises :class:`ValueError` when the run has no learner curve, or none under
+        ``protocol`` (runs made before stochastic evaluations were recorded).
+        """
         rows = curves[(curves["run_id"] == run_id) & (curves["stage"] == Stage.LEARNER)]
         if rows.empty:
             raise ValueError(f"run {run_id} has no learner curve")
+        column = PROTOCOL_COLUMNS[protocol]
+        if column not in rows or rows[column].isna().all():
+            raise ValueError(f"run {run_id} has no {protocol} evaluations")
         rows = rows.sort_values("learner_samples")
         return LearningCurve(
             rows["real_samples"].to_numpy(float),
             rows["learner_samples"].to_numpy(float),
-            rows["eval_return_mean"].to_numpy(float),
+            rows[column].to_numpy(float),
         )
 
     def area(self) -> float:

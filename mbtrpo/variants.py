@@ -61,7 +61,7 @@ class Variant:
             replanning=config.effective_action.replanning
             if method.planner is PlannerKind.EFFECTIVE_ACTION
             else None,
-            task_options=_options_in_words(config.task_options) or None,
+            task_options=options_in_words(config.task_options) or None,
         )
 
     @staticmethod
@@ -97,7 +97,7 @@ class Variant:
         return f"{self.method} ({', '.join(marks)})" if marks else self.method
 
 
-def _options_in_words(options: dict[str, Any]) -> str:
+def options_in_words(options: dict[str, Any]) -> str:
     """``{"layout": "offset", "reward": "timed"}`` -> ``"layout offset, reward timed"``; a
     value that is not a plain word (a layout written out) is said as ``custom``."""
     words = []

@@ -1,11 +1,14 @@
 """The whole report: Table I, Figures 4–9, the claims checklist, the runs behind each.
 
 :func:`build_report` writes into its output folder: report.md, report.html (self-contained),
-table1.md, table1.csv, claims.csv, and fig4–fig9 as PNG and SVG (those with data).
+table1.md, table1.csv, claims.csv, readings.md, readings.csv (the claims under each reading of
+the paper's open choices, :mod:`mbtrpo.report.readings`), and fig4–fig9 as PNG and SVG (those
+with data).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 from collections.abc import Mapping
 from pathlib import Path
@@ -22,6 +25,7 @@ from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_
 from mbtrpo.report.figures import FigureResult, build_figures
 from mbtrpo.report.learning import task_learners
 from mbtrpo.report.load import load
+from mbtrpo.report.readings import READINGS_NOTE, readings_table, write_readings
 from mbtrpo.report.sections import (
     configurations,
     failures,
@@ -39,6 +43,8 @@ ARTEFACTS = (
     "table1.md",
     "table1.csv",
     "claims.csv",
+    "readings.md",
+    "readings.csv",
     *(f"fig{n}.{ext}" for n in range(4, 10) for ext in ("png", "svg")),
 )
 """Every file the report writes (removed before writing, so that none is left over)."""
@@ -86,13 +92,23 @@ def build_report(
         *planner_claims(data, "pothole", "Fig. 4"),
         *planner_claims(data, "halfcheetah", "Fig. 5"),
         *aggregation_claims(data),
-        *learner_claims(learners["fig8"].measures, "pothole", "Fig. 8", learners["fig8"].threshold),
-        *learner_claims(
-            learners["fig9"].measures, "halfcheetah", "Fig. 9", learners["fig9"].threshold
-        ),
     ]
+    # The learners under both evaluation protocols: the figures and sections use the
+    # deterministic one (the policy's mean action), the checklist says both.
+    stochastic = dataclasses.replace(data, protocol="stochastic")
+    for key, task in LEARNER_FIGURES.items():
+        artefact = f"Fig. {key.removeprefix('fig')}"
+        learned = learners[key]
+        claims += learner_claims(learned.measures, task, artefact, learned.threshold)
+        drawn = task_learners(stochastic, task, thresholds or {})
+        if not drawn.empty:
+            claims += learner_claims(
+                drawn.measures, task, f"{artefact}, stochastic evaluation", drawn.threshold
+            )
     checklist = claims_table(claims)
     checklist.to_csv(out_dir / "claims.csv", index=False)
+    readings = readings_table(data)
+    write_readings(readings, out_dir)
 
     missing = [f"Table I: {note}" for note in table1.notes]
     for figure in figures:
@@ -113,6 +129,9 @@ def build_report(
         ),
         Table(checklist),
         Paragraph(STATISTICS),
+        Heading("The claims under each reading of the paper's open choices"),
+        Paragraph(READINGS_NOTE),
+        Table(readings),
         Heading("Table I — Pothole: effectiveness of the planners"),
     ]
     if table1.empty:

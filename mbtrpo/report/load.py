@@ -9,6 +9,7 @@ of one setting differ only by seed, and only such runs are averaged together.
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.method_table import MBMF, MBTRPO, METHODS, TRPO
 from mbtrpo.results import TABLES, ResultsError, ResultStore
 from mbtrpo.store_check import verify_store
+from mbtrpo.transfer_metrics import Protocol
 from mbtrpo.variants import Variant, setting_id
 
 LABELS = {name: method.label for name, method in METHODS.items()}
@@ -40,6 +42,8 @@ class ReportData:
     """Runs whose status is not ``ok``."""
     curves: pd.DataFrame
     episodes: pd.DataFrame
+    protocol: Protocol = "deterministic"
+    """Which evaluation episodes the learner measures read (:mod:`mbtrpo.transfer_metrics`)."""
 
 
 def _stored(run_id: Any, text: Any) -> ExperimentConfig:
@@ -54,6 +58,7 @@ def _derived(runs: pd.DataFrame) -> pd.DataFrame:
     derived = runs.copy()
     derived["variant"] = pd.Series([Variant.of(c) for c in configs], index=runs.index, dtype=object)
     derived["setting"] = [setting_id(config) for config in configs]
+    derived["task_options"] = [json.dumps(c.task_options, sort_keys=True) for c in configs]
     derived["epochs"] = [config.teacher.epochs for config in configs]
     derived["steps_per_epoch"] = [config.teacher.steps_per_epoch for config in configs]
     derived["pretrain_samples"] = pd.Series(

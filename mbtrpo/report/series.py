@@ -20,7 +20,7 @@ import pandas as pd
 from mbtrpo.records import Stage
 from mbtrpo.report.load import ReportData, Selection
 from mbtrpo.report.stats import Array, mean_band
-from mbtrpo.transfer_metrics import LearningCurve
+from mbtrpo.transfer_metrics import PROTOCOL_COLUMNS, LearningCurve
 
 
 @dataclass(frozen=True)
@@ -85,10 +85,14 @@ def learner_reward_per_epoch(
 
 
 def learner_curves(data: ReportData, selection: Selection) -> dict[str, LearningCurve]:
-    """The evaluation curve of each selected run that has one."""
-    has_curve = set(data.curves.loc[data.curves["stage"] == Stage.LEARNER, "run_id"])
+    """The evaluation curve of each selected run that has one under ``data.protocol``."""
+    column = PROTOCOL_COLUMNS[data.protocol]
+    learner = data.curves[data.curves["stage"] == Stage.LEARNER]
+    if column not in learner:
+        return {}
+    has_curve = set(learner.loc[learner[column].notna(), "run_id"])
     return {
-        run_id: LearningCurve.from_curves(data.curves, run_id)
+        run_id: LearningCurve.from_curves(data.curves, run_id, data.protocol)
         for run_id in selection.run_ids
         if run_id in has_curve
     }

@@ -1,0 +1,102 @@
+"""The claims under each reading of the paper's open choices (readings.md), on synthetic runs
+written through the real store: each reading is judged on its own runs."""
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+
+from mbtrpo.report import build_report
+from mbtrpo.report.load import load
+from mbtrpo.report.readings import Reading, readings_in, under
+from mbtrpo.results import ResultStore
+from tests.test_report import _learner, _run_row, _teacher
+
+OFFSET = {"task_options.layout": "offset"}
+FRESH = {"effective_action.replanning": "fresh"}
+
+
+def _with_stochastic(curves: list[dict[str, Any]], shift: float) -> list[dict[str, Any]]:
+    return [
+        {**row, "eval_stochastic_return_mean": row["eval_return_mean"] + shift} for row in curves
+    ]
+
+
+def _dataset(root: Path) -> Path:
+    store = ResultStore.open(root)
+    for seed in range(3):
+        # Default reading: eff reaches the goal more often (5 against 3 goals per run).
+        store.write_run(_run_row("eff-planner", seed), *_teacher("eff-planner", seed, 200.0, 1))
+        store.write_run(_run_row("rs-planner", seed), *_teacher("rs-planner", seed, 100.0, 1))
+        # Fresh re-planning: eff as in the default; compared with the same rs runs.
+        store.write_run(
+            _run_row("eff-planner", seed, **FRESH), *_teacher("eff-planner", seed, 210.0, 1)
+        )
+        # Offset layout: the other way round (eff 3 goals, rs 5).
+        store.write_run(
+            _run_row("eff-planner", seed, **OFFSET), *_teacher("rs-planner", seed, 100.0, 1)
+        )
+        store.write_run(
+            _run_row("rs-planner", seed, **OFFSET), *_teacher("eff-planner", seed, 200.0, 1)
+        )
+        # Learners: MB-TRPO starts above TRPO deterministically, below it stochastically.
+        curves, episodes = _learner("trpo", seed, [0.0, 10.0, 20.0, 30.0])
+        store.write_run(_run_row("trpo", seed), _with_stochastic(curves, 0.0), episodes)
+        curves, episodes = _learner("mbtrpo", seed, [40.0, 52.0, 55.0, 56.0])
+        store.write_run(_run_row("mbtrpo", seed), _with_stochastic(curves, -100.0), episodes)
+    return root
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _dataset(tmp_path_factory.mktemp("readings") / "r")
+
+
+def test_every_reading_in_the_runs_is_found(results: Path) -> None:
+    names = [reading.name for reading in readings_in(load(results))]
+    assert names[0] == "default"
+    assert set(names) == {
+        "default",
+        "fresh re-planning",
+        "layout offset",
+        "stochastic evaluation",
+    }
+
+
+def test_a_reading_keeps_its_runs_and_the_methods_without_its_switch(results: Path) -> None:
+    data = load(results)
+    fresh = under(data, Reading(replanning="fresh"))
+    methods = fresh.runs.groupby("method").size().to_dict()
+    # Fresh-set eff runs, and every run of the methods without re-planning (rs, trpo); none of
+    # the pool-reading eff runs and none of the offset layout's.
+    assert methods == {"eff-planner": 3, "rs-planner": 3, "trpo": 3}
+    assert set(fresh.runs["task_options"]) == {"{}"}
+    assert all(v.replanning == "pool" for v in fresh.runs["variant"] if v.replanning)
+    offset = under(data, Reading(task_options='{"layout": "offset"}'))
+    assert offset.runs.groupby("method").size().to_dict() == {"eff-planner": 3, "rs-planner": 3}
+
+
+def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None:
+    out = build_report(results, results / "report").parent
+    table = pd.read_csv(out / "readings.csv").set_index("claim (paper)")
+    goals = table.loc["The effective-action planner reaches the goal more often"]
+    assert goals["default"] == "2.0 [2.0, 2.0] supported"
+    assert goals["fresh re-planning"] == "2.0 [2.0, 2.0] supported"
+    assert goals["stochastic evaluation"] == "–"
+    assert goals["layout offset"] == "-2.0 [-2.0, -2.0] opposite"
+    jumpstart = table.loc["MB-TRPO has a jumpstart over TRPO (pothole)"]
+    assert jumpstart["default"].endswith(" supported")
+    assert jumpstart["stochastic evaluation"].startswith("-60.0 [")
+    assert jumpstart["stochastic evaluation"].endswith(" opposite")
+    assert jumpstart["layout offset"] == "no data"
+    # Claims without data under any reading (HalfCheetah, MB-MF) are left out.
+    assert not any("halfcheetah" in claim for claim in table.index)
+    assert not any("MB-MF" in claim for claim in table.index)
+    text = (out / "readings.md").read_text()
+    assert "| claim (paper) |" in text and "stochastic evaluation" in text
+    report = (out / "report.md").read_text()
+    assert "The claims under each reading of the paper's open choices" in report
+    checklist = pd.read_csv(out / "claims.csv")
+    stochastic = checklist[checklist["where"] == "Fig. 8, stochastic evaluation"]
+    assert len(stochastic) == 6  # jumpstart, threshold, asymptote against TRPO and MB-MF
