@@ -151,3 +151,30 @@ def test_a_bad_layout_in_a_config_file_exits_2_before_work(tmp_path: Path, capsy
     err = capsys.readouterr().err.strip()
     assert "lies inside a pothole" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def test_a_registered_options_model_reaches_the_factory(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mbtrpo.strict_yaml import Float, StrictModel
+    from mbtrpo.tasks import Task, base, register_task
+
+    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))  # registered for this test only
+
+    class Options(StrictModel):
+        scale: Float = 1.0
+
+    pothole = make_task("pothole")
+    seen: list[float] = []
+
+    def factory(options: Options) -> Task:
+        seen.append(options.scale)
+        return Task(name="scaled", env_id=pothole.env_id, reward=pothole.reward)
+
+    register_task("scaled", factory, options=Options)
+    assert build_config({"task": "scaled"}).run_id() != DEFAULT_ID
+    config = build_config({"task": "scaled", "task_options": {"scale": 2.0}})
+    assert config.task_options == {"scale": 2.0}
+    make_task("scaled", config.task_options)
+    assert seen == [2.0]
+    with pytest.raises(ConfigError, match="task_options: scale: Input should be a valid number"):
+        build_config({"task": "scaled", "task_options": {"scale": "big"}})
+    assert build_config({"task": "scaled", "task_options": {"scale": 1.0}}).task_options == {}
