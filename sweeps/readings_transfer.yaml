@@ -3,10 +3,10 @@
 # the clone's initial std, the default) and MB-TRPO, 3 seeds; teachers run 20 epochs of 512
 # steps and transfer 10,000 samples; TRPO trains 100,352 steps with one evaluation episode per
 # protocol (deterministic and stochastic) every 10,000 steps.
-# The readings: re-planning (pool | fresh: MB-TRPO's teacher only), the reward (progress |
-# timed), pothole contact (per step | ends the episode), the layout (default | offset | wall).
-# 33 runs (TRPO has no re-planning: its fresh-set runs are the default's), about an hour on
-# 2 cores:
+# This file: the defaults, re-planning (pool | fresh: MB-TRPO's teacher only) and pothole
+# contact (per step | ends the episode); readings_transfer_more.yaml: the reward and the
+# layouts. 15 runs (TRPO has no re-planning: its fresh-set runs are the default's), about
+# 35 minutes on 2 cores:
 #   mbtrpo sweep sweeps/readings_transfer.yaml --out data/readings --resume
 name: readings
 description: The paper's open choices one at a time, Pothole transfer (fig8-small), 3 seeds
@@ -24,16 +24,4 @@ grids:
   - tasks: [pothole]
     methods: [trpo, mbtrpo]
     seeds: [0, 1, 2]
-    set: {task_options.reward: timed}
-  - tasks: [pothole]
-    methods: [trpo, mbtrpo]
-    seeds: [0, 1, 2]
     set: {task_options.pothole_ends_episode: true}
-  - tasks: [pothole]
-    methods: [trpo, mbtrpo]
-    seeds: [0, 1, 2]
-    set: {task_options.layout: offset}
-  - tasks: [pothole]
-    methods: [trpo, mbtrpo]
-    seeds: [0, 1, 2]
-    set: {task_options.layout: wall}
