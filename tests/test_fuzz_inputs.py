@@ -26,6 +26,9 @@ def _keys() -> list[str]:
         if isinstance(value, dict):
             keys += [f"{key}.{inner}" for inner in value]
         keys.append(key)
+    # Pothole's task options (the default configuration has none set).
+    keys += [f"task_options.{key}" for key in ("layout", "reward", "pothole_ends_episode")]
+    keys += [f"task_options.layout.{key}" for key in ("start", "goal", "potholes", "goal_radius")]
     return keys
 
 
@@ -62,6 +65,13 @@ SCALARS = st.one_of(
             "int8",
             "pothole",
             "mars",
+            "offset",
+            "wall",
+            "timed",
+            "[25, 25]",
+            "[[25, 25, 3]]",
+            "[[1, 2]]",
+            "{start: [5, 5]}",
         ]
     ),
     st.text(max_size=12),
