@@ -10,7 +10,10 @@ A run's artefacts live in one folder of the results directory::
         vecnormalize.pkl     its observation normaliser (sb3 VecNormalize), when it has one
 
 The folder is written under a hidden temporary name and renamed into place before the run's
-``runs`` row (the commit record), whose ``artifacts`` column names it. ``artifacts: false`` in a
+``runs`` row (the commit record), whose ``artifacts`` column names it. On object storage
+(``s3://...``) the files are written into a local temporary folder first, then each is uploaded
+once under its final name, before the ``runs`` row; :func:`load_run` downloads them into a
+temporary folder to load them. ``artifacts: false`` in a
 configuration (or a sweep's ``base``) switches them off. :func:`load_run` reads a run back::
 
     from mbtrpo.artifacts import load_run
@@ -21,10 +24,12 @@ configuration (or a sweep's ``base``) switches them off. :func:`load_run` reads 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import tempfile
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +47,7 @@ from mbtrpo.methods import Seeds, TrainedObjects, make_planner
 from mbtrpo.planners import Planner
 from mbtrpo.planning_model import PlanningModel
 from mbtrpo.results import ARTIFACTS, ResultsError, ResultStore
+from mbtrpo.storage import Location
 from mbtrpo.tasks import Task, make_task
 from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 
@@ -52,28 +58,32 @@ def artifact_dir(task: str, method: str, run_id: str) -> Path:
 
 
 def write_artifacts(
-    root: Path, config: ExperimentConfig, run_id: str, trained: TrainedObjects
+    root: Path | Location, config: ExperimentConfig, run_id: str, trained: TrainedObjects
 ) -> str:
     """Write ``trained`` into the run's folder atomically; returns its path relative to ``root``.
 
-    An earlier folder of the same run id (an unfinished run being run again) is replaced.
+    An earlier folder of the same run id (an unfinished run being run again) is replaced. On
+    object storage each file is uploaded once, whole, and files of an earlier folder that this
+    run does not write are removed.
     """
     relative = artifact_dir(config.task, config.method, run_id)
-    final = root / relative
+    location = Location.of(root)
+    if location.remote:
+        target = location / relative.as_posix()
+        with tempfile.TemporaryDirectory(prefix="mbtrpo-artifacts-") as scratch:
+            written = _save(Path(scratch), config, trained)
+            for stale in target.files():
+                if stale.name not in written:
+                    stale.delete()
+            for name in written:
+                (target / name).upload(Path(scratch) / name)
+        return str(relative)
+    final = location.path / relative
     final.parent.mkdir(parents=True, exist_ok=True)
     staging = final.parent / f".{run_id}.{uuid.uuid4().hex}.tmp"
     staging.mkdir()
     try:
-        (staging / "config.json").write_text(config.model_dump_json(indent=2) + "\n")
-        if trained.model is not None:
-            trained.model.save(staging / "dynamics.pt")
-        if trained.cloned is not None:
-            _save_cloned(trained.cloned, staging / "cloned_policy.pt")
-        if trained.trpo is not None:
-            trained.trpo.save(staging / "trpo.zip")
-            env = trained.trpo.get_env()
-            if isinstance(env, VecNormalize):
-                env.save(str(staging / "vecnormalize.pkl"))
+        _save(staging, config, trained)
         if final.exists():  # an unfinished run's folder: move it out of the way, then drop it
             old = final.parent / f".{run_id}.{uuid.uuid4().hex}.old"
             os.replace(final, old)
@@ -83,6 +93,21 @@ def write_artifacts(
         if staging.exists():
             shutil.rmtree(staging)
     return str(relative)
+
+
+def _save(folder: Path, config: ExperimentConfig, trained: TrainedObjects) -> list[str]:
+    """Write the artefacts into the existing local ``folder``; returns the file names."""
+    (folder / "config.json").write_text(config.model_dump_json(indent=2) + "\n")
+    if trained.model is not None:
+        trained.model.save(folder / "dynamics.pt")
+    if trained.cloned is not None:
+        _save_cloned(trained.cloned, folder / "cloned_policy.pt")
+    if trained.trpo is not None:
+        trained.trpo.save(folder / "trpo.zip")
+        env = trained.trpo.get_env()
+        if isinstance(env, VecNormalize):
+            env.save(str(folder / "vecnormalize.pkl"))
+    return sorted(path.name for path in folder.iterdir())
 
 
 def _save_cloned(cloned: ClonedPolicy, path: Path) -> None:
@@ -183,9 +208,27 @@ def _load_run(results: str | Path, run_id: str) -> LoadedRun:
     folder = row.get("artifacts")
     if folder is None or pd.isna(folder):
         raise ResultsError(f"run {run_id} kept no artefacts (artifacts: false, or older mbtrpo)")
-    directory = store.root / str(folder)
-    if not directory.is_dir():
-        raise ResultsError(f"run {run_id}: its artefacts {directory} are missing")
+    stored = store.root / str(folder)
+    if not stored.is_dir():
+        raise ResultsError(f"run {run_id}: its artefacts {stored} are missing")
+    with _local_copy(stored) as directory:
+        return _load_folder(run_id, directory)
+
+
+@contextlib.contextmanager
+def _local_copy(folder: Location) -> Iterator[Path]:
+    """``folder`` as a local directory: itself, or a downloaded temporary copy."""
+    if not folder.remote:
+        yield folder.path
+        return
+    with tempfile.TemporaryDirectory(prefix="mbtrpo-artifacts-") as copy:
+        for file in folder.files():
+            file.download(Path(copy, *file.parts_below(folder)))
+        yield Path(copy)
+
+
+def _load_folder(run_id: str, directory: Path) -> LoadedRun:
+    """The run's objects from its local artefact folder (everything is read into memory)."""
     config = ExperimentConfig.from_stored((directory / "config.json").read_text())
     task = make_task(_registered(config.task))
     model = planner = None

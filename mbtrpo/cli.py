@@ -14,6 +14,10 @@
 Bad input (an unknown flag, task, method or key, an invalid value, an unreadable config file, an
 unusable results directory) prints one line naming the problem and exits with code 2, before
 anything is written.
+
+Every results directory (``--out`` of run, sweep and tune; RESULTS_DIR of summary, check,
+evaluate, render and report) may also be an object-storage URI, ``s3://bucket/prefix`` or
+``gs://bucket/prefix`` (:mod:`mbtrpo.storage`; credentials and endpoint from the environment).
 """
 
 from __future__ import annotations
@@ -73,7 +77,9 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="fine-tune the model on the planner's data only (the paper's ablation)",
     )
-    run.add_argument("--out", default="results", help="results directory (default: results)")
+    run.add_argument(
+        "--out", default="results", help="results directory or s3:// URI (default: results)"
+    )
     run.add_argument("--config", metavar="FILE.yaml", help="YAML file of configuration values")
     run.add_argument(
         "--set",
@@ -96,7 +102,9 @@ def _parser() -> argparse.ArgumentParser:
 
     sweep = commands.add_parser("sweep", help="run a sweep file's experiments as Ray Tune trials")
     sweep.add_argument("file", metavar="FILE.yaml", help="a sweep file (see sweeps/)")
-    sweep.add_argument("--out", help="results directory (default: results/<sweep name>)")
+    sweep.add_argument(
+        "--out", help="results directory or s3:// URI (default: results/<sweep name>)"
+    )
     sweep.add_argument(
         "--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)"
     )
@@ -352,9 +360,10 @@ def _sweep(args: argparse.Namespace) -> int:
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
     from mbtrpo.results import ResultsError
+    from mbtrpo.storage import is_uri
 
     try:  # the work is done: a summary that cannot be made is a line, never a traceback
-        print_summary(str(Path(out).resolve()), outcome)
+        print_summary(out if is_uri(out) else str(Path(out).resolve()), outcome)
     except ResultsError as error:
         print(f"mbtrpo: no summary: {_printable(str(error))}", file=sys.stderr)
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
@@ -369,13 +378,13 @@ def _dry_run(sweep: Any, out: str, resume: bool) -> int:
     from mbtrpo.store_check import verify_store
     from mbtrpo.tasks import make_task
 
-    root = Path(out)
     try:
-        store = ResultStore.open(root)  # probes --out as the sweep would; writes nothing
+        store = ResultStore.open(out)  # probes --out as the sweep would; writes nothing
         verify_store(store.root)
         runs = store.read("runs")
     except ResultsError as error:
         _fail(str(error))
+    root = store.root
     status = dict(zip(runs["run_id"], runs["status"], strict=True))
     present = sum(config.run_id() in status for config in sweep.configs)
     pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
@@ -419,7 +428,7 @@ def _tune(args: argparse.Namespace) -> int:
     best = root / "best_config.yaml"
     print(
         f"search finished: trials in {root / 'trials.parquet'}; "
-        + (f"best configuration in {best}" if best.exists() else "no trial finished")
+        + (f"best configuration in {best}" if best.is_file() else "no trial finished")
     )
     return EXIT_OK
 

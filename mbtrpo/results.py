@@ -15,10 +15,16 @@ Each run writes its own files, each atomically (a hidden temporary name, then a 
 and episodes first and the ``runs`` row last: a run counts as finished only when its ``runs`` row
 with status ``ok`` exists. The run id derives from the full configuration, so running a finished
 configuration again writes nothing, and re-running an unfinished one replaces its files.
+
+The directory may also be a prefix on object storage (``s3://bucket/prefix``, ``gs://...``; see
+:mod:`mbtrpo.storage`): there each file is built whole in memory and uploaded once under its
+final name (an object appears only when its upload completes; there is no rename), in the same
+order, the ``runs`` row last.
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -30,7 +36,11 @@ from typing import Any
 import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as pads
+import pyarrow.fs as pafs
 import pyarrow.parquet as pq
+
+from mbtrpo.storage import PROBE_PREFIX, Location, first_line, probe
+from mbtrpo.storage import ResultsError as ResultsError  # raised by every store function
 
 # Columns may be added (nullable) within a version: files written before read them as null.
 SCHEMA_VERSION = 1
@@ -111,10 +121,6 @@ SCHEMAS: dict[str, pa.Schema] = {
 }
 
 
-class ResultsError(ValueError):
-    """A results directory that cannot be used; the message is one line."""
-
-
 MAX_ROOT_LENGTH = 3800
 """Longest results path: a run's files add about 120 characters below it (PATH_MAX is 4096)."""
 
@@ -129,13 +135,20 @@ def _check_names(root: Path) -> None:
             raise ResultsError(f"results directory {root}: a name longer than 255 bytes")
 
 
-def probe_writable(root: Path, what: str = "results directory") -> None:
+def probe_writable(root: Path | Location, what: str = "results directory") -> None:
     """Fail now, not after hours of work, if ``root`` cannot be created or written; ``what``
     names it in the message (``results directory``, ``--out``, ...).
 
     Creates and removes an unnamed temporary file in ``root`` or in its nearest existing
     parent (nothing is left behind), so that a read-only file system is caught even as root.
+    On object storage it writes and removes one hidden probe object
+    (:func:`mbtrpo.storage.probe`).
     """
+    if isinstance(root, Location):
+        if root.remote:
+            probe(root, what)
+            return
+        root = root.path
     existing = root.absolute()
     while not existing.exists():
         existing = existing.parent
@@ -166,21 +179,64 @@ def atomic_write_table(table: pa.Table, path: Path) -> None:
         temporary.unlink(missing_ok=True)
 
 
-class ResultStore:
-    """A results directory. Open it with :meth:`open` (checks it) before writing or reading."""
+def write_table(table: pa.Table, location: Location) -> None:
+    """Write ``table`` whole: locally with :func:`atomic_write_table`; on object storage built
+    in memory, then uploaded once under its final name."""
+    if not location.remote:
+        atomic_write_table(table, location.path)
+        return
+    buffer = io.BytesIO()
+    pq.write_table(table, buffer, write_page_checksum=True)
+    location.write_bytes(buffer.getvalue())
 
-    def __init__(self, root: Path) -> None:
-        self.root = root
+
+def read_parquet(location: Location, **options: Any) -> pa.Table:
+    """``pyarrow.parquet.read_table`` of one file, local or on object storage."""
+    source, filesystem = location.parquet_source()
+    table: pa.Table = pq.read_table(source, filesystem=filesystem, **options)
+    return table
+
+
+def _check_marker(root: Location) -> None:
+    """Refuse a store whose format marker is foreign or of another schema version."""
+    marker = root / MARKER_FILE
+    try:
+        meta = json.loads(marker.read_text())
+    except (OSError, ValueError):
+        raise ResultsError(f"{marker} is unreadable or not JSON") from None
+    if not isinstance(meta, dict) or meta.get("format") != MARKER_FORMAT:
+        raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
+    if meta.get("schema_version") != SCHEMA_VERSION:
+        raise ResultsError(
+            f"{root} holds results of schema version {meta.get('schema_version')}; "
+            f"this mbtrpo reads version {SCHEMA_VERSION}"
+        )
+
+
+class ResultStore:
+    """A results directory (or object-storage prefix). Open it with :meth:`open` (checks it)
+    before writing or reading."""
+
+    def __init__(self, root: str | Path | Location) -> None:
+        self.root = Location.of(root)
 
     @classmethod
-    def open(cls, root: str | Path, create: bool = True) -> ResultStore:
+    def open(cls, root: str | Path | Location, create: bool = True) -> ResultStore:
         """Check ``root`` and return its store; nothing is written until a run is written.
 
         Raises :class:`ResultsError` if ``root`` is a file, a non-empty directory that is not a
         results directory, or a results directory of another schema version; or, with
-        ``create=False``, if it does not exist.
+        ``create=False``, if it does not exist. On object storage also for an unknown scheme,
+        a missing bucket, an unreachable endpoint or refused credentials (with ``create``,
+        by writing a probe object; see :func:`mbtrpo.storage.probe`).
         """
-        root = Path(root)
+        location = Location.of(root)
+        if location.remote:
+            try:
+                return cls._open_remote(location, create)
+            except (OSError, pa.ArrowException) as error:
+                raise ResultsError(f"results directory {location}: {first_line(error)}") from None
+        root = location.path
         _check_names(root)
         if root.exists() and not root.is_dir():
             raise ResultsError(f"results directory {root} is a file")
@@ -188,7 +244,7 @@ class ResultStore:
             if not create:
                 raise ResultsError(f"results directory {root} does not exist")
             probe_writable(root)
-            return cls(root)
+            return cls(location)
         if create:
             probe_writable(root)
         marker = root / MARKER_FILE
@@ -199,21 +255,38 @@ class ResultStore:
                 )
             if not create:
                 raise ResultsError(f"results directory {root} is empty")
+            return cls(location)
+        _check_marker(location)
+        return cls(location)
+
+    @classmethod
+    def _open_remote(cls, root: Location, create: bool) -> ResultStore:
+        """:meth:`open` on object storage, where a "directory" is a key prefix."""
+        if create:
+            probe(root, "results directory")
+        kind = root.filesystem.get_file_info(root.key).type
+        if kind == pafs.FileType.File:
+            raise ResultsError(f"results directory {root} is a file")
+        if kind == pafs.FileType.NotFound:
+            if create:
+                return cls(root)
+            bucket = root.filesystem.get_file_info(root.bucket).type
+            if bucket == pafs.FileType.NotFound:
+                raise ResultsError(f"results directory {root}: bucket {root.bucket} does not exist")
+            raise ResultsError(f"results directory {root} does not exist")
+        if not (root / MARKER_FILE).is_file():
+            # Another process's probe object is not content.
+            if any(not c.name.startswith(PROBE_PREFIX) for c in root.children()):
+                raise ResultsError(
+                    f"{root} is not an mbtrpo results directory (no {MARKER_FILE}) and is not empty"
+                )
+            if not create:
+                raise ResultsError(f"results directory {root} is empty")
             return cls(root)
-        try:
-            meta = json.loads(marker.read_text())
-        except (OSError, ValueError):
-            raise ResultsError(f"{marker} is unreadable or not JSON") from None
-        if not isinstance(meta, dict) or meta.get("format") != MARKER_FORMAT:
-            raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
-        if meta.get("schema_version") != SCHEMA_VERSION:
-            raise ResultsError(
-                f"{root} holds results of schema version {meta.get('schema_version')}; "
-                f"this mbtrpo reads version {SCHEMA_VERSION}"
-            )
+        _check_marker(root)
         return cls(root)
 
-    def _path(self, table: str, task: str, method: str, run_id: str) -> Path:
+    def _path(self, table: str, task: str, method: str, run_id: str) -> Location:
         return self.root / table / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
 
     def initialise(self) -> None:
@@ -224,25 +297,21 @@ class ResultStore:
         marker = self.root / MARKER_FILE
         if marker.exists():
             return
-        self.root.mkdir(parents=True, exist_ok=True)
-        temporary = self.root / f".{MARKER_FILE}.{uuid.uuid4().hex}.tmp"
-        temporary.write_text(
-            json.dumps({"format": MARKER_FORMAT, "schema_version": SCHEMA_VERSION}) + "\n"
-        )
-        os.replace(temporary, marker)
+        text = json.dumps({"format": MARKER_FORMAT, "schema_version": SCHEMA_VERSION}) + "\n"
+        marker.write_bytes(text.encode())  # locally a temporary name, then a rename
 
     def is_finished(self, task: str, method: str, run_id: str) -> bool:
         """Whether the run has a ``runs`` row with status ``ok``."""
         path = self._path("runs", task, method, run_id)
         if not path.exists():
             return False
-        status: list[str] = pq.read_table(path, columns=["status"]).column("status").to_pylist()
+        status: list[str] = read_parquet(path, columns=["status"]).column("status").to_pylist()
         return status == ["ok"]
 
     def unfinish(self, task: str, method: str, run_id: str) -> None:
         """Remove a run's ``runs`` row (its commit record), so that it counts as unfinished
         while it is run again (``--force``); its other files are replaced by that run."""
-        self._path("runs", task, method, run_id).unlink(missing_ok=True)
+        self._path("runs", task, method, run_id).delete()
 
     def write_run(
         self,
@@ -260,9 +329,9 @@ class ResultStore:
         self._write_marker()
         for name, rows in (("curves", curves), ("episodes", episodes)):
             table = _to_table(name, [{**row, "run_id": run_id} for row in rows])
-            atomic_write_table(table, self._path(name, task, method, run_id))
+            write_table(table, self._path(name, task, method, run_id))
         run_row = {k: v for k, v in run.items() if k not in PARTITION_SCHEMA.names}
-        atomic_write_table(_to_table("runs", [run_row]), self._path("runs", task, method, run_id))
+        write_table(_to_table("runs", [run_row]), self._path("runs", task, method, run_id))
 
     def read_run(self, table: str, task: str, method: str, run_id: str) -> pd.DataFrame:
         """One run's rows of ``table`` (its own file only; empty if it has none)."""
@@ -270,7 +339,7 @@ class ResultStore:
         if not path.exists():
             empty: pd.DataFrame = SCHEMAS[table].empty_table().to_pandas()
             return empty
-        frame: pd.DataFrame = pq.read_table(path, schema=SCHEMAS[table]).to_pandas()
+        frame: pd.DataFrame = read_parquet(path, schema=SCHEMAS[table]).to_pandas()
         return frame
 
     def read(self, table: str) -> pd.DataFrame:
@@ -286,17 +355,19 @@ def _to_table(name: str, rows: list[dict[str, Any]]) -> pa.Table:
     return pa.Table.from_pylist(rows, schema=schema)
 
 
-def read_table(root: str | Path, table: str) -> pd.DataFrame:
+def read_table(root: str | Path | Location, table: str) -> pd.DataFrame:
     """Read table ``table`` (``runs``, ``curves`` or ``episodes``) of the results at ``root``."""
     if table not in SCHEMAS:
         raise ValueError(f"unknown table {table!r}; tables: {', '.join(TABLES)}")
-    directory = Path(root) / table
+    directory = Location.of(root) / table
     full_schema = pa.schema(list(SCHEMAS[table]) + list(PARTITION_SCHEMA))
     if not directory.is_dir():
         empty: pd.DataFrame = full_schema.empty_table().to_pandas()
         return empty
+    source, filesystem = directory.parquet_source()
     dataset = pads.dataset(
-        directory,
+        source,
+        filesystem=filesystem,
         format="parquet",
         schema=full_schema,
         partitioning=pads.partitioning(PARTITION_SCHEMA, flavor="hive"),

@@ -17,22 +17,26 @@ hidden artefact folders of an unfinished write, and curves or episodes files of 
 ``--repair`` moves every damaged file and leftover into ``_quarantine/<time>/`` under the store,
 keeping its relative path: nothing is deleted. A run whose files were moved is no longer
 finished, so ``sweep --resume`` or ``run`` runs it again.
+
+On object storage (``s3://...``) the same checks run over the listed keys. There are no
+temporary files (each object is uploaded once, whole), but an artefact folder may be left half
+uploaded by a killed run: an artefact folder whose run has no ``runs`` row is a leftover there.
+``--repair`` moves by copying each object into ``_quarantine/`` and then deleting the original.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import re
-import shutil
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from mbtrpo.method_table import METHODS
-from mbtrpo.results import ARTIFACTS, SCHEMAS, TABLES, ResultsError
+from mbtrpo.results import ARTIFACTS, SCHEMAS, TABLES, ResultsError, read_parquet
+from mbtrpo.storage import Location
 
 QUARANTINE = "_quarantine"
 _KEY_COLUMNS = {
@@ -48,7 +52,7 @@ _RUN_ID = re.compile(r"[0-9a-f]{16}")
 class Problem:
     """One file of a store that is damaged (``damage``) or left over by an interrupted run."""
 
-    path: Path
+    path: Location
     what: str
     damage: bool
 
@@ -62,12 +66,12 @@ class _RunFile:
     task: str
     method: str
     run_id: str
-    path: Path
+    path: Location
 
 
-def _shape(root: Path, table: str, path: Path) -> _RunFile | Problem:
+def _shape(root: Location, table: str, path: Location) -> _RunFile | Problem:
     """The run a file belongs to by its place in the tree, or why it does not belong there."""
-    parts = path.relative_to(root / table).parts
+    parts = path.parts_below(root / table)
     if path.name.startswith(".") and path.name.endswith(".tmp"):
         return Problem(path, "temporary file of an unfinished write", damage=False)
     expected = f"expected {table}/task=<task>/method=<method>/<run id>.parquet"
@@ -86,7 +90,7 @@ def _content(file: _RunFile) -> tuple[list[str], list[str | None], Problem | Non
     """The statuses and artefact folders of a runs file (empty for other tables), or the
     problem with its content."""
     try:
-        table = pq.read_table(file.path, page_checksum_verification=True)
+        table = read_parquet(file.path, page_checksum_verification=True)
     except (pa.ArrowException, OSError) as error:
         first = str(error).splitlines()[0] if str(error) else type(error).__name__
         return [], [], Problem(file.path, f"unreadable Parquet ({first[:120]})", damage=True)
@@ -124,7 +128,7 @@ def _content(file: _RunFile) -> tuple[list[str], list[str | None], Problem | Non
     return statuses, folders, None
 
 
-def _artifact_problems(root: Path, file: _RunFile, folder: str) -> list[Problem]:
+def _artifact_problems(root: Location, file: _RunFile, folder: str) -> list[Problem]:
     """What is wrong with an ``ok`` run's artefact folder (nothing: an empty list)."""
     path = root / folder
     if not path.is_dir():
@@ -143,9 +147,9 @@ def _artifact_problems(root: Path, file: _RunFile, folder: str) -> list[Problem]
     return []
 
 
-def check_store(root: str | Path) -> list[Problem]:
+def check_store(root: str | Path | Location) -> list[Problem]:
     """Every damaged file and leftover of the store at ``root`` (empty: the store is sound)."""
-    root = Path(root)
+    root = Location.of(root)
     problems: list[Problem] = []
     files: dict[str, dict[str, list[_RunFile]]] = {table: defaultdict(list) for table in TABLES}
     status: dict[tuple[str, str, str], str] = {}
@@ -155,7 +159,7 @@ def check_store(root: str | Path) -> list[Problem]:
         directory = root / table
         if not directory.is_dir():
             continue
-        for path in sorted(p for p in directory.rglob("*") if p.is_file() or p.is_symlink()):
+        for path in directory.files():
             shaped = _shape(root, table, path)
             if isinstance(shaped, Problem):
                 problems.append(shaped)
@@ -193,18 +197,31 @@ def check_store(root: str | Path) -> list[Problem]:
                     problems.append(
                         Problem(f.path, "no runs row: rows of an interrupted run", damage=False)
                     )
-    artifacts = root / ARTIFACTS
-    if artifacts.is_dir():
-        for partition in sorted(artifacts.glob("task=*/method=*")):
-            for entry in sorted(partition.iterdir()):
+    problems += _artifact_leftovers(root, {run_id for (_, _, run_id) in status})
+    return problems
+
+
+def _artifact_leftovers(root: Location, committed: set[str]) -> list[Problem]:
+    """Artefact folders of unfinished writes: hidden staging folders (local), and on object
+    storage folders of runs without a ``runs`` row (an upload a kill cut short)."""
+    problems = []
+    for tasks in (root / ARTIFACTS).children():
+        if not tasks.name.startswith("task="):
+            continue
+        for partition in (p for p in tasks.children() if p.name.startswith("method=")):
+            for entry in partition.children():
                 if entry.name.startswith(".") and entry.name.endswith((".tmp", ".old")):
                     problems.append(
                         Problem(entry, "artefacts of an unfinished write", damage=False)
                     )
+                elif root.remote and entry.name not in committed:
+                    problems.append(
+                        Problem(entry, "artefacts of a run without a runs row", damage=False)
+                    )
     return problems
 
 
-def verify_store(root: str | Path) -> None:
+def verify_store(root: str | Path | Location) -> None:
     """Raise :class:`ResultsError` naming each damaged file on a line (leftovers are fine)."""
     damaged = [p for p in check_store(root) if p.damage]
     if not damaged:
@@ -214,21 +231,24 @@ def verify_store(root: str | Path) -> None:
     raise ResultsError("\n".join(lines))
 
 
-def quarantine(root: str | Path, problems: list[Problem]) -> list[tuple[Path, Path]]:
-    """Move the files of ``problems`` into ``root/_quarantine/<UTC time>/``; nothing is deleted.
+def quarantine(
+    root: str | Path | Location, problems: list[Problem]
+) -> list[tuple[Location, Location]]:
+    """Move the files of ``problems`` into ``root/_quarantine/<UTC time>/``; nothing is deleted
+    (on object storage: each object copied there, then deleted).
 
     Returns ``(from, to)`` per moved file. A file in a run's place takes the run's other files
     with it: a run is whole or not in the store (it then counts as unfinished and runs again).
     """
-    root = Path(root)
+    root = Location.of(root)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S%f")
     target = root / QUARANTINE / stamp
     paths = {p.path for p in problems}
     for path in list(paths):
-        relative = path.relative_to(root)
-        if len(relative.parts) != 4 or relative.name.startswith("."):
+        relative = path.parts_below(root)
+        if len(relative) != 4 or relative[-1].startswith("."):
             continue
-        partition, name = Path(*relative.parts[1:3]), relative.parts[3]
+        partition, name = "/".join(relative[1:3]), relative[3]
         run_id = name.removesuffix(".parquet")
         for table in TABLES:
             sibling = root / table / partition / f"{run_id}.parquet"
@@ -239,8 +259,7 @@ def quarantine(root: str | Path, problems: list[Problem]) -> list[tuple[Path, Pa
             paths.add(folder)
     moved = []
     for path in sorted(paths):
-        destination = target / path.relative_to(root)
-        destination.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(path), destination)
+        destination = target / "/".join(path.parts_below(root))
+        path.move_to(destination)
         moved.append((path, destination))
     return moved

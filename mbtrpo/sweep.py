@@ -13,6 +13,12 @@ atomically and under a run id derived from its configuration, so that:
 
 With no address (and no ``RAY_ADDRESS``, which ``ray job submit`` sets), Ray starts on this
 machine with all its cores and no dashboard; the results are the same in content either way.
+
+``out`` may be a prefix on object storage (``s3://bucket/prefix``, :mod:`mbtrpo.storage`). Ray
+Tune's own state (``storage_path``) then lives on the same URI, under ``out/_tune``, through
+the same filesystem: every node reaches it, as they reach the results, so a multi-node
+cluster needs no shared mount. Every node needs the credentials and endpoint in its
+environment (``AWS_*`` variables or ``~/.aws``); they are never passed in a trial's parameters.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.methods import Progress
 from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
+from mbtrpo.storage import Location, is_remote
 from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
 from mbtrpo.tracking import tune_callbacks
@@ -44,7 +51,7 @@ class SweepError(ValueError):
 
 def is_uri(path: str) -> bool:
     """Whether ``path`` names a remote filesystem (``s3://...``) rather than a local path."""
-    return "://" in path and not path.startswith("file://")
+    return is_remote(path)
 
 
 def connect(address: str | None) -> str:
@@ -250,15 +257,21 @@ def run_sweep(
     resume: bool = False,
     shared_storage: bool = False,
 ) -> SweepOutcome:
-    """Run every unfinished experiment of ``sweep`` as a Ray Tune trial; rows go to ``out``."""
-    if is_uri(out):
-        raise SweepError(f"--out {out}: remote URIs are not supported yet; use a shared mount")
-    out = str(Path(out).resolve())
+    """Run every unfinished experiment of ``sweep`` as a Ray Tune trial; rows go to ``out``
+    (a local path or an object-storage URI)."""
     try:
+        location = Location.of(out)
+        out = str(location if location.remote else location.path.resolve())
         store = ResultStore.open(out)
         verify_store(store.root)
     except ResultsError as error:
         raise SweepError(str(error)) from None
+    mlflow_uri = sweep.mlflow_tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if location.remote and "mlflow" in sweep.tracking and not mlflow_uri:
+        raise SweepError(
+            f"tracking: mlflow's default store is a folder under --out, which {out} is not; "
+            "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
+        )
     todo = plan(sweep, store, resume)
     where = connect(address)
     check_storage(out, local=where == "local" or shared_storage)
@@ -285,6 +298,16 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
     from mbtrpo.pipeline import record_failure
 
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+    tune_state = store.root / "_tune"
+    # Tune's state beside the results: on object storage through the same filesystem (so that
+    # every node reaches it), locally the folder as before.
+    storage: dict[str, Any] = (
+        {"storage_path": tune_state.key, "storage_filesystem": tune_state.filesystem}
+        if tune_state.remote
+        else {"storage_path": str(tune_state)}
+    )
+    # mlflow's default file store under out/mlruns exists only for a local out (checked above).
+    local_out = Path.cwd() if store.root.remote else store.root.path
     trainable = tune.with_resources(
         _trial, {"cpu": sweep.cpus_per_trial, "gpu": sweep.gpus_per_trial}
     )
@@ -302,12 +325,12 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
         ),
         run_config=tune.RunConfig(
             name=f"{sweep.name}-{stamp}",
-            storage_path=str(Path(out) / "_tune"),
+            **storage,
             failure_config=tune.FailureConfig(max_failures=sweep.max_failures),
             verbose=0,
             callbacks=[
                 _progress_callback(len(todo)),
-                *tune_callbacks(sweep.tracking, Path(out), sweep.name, sweep.mlflow_tracking_uri),
+                *tune_callbacks(sweep.tracking, local_out, sweep.name, sweep.mlflow_tracking_uri),
             ],
         ),
     )
@@ -327,7 +350,7 @@ def print_summary(store_root: str, outcome: SweepOutcome) -> None:
     """The closing table: every variant's headline numbers, then the counts."""
     from mbtrpo.summary import format_summary, summary_table
 
-    print(format_summary(summary_table(ResultStore(Path(store_root)))))
+    print(format_summary(summary_table(ResultStore(store_root))))
     print(
         f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} were already finished "
         f"(of {outcome.total}); results in {store_root}",

@@ -41,6 +41,7 @@ from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_
 from mbtrpo.method_table import MethodName
 from mbtrpo.methods import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
+from mbtrpo.storage import Location
 from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, connect
@@ -225,7 +226,18 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     from ray.tune.search.optuna import OptunaSearch
 
     spec, space = load_tune_file(path)
-    root = Path(out or f"results/{spec.name}").resolve()
+    try:
+        location = Location.of(out or f"results/{spec.name}")
+    except ResultsError as error:
+        raise SweepError(str(error)) from None
+    if location.remote:
+        # Optuna's journal (the study, for --resume) is a file appended to under a lock: object
+        # storage has neither. Sweeps (mbtrpo sweep) do write to object storage.
+        raise SweepError(
+            f"--out {location}: a search needs a local or shared-mount directory (Optuna's "
+            "journal file cannot live on object storage); mbtrpo sweep can write there"
+        )
+    root = location.path.resolve()
     try:
         store = ResultStore.open(root)
         verify_store(store.root)

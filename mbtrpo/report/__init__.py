@@ -24,7 +24,7 @@ __all__ = ["add_arguments", "build_report", "main", "run"]
 
 
 def build_report(
-    results_dir: Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
+    results_dir: str | Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
 ) -> Path:
     """Write the report of ``results_dir`` into ``out_dir``; return the path of report.md.
 

@@ -63,7 +63,7 @@ def _figure_blocks(figure: FigureResult) -> list[Block]:
 
 
 def build_report(
-    results_dir: Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
+    results_dir: str | Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
 ) -> Path:
     """Write the report of ``results_dir`` into ``out_dir`` and return the path of report.md.
 

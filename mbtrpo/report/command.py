@@ -5,16 +5,21 @@
 writes the report (:func:`mbtrpo.report.build.build_report`) into DIR (default:
 RESULTS_DIR/report). An unusable results directory — missing, empty, not a results directory,
 another schema version, no runs — prints one line and exits with code 2.
+
+RESULTS_DIR and DIR may be object-storage URIs (``s3://bucket/prefix``): a report for such a
+DIR is built in a local temporary folder, then each of its files is uploaded once.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from mbtrpo.results import ResultsError
+from mbtrpo.storage import Location, first_line, is_uri, probe
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -48,15 +53,37 @@ def run(args: argparse.Namespace) -> int:
     """Build the report for parsed ``args``; print its path, or one error line and return 2."""
     from mbtrpo.report.build import build_report  # matplotlib and scipy load here
 
-    results = Path(args.results)
-    out = Path(args.out) if args.out else results / "report"
+    results: str | Path = args.results if is_uri(args.results) else Path(args.results)
     try:
-        path = build_report(results, out, dict(args.threshold))
+        out = Location.of(args.out) if args.out else Location.of(results) / "report"
+        if not out.remote:
+            path = build_report(results, out.path, dict(args.threshold))
+            shown = str(path)
+        else:
+            probe(out, "--out")  # before the report is built, not after
+            with tempfile.TemporaryDirectory(prefix="mbtrpo-report-") as scratch:
+                path = build_report(results, Path(scratch), dict(args.threshold))
+                _upload(Path(scratch), out)
+            shown = str(out / path.name)
     except ResultsError as error:
         print(f"mbtrpo report: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    print(f"report: {path} (and {path.with_suffix('.html').name} beside it)")
+    print(f"report: {shown} (and {path.with_suffix('.html').name} beside it)")
     return EXIT_OK
+
+
+def _upload(folder: Path, out: Location) -> None:
+    """Replace the report files under ``out`` by those of the local ``folder``."""
+    from mbtrpo.report.build import ARTEFACTS
+
+    fresh = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+    try:
+        for stale in set(ARTEFACTS) - fresh:  # a figure whose data went away must not linger
+            (out / stale).delete()
+        for name in sorted(fresh):
+            (out / name).upload(folder / name)
+    except OSError as error:  # the storage failed after the probe: still one line
+        raise ResultsError(f"--out {out}: {first_line(error)}") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -32,7 +32,8 @@ VARIANT = "-critic"
 class ReportData:
     """The tables of a results directory, reduced to finished runs."""
 
-    root: Path
+    root: str
+    """The results directory or URI, as given."""
     runs: pd.DataFrame
     """``ok`` runs with extra columns: variant (:class:`~mbtrpo.variants.Variant`), setting,
     epochs, steps_per_epoch, pretrain_samples."""
@@ -81,7 +82,7 @@ def load(results_dir: str | Path) -> ReportData:
     ids = set(finished["run_id"])
     curves, episodes = tables["curves"], tables["episodes"]
     return ReportData(
-        root=Path(results_dir),
+        root=str(store.root),
         runs=finished,
         failed=runs[~ok].reset_index(drop=True),
         curves=curves[curves["run_id"].isin(ids)].reset_index(drop=True),
