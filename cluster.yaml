@@ -52,8 +52,8 @@ worker_start_ray_commands:
   - ulimit -n 65536; RAY_AUTH_MODE=token ~/mbtrpo/.venv/bin/ray start --address=$RAY_HEAD_IP:6379
 
 # --- A cloud variant (AWS), instead of the `provider` and `auth` blocks above: -------------
-# Results must still go to a mount every node reaches (EFS, say): remote URIs such as s3://
-# are not supported by the result store yet.
+# Results can go to object storage every node reaches (--out s3://BUCKET/PREFIX, credentials
+# from each node's instance profile or AWS_* variables) or to a shared mount (EFS, say).
 # provider:
 #   type: aws
 #   region: eu-central-1
