@@ -23,6 +23,7 @@ from mbtrpo.method_table import (
     PlannerKind,
     method_named,
 )
+from mbtrpo.presets import expand_learner_preset
 from mbtrpo.strict_yaml import (
     Bool,
     Float,
@@ -183,6 +184,9 @@ class LearnerConfig(StrictModel):
     target_kl: Float = Field(0.01, gt=0, le=1)
     n_critic_updates: Int = Field(10, gt=0, le=MAX_EPOCHS)
     cg_max_steps: Int = Field(15, gt=0, le=MAX_EPOCHS)
+    cg_damping: Float = Field(0.1, gt=0, le=100)
+    """Damping added to the Fisher-vector products of the conjugate gradient (sb3-contrib's
+    default)."""
     net_arch: tuple[Int, ...] = Field((64, 64), min_length=1, max_length=MAX_LAYERS)
     """Hidden widths (tanh) of the policy and of the value network; BC clones into the policy."""
     log_std_init: Float = Field(-1.0, ge=MIN_LOG_STD, le=MAX_LOG_STD)
@@ -192,6 +196,10 @@ class LearnerConfig(StrictModel):
     normalize_observations: Bool = True
     """Normalise observations with running statistics (sb3 VecNormalize); warm starts begin
     from the statistics of the cloned states."""
+    normalize_rewards: Bool = False
+    """Also scale TRPO's training rewards by a running std of the discounted return (sb3
+    VecNormalize ``norm_reward``, as rl-baselines3-zoo's ``normalize: true``); evaluations and
+    recorded returns stay in the task's units."""
     critic_pretraining: Bool = False
     """Before TRPO, fit the value function to the discounted returns of the planner's
     episodes, so that a random critic does not spoil the first updates of a warm start."""
@@ -266,6 +274,11 @@ class ExperimentConfig(StrictModel):
                 f"{plan_size[method.planner]}, above {MAX_PLAN_SIZE}: it would not fit in memory"
             )
         learner = self.learner
+        if method.transfers and learner.critic_pretraining and learner.normalize_rewards:
+            raise ValueError(
+                "learner.critic_pretraining fits the critic to unscaled returns: it cannot be "
+                "combined with learner.normalize_rewards"
+            )
         rollout = learner.n_steps * learner.n_envs
         if method.learner and 0 < learner.eval_every < rollout:
             # The policy only changes once per rollout: more often would re-measure it.
@@ -375,6 +388,8 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("dynamics", "planning_precision", "float32"),
     ("effective_action", "replanning", "pool"),
     ("learner", "n_envs", 1),
+    ("learner", "cg_damping", 0.1),
+    ("learner", "normalize_rewards", False),
 )
 """Settings added after results were first stored: hashed into the run id only when set away
 from their default, so that run ids of earlier results stay valid."""
@@ -427,12 +442,19 @@ def build_config(
     overrides: dict[str, Any] | None = None,
     assignments: list[tuple[str, Any]] | None = None,
 ) -> ExperimentConfig:
-    """Defaults < ``file_values`` < ``overrides`` (dotted keys) < ``assignments`` (dotted keys)."""
+    """Defaults < ``file_values`` < ``overrides`` (dotted keys) < ``assignments`` (dotted keys).
+
+    ``learner.preset`` then fills in the learner keys that none of them set
+    (:mod:`mbtrpo.presets`)."""
     values: dict[str, Any] = json.loads(json.dumps(file_values or {}, default=str))
     for key, value in (overrides or {}).items():
         _set_nested(values, key, value)
     for key, value in assignments or []:
         _set_nested(values, key, value)
+    try:
+        expand_learner_preset(values)  # explicit values, before validation: see mbtrpo.presets
+    except ValueError as error:
+        raise ConfigError(str(error)) from None
     try:
         return ExperimentConfig.model_validate(values)
     except ValidationError as error:

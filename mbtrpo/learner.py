@@ -1,7 +1,8 @@
 """The model-free learner: sb3-contrib's TRPO, warm-started from the cloned policy.
 
 - :func:`build_trpo` makes TRPO on the task's environment (observations normalised by sb3's
-  ``VecNormalize`` unless switched off), with the policy and value networks of the config.
+  ``VecNormalize`` unless switched off, rewards too when switched on), with the policy and
+  value networks of the config.
 - :func:`warm_start` copies the cloned mean network into TRPO's actor and sets its log std; the
   normaliser starts from the statistics the clone was trained on. Before any update the TRPO
   policy's mean is the cloned mean (``tests/test_transfer.py``).
@@ -42,11 +43,11 @@ def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float
         return Monitor(task.make_env())
 
     env: VecEnv = DummyVecEnv([make_env] * config.n_envs)
-    if config.normalize_observations:
+    if config.normalize_observations or config.normalize_rewards:
         env = VecNormalize(
             env,
-            norm_obs=True,
-            norm_reward=False,
+            norm_obs=config.normalize_observations,
+            norm_reward=config.normalize_rewards,
             clip_obs=NORMALISER_CLIP,
             epsilon=NORMALISER_EPSILON,
             gamma=config.gamma,
@@ -62,6 +63,7 @@ def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float
         target_kl=config.target_kl,
         n_critic_updates=config.n_critic_updates,
         cg_max_steps=config.cg_max_steps,
+        cg_damping=config.cg_damping,
         policy_kwargs={
             "net_arch": {"pi": list(config.net_arch), "vf": list(config.net_arch)},
             "activation_fn": nn.Tanh,

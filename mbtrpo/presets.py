@@ -1,0 +1,66 @@
+"""Named sets of explicit learner values (``learner.preset``), expanded before validation.
+
+A preset is shorthand, not a setting: ``learner: {preset: zoo-halfcheetah}`` fills in the learner
+keys below that the configuration does not set itself (a key given anywhere, in the file, by a
+flag, by ``--set`` or by a sweep grid, wins over the preset), and the key ``preset`` is then
+dropped. The stored configuration shows every value explicitly and the run id is that of the
+same values written out by hand: a preset never enters a run id, and a preset changed later
+cannot change what a stored run means.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+ZOO_HALFCHEETAH: dict[str, Any] = {
+    "timesteps": 1_000_000,
+    "n_envs": 2,
+    "n_steps": 1024,
+    "batch_size": 128,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "learning_rate": 1e-3,
+    "target_kl": 0.04,
+    "n_critic_updates": 20,
+    "cg_max_steps": 25,
+    "cg_damping": 0.1,
+    "net_arch": [64, 64],
+    "log_std_init": 0.0,
+    "normalize_observations": True,
+    "normalize_rewards": True,
+}
+"""rl-baselines3-zoo's tuned TRPO hyperparameters for HalfCheetah (``hyperparams/trpo.yml``,
+entry ``HalfCheetah-v3`` at commit eb5d9c7770abe9a60f5511193ebcb260dfdc2706, the same values as
+``HalfCheetah-v4`` at commit 13a3fe74510342bc368b09d459d8117e470ab620): the ``&mujoco-defaults``
+anchor (itself ``&pybullet-defaults`` with ``n_timesteps: 1e6``) plus ``target_kl: 0.04``.
+
+- ``n_envs: 2``, ``n_steps: 1024``, ``batch_size: 128``, ``gamma: 0.99``, ``gae_lambda: 0.95``,
+  ``cg_max_steps: 25``, ``cg_damping: 0.1``, ``n_critic_updates: 20``, ``learning_rate: 1e-3``,
+  ``target_kl: 0.04``, ``n_timesteps: 1e6``: as written there.
+- ``normalize: true``: the zoo wraps the training environments in ``VecNormalize`` with its
+  defaults, i.e. observations *and* rewards normalised (``rl_zoo3/exp_manager.py``
+  ``_maybe_normalize``; the discount of the reward normaliser is the algorithm's ``gamma``).
+- ``policy: MlpPolicy`` without ``policy_kwargs``: sb3's defaults, a 64×64 tanh MLP for the
+  policy and the value function with orthogonal initialisation and ``log_std_init: 0``.
+- ``sub_sampling_factor: 1``: sb3-contrib's default, which the learner always uses.
+
+Its published result (``benchmark.md``: one run of 1M steps, then 150 deterministic episodes)
+is 1785.476 ± 68.672 on HalfCheetah-v3; this project runs HalfCheetah-v5.
+"""
+
+LEARNER_PRESETS: dict[str, dict[str, Any]] = {"zoo-halfcheetah": ZOO_HALFCHEETAH}
+"""Preset name -> explicit learner values."""
+
+
+def expand_learner_preset(values: dict[str, Any]) -> None:
+    """Replace ``values["learner"]["preset"]`` by the preset's values that ``values`` leaves
+    unset, in place. Raises :class:`ValueError` (one line) for an unknown or non-text name."""
+    learner = values.get("learner")
+    if not isinstance(learner, dict) or "preset" not in learner:
+        return
+    name = learner.pop("preset")
+    if not isinstance(name, str) or name not in LEARNER_PRESETS:
+        known = ", ".join(sorted(LEARNER_PRESETS))
+        raise ValueError(f"learner.preset: unknown preset {name!r}; known presets: {known}")
+    for key, value in LEARNER_PRESETS[name].items():
+        learner.setdefault(key, value)
