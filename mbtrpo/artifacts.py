@@ -27,7 +27,7 @@ import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -38,9 +38,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from mbtrpo.config import ExperimentConfig
 from mbtrpo.dynamics import DeltaDynamicsModel
-from mbtrpo.methods import Seeds, TrainedObjects, make_planner
+from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of
 from mbtrpo.planners import Planner
-from mbtrpo.planning_model import PlanningModel
+from mbtrpo.planning_model import PlanningModel, Precision
 from mbtrpo.results import ARTIFACTS, ResultsError, ResultStore
 from mbtrpo.tasks import Task, make_task
 from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
@@ -201,7 +201,7 @@ def _load_run(results: str | Path, run_id: str) -> LoadedRun:
             kind, config, task, Seeds.of(config.seed).planner, torch.device("cpu")
         )
         planner = factory(
-            PlanningModel(model, config.dynamics.planning_precision),
+            PlanningModel(model, _precision_that_ran(row, config)),
             torch.as_tensor(space.low, dtype=torch.float32),
             torch.as_tensor(space.high, dtype=torch.float32),
         )
@@ -218,6 +218,17 @@ def _load_run(results: str | Path, run_id: str) -> LoadedRun:
     return LoadedRun(
         run_id, config, task, model, planner, cloned_policy, cloned_statistics, policy, normaliser
     )
+
+
+def _precision_that_ran(row: Any, config: ExperimentConfig) -> Precision:
+    """The planners' precision as the run recorded it (``auto`` resolved then, on its machine);
+    runs from before the ``planning_precision`` column ran what they were configured with."""
+    recorded = row.get("planning_precision")
+    if recorded in ("float32", "int8"):
+        return cast(Precision, recorded)
+    choice = planning_precision_of(config, torch.device("cpu"))  # `auto`: as on this machine
+    assert choice is not None  # the run has a model, so a planner
+    return choice.precision
 
 
 def _registered(task: str) -> str:

@@ -326,6 +326,8 @@ def _run(args: argparse.Namespace) -> int:
         if task.collision is not None:
             teacher.append(f"{summary.collisions} collision steps")
         teacher.append(f"{summary.planner_steps} planner steps")
+        if config.dynamics.planning_precision == "auto" and summary.planning_precision:
+            teacher.append(f"planned in {summary.planning_precision} (auto)")
         parts.append("teacher " + ", ".join(teacher))
     if summary.eval_first is not None and summary.eval_last is not None:
         parts.append(

@@ -89,10 +89,13 @@ class DynamicsConfig(StrictModel):
     """Passes over D_rand before the first planning epoch."""
     finetune_epochs: Int = Field(5, ge=0, le=MAX_EPOCHS)
     """Passes over the fine-tuning data after every planning epoch."""
-    planning_precision: Literal["float32", "int8"] = "float32"
+    planning_precision: Literal["float32", "int8", "auto"] = "float32"
     """Arithmetic of the model inside the planners: ``float32``, or ``int8`` hidden-to-hidden
-    layers (CPU only; about twice as fast here, an approximation: see
-    :mod:`mbtrpo.planning_model` and BENCHMARKS.md). Training is always float32."""
+    layers (CPU only; an approximation, about twice as fast on CPUs with AVX-512 VNNI and no
+    faster on some without: see :mod:`mbtrpo.planning_model` and BENCHMARKS.md), or ``auto``:
+    int8 only where a start-up measurement (under 0.5 s) finds it faster on the CPU at hand,
+    float32 on a GPU. The run id holds ``auto``, not its outcome, which depends on the machine;
+    the ``runs`` table records the precision that ran. Training is always float32."""
 
     @field_validator("hidden_sizes")
     @classmethod

@@ -37,6 +37,13 @@ from mbtrpo.learner import (
 )
 from mbtrpo.method_table import PlannerKind
 from mbtrpo.planners import EffectiveActionPlanner, NextStateModel, Planner, RandomShootingPlanner
+from mbtrpo.planning_model import (
+    Measure,
+    Precision,
+    PrecisionChoice,
+    choose_precision,
+    time_hidden_layers,
+)
 from mbtrpo.records import CurveRow, EpisodeRow, Stage
 from mbtrpo.tasks.base import Task
 from mbtrpo.teacher import EpochMetrics, PlannerFactory, TeacherResult, TeacherSeeds, run_teacher
@@ -129,6 +136,39 @@ def device_of(config: ExperimentConfig) -> torch.device:
     )
 
 
+def planning_precision_of(
+    config: ExperimentConfig, device: torch.device, measure: Measure = time_hidden_layers
+) -> PrecisionChoice | None:
+    """The precision ``config``'s planners run in on ``device`` (None: the method has none).
+
+    ``auto`` is resolved here (:func:`~mbtrpo.planning_model.choose_precision`), measured on the
+    planner's first plan of a step: K sequences (random shooting: ``num_sequences``; effective
+    actions: ``initial_sequences``) over its horizon.
+    """
+    kind = config.method_record.planner
+    if kind is None:
+        return None
+    if kind is PlannerKind.RANDOM_SHOOTING:
+        rows, horizon = config.random_shooting.num_sequences, config.random_shooting.horizon
+    else:
+        rows, horizon = config.effective_action.initial_sequences, config.effective_action.horizon
+    return choose_precision(
+        config.dynamics.planning_precision,
+        device,
+        config.dynamics.hidden_sizes,
+        rows,
+        horizon,
+        measure,
+    )
+
+
+def with_precision(config: ExperimentConfig, precision: Precision) -> ExperimentConfig:
+    """``config`` with ``dynamics.planning_precision`` set to a resolved ``precision`` (its run
+    id may differ from ``config``'s: keep the original for the store)."""
+    dynamics = config.dynamics.model_copy(update={"planning_precision": precision})
+    return config.model_copy(update={"dynamics": dynamics})
+
+
 def make_planner(
     kind: PlannerKind, config: ExperimentConfig, task: Task, seed: int, device: torch.device
 ) -> PlannerFactory:
@@ -155,11 +195,16 @@ def teacher_of(
     on_pretrain_epoch: Callable[[int, float], None] | None = None,
 ) -> TeacherResult:
     """Run ``config.method``'s teacher on ``task`` (the method must have one); ``device``
-    defaults to :func:`device_of` ``config``."""
+    defaults to :func:`device_of` ``config``; ``planning_precision: auto`` is resolved here
+    unless the caller resolved it (:func:`planning_precision_of`, :func:`with_precision`)."""
     kind = config.method_record.planner
     if kind is None:
         raise ValueError(f"method {config.method!r} has no teacher")
     device = device if device is not None else device_of(config)
+    if config.dynamics.planning_precision == "auto":
+        choice = planning_precision_of(config, device)
+        assert choice is not None
+        config = with_precision(config, choice.precision)
     seeds = Seeds.of(config.seed)
     pretrain_samples = config.teacher.pretrain_samples
     if pretrain_samples is None:

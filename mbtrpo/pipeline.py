@@ -28,7 +28,7 @@ import torch
 from mbtrpo.artifacts import write_artifacts
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.devices import device_label
-from mbtrpo.methods import Progress, device_of, run_method
+from mbtrpo.methods import Progress, device_of, planning_precision_of, run_method, with_precision
 from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 from mbtrpo.tasks import make_task
@@ -124,6 +124,8 @@ class RunSummary:
     eval_last: float | None = None
     """Mean deterministic evaluation return at the end of training."""
     error: str | None = None
+    planning_precision: str | None = None
+    """The precision the planners ran in (``auto`` resolved); None without a planner."""
 
 
 def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64]]:
@@ -157,6 +159,9 @@ def summarise(store: ResultStore, config: ExperimentConfig, run_id: str) -> RunS
         eval_first=float(learner["eval_return_mean"].iloc[0]) if len(learner) else None,
         eval_last=float(learner["eval_return_mean"].iloc[-1]) if len(learner) else None,
         error=None if pd.isna(run["error"]) else str(run["error"]),
+        planning_precision=None
+        if pd.isna(run["planning_precision"])
+        else str(run["planning_precision"]),
     )
 
 
@@ -248,7 +253,14 @@ def run_experiment(
     try:
         if isinstance(device, ConfigError):
             raise device
-        rows = run_method(make_task(config.task), config, device, progress)
+        # `auto` is measured once, here, with the run's threads; the run then computes what a
+        # run configured with the outcome computes, and its row says which precision ran.
+        choice = planning_precision_of(config, device)
+        run_config = config
+        if choice is not None:
+            run_row["planning_precision"] = choice.precision
+            run_config = with_precision(config, choice.precision)
+        rows = run_method(make_task(config.task), run_config, device, progress)
         # Artefacts before the runs row: a run is finished only once everything is written.
         if config.artifacts:
             run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)

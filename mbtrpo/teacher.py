@@ -282,6 +282,12 @@ def run_teacher(
         on_epoch: called with each epoch's metrics as it ends.
         on_pretrain_epoch: called with (pass, loss) after each pass of the model's pretraining.
     """
+    precision = dynamics.planning_precision
+    if precision == "auto":
+        raise ValueError(
+            "dynamics.planning_precision auto is resolved before the teacher runs "
+            "(mbtrpo.methods.teacher_of does it)"
+        )
     env = task.make_env()
     action_low, action_high = _box_bounds(env)
     random_data = collect_random(env, pretrain_samples, seeds.random_data)
@@ -289,7 +295,7 @@ def run_teacher(
         random_data, action_low.shape[0], dynamics, device, seeds, on_pretrain_epoch
     )
     # The planners call the model's planning form, re-derived after every fit.
-    planning_model = PlanningModel(model.network, dynamics.planning_precision)
+    planning_model = PlanningModel(model.network, precision)
     planner = make_planner(planning_model, action_low.to(device), action_high.to(device))
 
     planner_data = Transitions.empty(random_data.states.shape[1], action_low.shape[0])
