@@ -1,22 +1,28 @@
 """Cost of planning against the hardware floor, on the default 2x500 dynamics model, H=10.
 
-In one process and one run:
+In one process and one run, on a model trained on real random transitions of the task
+(``--task``: pothole, 3000 samples; halfcheetah, 5000 samples of HalfCheetah-v5 with its
+18-entry states; 60 passes):
   (a) floor: H chained batched forward passes of the bare model on K=400 inputs;
   (b) one random-shooting plan at K=400 through the real planner;
-  (c) the effective-action planner's mean cost per real step over a 512-step epoch on a
-      trained Pothole model, with its mean re-plans per step (default chunked evaluation; the
-      literal incremental evaluation is measured on the same states too);
+  (c) the effective-action planner's mean cost per real step over an epoch of real steps
+      (``--steps``), with its mean re-plans per step (default chunked evaluation; the literal
+      incremental evaluation is measured on the same states too), and what bounds it: its
+      model calls, rows and time inside the model per step (replayed on the same states), and
+      the cost of one model call at 10, 100 and 400 rows;
   (d) the same states planned by a naive effective-action planner that re-evaluates the whole
       pool K + v*i at every re-plan.
 The planners call the model's planning form (mbtrpo.planning_model: normalisation folded into
 the layers), as the teacher does; (b) is also measured through the unfolded module, and (b) and
-(c) with int8 hidden layers, with the share of states where int8 picks float32's sequence.
-The last line is a JSON object with floor_ms, rs_plan_ms, eff_ms_per_step,
-eff_replans_per_step, fresh_ms_per_step and fresh_replans_per_step (the literal fresh-set
-reading of Algorithm 1), naive_eff_ms_per_step and the ratios ratio_rs_over_floor (b/a),
-ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c), plus the int8 figures.
+(c) with int8 hidden layers, with the share of states where int8 picks float32's sequence, and
+what ``planning_precision: auto`` decides here.
+The last line is a JSON object with the task, the CPU (model and vector extensions), floor_ms,
+rs_plan_ms, eff_ms_per_step, eff_replans_per_step, fresh_ms_per_step and
+fresh_replans_per_step (the literal fresh-set reading of Algorithm 1), naive_eff_ms_per_step and
+the ratios ratio_rs_over_floor (b/a), ratio_eff_over_rs (c/b) and ratio_naive_over_eff (d/c),
+plus the int8 figures.
 
-    python benchmarks/planner.py [--repeats 200] [--threads 1]
+    python benchmarks/planner.py [--task pothole|halfcheetah] [--repeats 200] [--threads 1]
 """
 
 from __future__ import annotations
@@ -26,12 +32,14 @@ import json
 import time
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
 from mbtrpo.config import DynamicsConfig, EffectiveActionConfig, RandomShootingConfig
 from mbtrpo.data import collect_random
 from mbtrpo.dynamics import DeltaDynamicsModel, fit
+from mbtrpo.pipeline import cpu_description
 from mbtrpo.planners import (
     EffectiveActionPlanner,
     NextStateModel,
@@ -40,9 +48,13 @@ from mbtrpo.planners import (
     evaluate_sequences,
     sample_sequences,
 )
-from mbtrpo.planning_model import PlanningModel
+from mbtrpo.planning_model import PlanningModel, choose_precision
 from mbtrpo.tasks import make_task
 from mbtrpo.tasks.base import BatchedReward as RewardFn
+
+DEFAULT_SAMPLES = {"pothole": 3000, "halfcheetah": 5000}
+"""Random transitions the benchmark's model is trained on (a short fit: this is a speed
+benchmark; the teacher's HalfCheetah model sees 50,000)."""
 
 
 class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
@@ -61,17 +73,40 @@ class NaiveEffectiveActionPlanner(EffectiveActionPlanner):
             replans += 1
 
 
+class CountingModel:
+    """A model that counts its calls, their rows and the seconds spent inside it."""
+
+    def __init__(self, model: NextStateModel) -> None:
+        self.model = model
+        self.calls = 0
+        self.rows = 0
+        self.seconds = 0.0
+
+    def predict_next(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        started = time.perf_counter()
+        predicted = self.model.predict_next(state, action)
+        self.seconds += time.perf_counter() - started
+        self.calls += 1
+        self.rows += state.shape[0]
+        return predicted
+
+
 def _ms(seconds: float, count: int) -> float:
     return 1000.0 * seconds / count
 
 
-def _rs_plan_ms(model: NextStateModel, reward: RewardFn, repeats: int) -> float:
+def _rs_plan_ms(
+    model: NextStateModel,
+    reward: RewardFn,
+    repeats: int,
+    low: torch.Tensor,
+    high: torch.Tensor,
+    state: torch.Tensor,
+) -> float:
     """Mean ms of one random-shooting plan (K=400, H=10) from a fixed state."""
-    low, high = -torch.ones(2), torch.ones(2)
     planner = RandomShootingPlanner(
         model, reward, low, high, RandomShootingConfig(), torch.Generator().manual_seed(1)
     )
-    state = torch.tensor([5.0, 5.0])
     for _ in range(20):
         planner.plan(state)
     started = time.perf_counter()
@@ -85,14 +120,16 @@ def _eff_epoch(
     reward: RewardFn,
     env: Any,
     steps: int,
+    low: torch.Tensor,
+    high: torch.Tensor,
     config: EffectiveActionConfig | None = None,
 ) -> tuple[float, list[int], list[torch.Tensor]]:
     """(ms per step, re-plans per step, states) of the effective-action planner over an epoch."""
     planner = EffectiveActionPlanner(
         model,
         reward,
-        -torch.ones(2),
-        torch.ones(2),
+        low,
+        high,
         config or EffectiveActionConfig(),
         torch.Generator().manual_seed(2),
     )
@@ -111,12 +148,53 @@ def _eff_epoch(
     return _ms(planning, steps), replans, states
 
 
+def _eff_anatomy(
+    model: NextStateModel,
+    reward: RewardFn,
+    states: list[torch.Tensor],
+    low: torch.Tensor,
+    high: torch.Tensor,
+) -> tuple[dict[str, float], list[int]]:
+    """The effective-action planner replayed on ``states`` (the same pools: same seed) through
+    a counting model: its model calls, rows and model time per step, and its re-plans."""
+    counting = CountingModel(model)
+    planner = EffectiveActionPlanner(
+        counting, reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
+    )
+    started = time.perf_counter()
+    replans = [planner.plan(state).replans for state in states]
+    total = time.perf_counter() - started
+    steps = len(states)
+    return {
+        "eff_model_calls_per_step": counting.calls / steps,
+        "eff_rows_per_step": counting.rows / steps,
+        "eff_model_ms_per_step": _ms(counting.seconds, steps),
+        "eff_outside_model_ms_per_step": _ms(total - counting.seconds, steps),
+    }, replans
+
+
+def _call_ms(model: NextStateModel, state_dim: int, action_dim: int, rows: int) -> float:
+    """Mean ms of one model call on ``rows`` rows (the per-call cost re-plans pay)."""
+    states, actions = torch.randn(rows, state_dim), torch.rand(rows, action_dim)
+    for _ in range(20):
+        model.predict_next(states, actions)
+    repeats = max(50, 20_000 // rows)
+    started = time.perf_counter()
+    for _ in range(repeats):
+        model.predict_next(states, actions)
+    return _ms(time.perf_counter() - started, repeats)
+
+
 def _same_choice(
-    exact: NextStateModel, approximate: NextStateModel, reward: RewardFn, states: list[torch.Tensor]
+    exact: NextStateModel,
+    approximate: NextStateModel,
+    reward: RewardFn,
+    states: list[torch.Tensor],
+    low: torch.Tensor,
+    high: torch.Tensor,
 ) -> float:
     """Share of ``states`` where both models pick the same of the same 400 sequences."""
     generator = torch.Generator().manual_seed(4)
-    low, high = -torch.ones(2), torch.ones(2)
     same = 0
     for state in states:
         sequences = sample_sequences(400, 10, low, high, generator)
@@ -128,23 +206,44 @@ def _same_choice(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", choices=sorted(DEFAULT_SAMPLES), default="pothole")
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--steps", type=int, default=512)
+    parser.add_argument("--samples", type=int, default=None, help="random transitions to fit")
+    parser.add_argument("--fit-epochs", type=int, default=60)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    task = make_task("pothole")
+    task = make_task(args.task)
     env = task.make_env()
-    data = collect_random(env, 3000, seed=0)
+    samples = args.samples or DEFAULT_SAMPLES[args.task]
+    data = collect_random(env, samples, seed=0)
+    state_dim, action_dim = data.states.shape[1], data.actions.shape[1]
     torch.manual_seed(0)
-    model = DeltaDynamicsModel(2, 2, (500, 500))
-    fit(model, data, DynamicsConfig(), epochs=60, generator=torch.Generator().manual_seed(0))
-    low, high = -torch.ones(2), torch.ones(2)
+    model = DeltaDynamicsModel(state_dim, action_dim, (500, 500))
+    fit(
+        model,
+        data,
+        DynamicsConfig(),
+        epochs=args.fit_epochs,
+        generator=torch.Generator().manual_seed(0),
+    )
+    space = env.action_space
+    assert isinstance(space, gym.spaces.Box)
+    low = torch.as_tensor(space.low, dtype=torch.float32)
+    high = torch.as_tensor(space.high, dtype=torch.float32)
+    start, _ = env.reset(seed=0)
+    # Pothole plans from a fixed mid-field state, as before; HalfCheetah from its first state.
+    state = (
+        torch.tensor([5.0, 5.0])
+        if args.task == "pothole"
+        else torch.as_tensor(start, dtype=torch.float32)
+    )
     horizon, count = 10, 400
 
     # (a) the floor: the bare network, H chained calls on K inputs.
-    inputs = torch.randn(count, 4)
+    inputs = torch.randn(count, state_dim + action_dim)
     with torch.inference_mode():
         for _ in range(20):
             model.network(inputs)
@@ -152,23 +251,28 @@ def main() -> None:
         for _ in range(args.repeats):
             x = inputs
             for _ in range(horizon):
-                x = torch.cat((model.network(x), x[:, 2:]), dim=1)
+                x = torch.cat((model.network(x), x[:, state_dim:]), dim=1)
         floor_ms = _ms(time.perf_counter() - started, args.repeats)
 
     # (b) one random-shooting plan, through the planning form and through the bare module.
     planning = PlanningModel(model)
     int8 = PlanningModel(model, "int8")
-    rs_ms = _rs_plan_ms(planning, task.reward, args.repeats)
-    module_rs_ms = _rs_plan_ms(model, task.reward, args.repeats)
-    int8_rs_ms = _rs_plan_ms(int8, task.reward, args.repeats)
+    rs_ms = _rs_plan_ms(planning, task.reward, args.repeats, low, high, state)
+    module_rs_ms = _rs_plan_ms(model, task.reward, args.repeats, low, high, state)
+    int8_rs_ms = _rs_plan_ms(int8, task.reward, args.repeats, low, high, state)
 
     # (c) the effective-action planner over an epoch of real steps; the states are kept for (d).
-    eff_ms, replans, states = _eff_epoch(planning, task.reward, env, args.steps)
-    int8_eff_ms, int8_replans, _ = _eff_epoch(int8, task.reward, env, args.steps)
+    eff_ms, replans, states = _eff_epoch(planning, task.reward, env, args.steps, low, high)
+    int8_eff_ms, int8_replans, _ = _eff_epoch(int8, task.reward, env, args.steps, low, high)
     # The literal (fresh-set) reading of Algorithm 1 over an epoch of its own.
     fresh = EffectiveActionConfig(replanning="fresh")
-    fresh_ms, fresh_replans, _ = _eff_epoch(planning, task.reward, env, args.steps, fresh)
-    same_choice = _same_choice(planning, int8, task.reward, states)
+    fresh_ms, fresh_replans, _ = _eff_epoch(
+        planning, task.reward, env, args.steps, low, high, fresh
+    )
+    same_choice = _same_choice(planning, int8, task.reward, states, low, high)
+    # What bounds (c): its model calls replayed on the same states, and the cost of one call.
+    anatomy, anatomy_replans = _eff_anatomy(planning, task.reward, states, low, high)
+    call_ms = {rows: _call_ms(planning, state_dim, action_dim, rows) for rows in (10, 100, 400)}
 
     # The literal incremental evaluation (v new sequences per re-plan) on the same states.
     incremental = EffectiveActionPlanner(
@@ -192,17 +296,32 @@ def main() -> None:
     naive_replans = [naive.plan(state).replans for state in states]
     naive_ms = _ms(time.perf_counter() - started, args.steps)
 
+    cpu = torch.device("cpu")
+    auto_rs = choose_precision("auto", cpu, (500, 500), count, horizon)
+    auto_eff = choose_precision(
+        "auto", cpu, (500, 500), EffectiveActionConfig().initial_sequences, horizon
+    )
     result = {
+        "task": args.task,
+        "cpu": cpu_description(),
+        "torch": torch.__version__,
         "threads": args.threads,
+        "random_samples": samples,
+        "fit_epochs": args.fit_epochs,
+        "steps": args.steps,
         "floor_ms": floor_ms,
         "rs_plan_ms": rs_ms,
         "eff_ms_per_step": eff_ms,
         "eff_replans_per_step": float(np.mean(replans)),
+        **anatomy,
+        "call_ms_10_rows": call_ms[10],
+        "call_ms_100_rows": call_ms[100],
+        "call_ms_400_rows": call_ms[400],
         "fresh_ms_per_step": fresh_ms,
         "fresh_replans_per_step": float(np.mean(fresh_replans)),
         "incremental_eff_ms_per_step": incremental_ms,
         "naive_eff_ms_per_step": naive_ms,
-        "same_replans": naive_replans == replans == incremental_replans,
+        "same_replans": naive_replans == replans == incremental_replans == anatomy_replans,
         "ratio_rs_over_floor": rs_ms / floor_ms,
         "ratio_eff_over_rs": eff_ms / rs_ms,
         "ratio_naive_over_eff": naive_ms / eff_ms,
@@ -213,6 +332,10 @@ def main() -> None:
         "int8_same_rs_choice": same_choice,
         "ratio_int8_rs_over_floor": int8_rs_ms / floor_ms,
         "ratio_int8_eff_over_rs": int8_eff_ms / rs_ms,
+        "auto_rs_precision": auto_rs.precision,
+        "auto_rs_reason": auto_rs.reason,
+        "auto_eff_precision": auto_eff.precision,
+        "auto_eff_reason": auto_eff.reason,
     }
     print(json.dumps(result))
 

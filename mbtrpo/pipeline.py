@@ -48,15 +48,27 @@ PACKAGES = (
     "ray",
     "optuna",
 )
-CPU_FEATURES = ("avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile")
-"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic)."""
+CPU_FEATURES = (
+    "avx",
+    "avx2",
+    "fma",
+    "avx_vnni",
+    "avx512f",
+    "avx512_vnni",
+    "avx512_bf16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+)
+"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic): int8
+pays where fbgemm finds VNNI (README: on an AVX2-only CPU it was no faster than float32)."""
 
 
-def cpu_description() -> str:
+def cpu_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     """The CPU model and its vector extensions, e.g. ``Intel Xeon ... (avx2, avx512f)``."""
     model, flags = platform.processor() or platform.machine(), set()
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
+        for line in cpuinfo.read_text().splitlines():
             key, _, value = line.partition(":")
             if key.strip() == "model name":
                 model = value.strip()
