@@ -195,7 +195,9 @@ def _step_epoch(
     epoch = _EpochSteps()
     for _ in range(steps):
         plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
-        action = plan.action.cpu().numpy()
+        # A copy: the action is a view of the planner's whole pool, which the epoch's list
+        # would otherwise keep alive (fresh sets: 1.9 MB per step, about 1 GB per epoch).
+        action = plan.action.cpu().numpy().copy()
         next_observation, reward, terminated, truncated, _ = env.step(action)
         epoch.states.append(observation)
         epoch.actions.append(action)

@@ -9,7 +9,6 @@ from stable_baselines3.common.vec_env import VecNormalize
 from mbtrpo.cli import main
 from mbtrpo.config import ConfigError, ExperimentConfig, build_config, build_from_base
 from mbtrpo.learner import build_trpo
-from mbtrpo.sweep_file import load_sweep
 from mbtrpo.tasks import make_task
 
 # rl-baselines3-zoo hyperparams/trpo.yml, HalfCheetah-v3 (commit eb5d9c77) / -v4 (13a3fe74):
@@ -130,13 +129,3 @@ def test_the_learner_is_built_with_the_zoo_values() -> None:
     assert isinstance(env, VecNormalize) and env.norm_obs and not env.norm_reward
     assert model.cg_damping == 0.1
     env.close()
-
-
-@pytest.mark.parametrize("path", sorted(Path("sweeps").glob("cheetah_trpo_zoo*.yaml")))
-def test_the_zoo_sweeps_run_the_preset(path: Path) -> None:
-    sweep = load_sweep(path)
-    assert sweep.configs
-    for config in sweep.configs:
-        learner = json.loads(config.canonical_json())["learner"]
-        if config.learner.normalize_rewards:  # the zoo arm; the others are our defaults
-            assert {key: learner[key] for key in ZOO} == ZOO

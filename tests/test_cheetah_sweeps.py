@@ -1,0 +1,69 @@
+"""The HalfCheetah sweeps in pieces (Figures 5 and 9, the zoo check): what each piece holds."""
+
+import json
+from collections import Counter
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.sweep_file import Sweep, load_sweep
+from tests.sweep_helpers import REPO
+from tests.test_learner_preset import ZOO
+
+SWEEPS = REPO / "sweeps"
+
+
+def _pieces(prefix: str) -> list[Sweep]:
+    return [load_sweep(path) for path in sorted(SWEEPS.glob(f"{prefix}_seed*.yaml"))]
+
+
+def _label(config: ExperimentConfig) -> str:
+    if config.method == "eff-planner":
+        return f"eff-planner/{config.effective_action.replanning}"
+    return config.method
+
+
+def test_the_zoo_sweep_runs_the_preset_beside_our_defaults() -> None:
+    configs = load_sweep(SWEEPS / "cheetah_trpo_zoo.yaml").configs
+    assert len(configs) == 6 and {c.method for c in configs} == {"trpo"}
+    zoo = [c for c in configs if c.learner.normalize_rewards]
+    ours = [c for c in configs if not c.learner.normalize_rewards]
+    assert sorted(c.seed for c in zoo) == sorted(c.seed for c in ours) == [0, 1, 2]
+    for config in zoo:
+        learner = json.loads(config.canonical_json())["learner"]
+        assert {key: learner[key] for key in ZOO} == ZOO
+    for config in ours:
+        assert config.learner.timesteps == 1_000_000 and config.learner.n_envs == 1
+
+
+def test_figure_5_pieces_make_three_seeds_of_every_planner_and_trpo() -> None:
+    pieces = _pieces("fig5_multiseed")
+    assert len(pieces) == 3
+    configs = [config for piece in pieces for config in piece.configs]
+    assert len({config.run_id() for config in configs}) == len(configs) == 12
+    assert Counter(_label(c) for c in configs) == {
+        "rs-planner": 3,
+        "eff-planner/pool": 3,
+        "eff-planner/fresh": 3,
+        "trpo": 3,
+    }
+    assert {config.experiment for config in configs} == {"cheetah-fig5"}
+    for piece, seed in zip(pieces, range(3), strict=True):
+        assert {config.seed for config in piece.configs} == {seed}
+    planners = [c for c in configs if c.method != "trpo"]
+    assert {(c.teacher.epochs, c.teacher.pretrain_samples) for c in planners} == {(20, None)}
+    # TRPO from scratch gets the planners' real samples: 50,000 random + 20 x 512.
+    trpo = [c for c in configs if c.method == "trpo"]
+    assert {c.learner.timesteps for c in trpo} == {50_000 + 20 * 512}
+
+
+def test_figure_9_pieces_make_three_seeds_of_every_learner() -> None:
+    pieces = _pieces("fig9_multiseed")
+    assert len(pieces) == 3
+    configs = [config for piece in pieces for config in piece.configs]
+    assert len({config.run_id() for config in configs}) == len(configs) == 9
+    assert Counter(c.method for c in configs) == {"trpo": 3, "mbmf": 3, "mbtrpo": 3}
+    assert {config.experiment for config in configs} == {"cheetah-fig9"}
+    assert all(config.learner.timesteps >= 300_000 for config in configs)
+    # TRPO from scratch starts with the clone's std (the default), as the issue asks.
+    assert all(c.learner.log_std_init == c.transfer.log_std for c in configs)
+    teachers = [c for c in configs if c.method != "trpo"]
+    assert {(c.teacher.epochs, c.transfer.samples) for c in teachers} == {(90, 100_000)}
