@@ -8,8 +8,8 @@ In one process and one run, on a model trained on real random transitions of the
   (c) the effective-action planner's mean cost per real step over an epoch of real steps
       (``--steps``), with its mean re-plans per step (default chunked evaluation; the literal
       incremental evaluation is measured on the same states too), and what bounds it: its
-      model calls, rows and time inside the model per step (replayed on the same states), and
-      the cost of one model call at 10, 100 and 400 rows;
+      model calls, rows and time inside the model per step (replayed on the same states; the
+      fresh-set reading's too), and the cost of one model call at 10, 100 and 400 rows;
   (d) the same states planned by a naive effective-action planner that re-evaluates the whole
       pool K + v*i at every re-plan.
 The planners call the model's planning form (mbtrpo.planning_model: normalisation folded into
@@ -23,6 +23,7 @@ the ratios ratio_rs_over_floor (b/a), ratio_eff_over_rs (c/b) and ratio_naive_ov
 plus the int8 figures.
 
     python benchmarks/planner.py [--task pothole|halfcheetah] [--repeats 200] [--threads 1]
+        [--steps 512] [--clock wall|cpu]
 """
 
 from __future__ import annotations
@@ -51,6 +52,12 @@ from mbtrpo.planners import (
 from mbtrpo.planning_model import PlanningModel, choose_precision
 from mbtrpo.tasks import make_task
 from mbtrpo.tasks.base import BatchedReward as RewardFn
+
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+"""``wall``: elapsed time (an otherwise idle machine); ``cpu``: this thread's CPU time, which a
+busy shared machine does not inflate by descheduling (one torch thread runs its kernels on the
+calling thread; a busy sibling hyperthread still slows them somewhat)."""
+_now = time.perf_counter
 
 DEFAULT_SAMPLES = {"pothole": 3000, "halfcheetah": 5000}
 """Random transitions the benchmark's model is trained on (a short fit: this is a speed
@@ -83,9 +90,9 @@ class CountingModel:
         self.seconds = 0.0
 
     def predict_next(self, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        started = time.perf_counter()
+        started = _now()
         predicted = self.model.predict_next(state, action)
-        self.seconds += time.perf_counter() - started
+        self.seconds += _now() - started
         self.calls += 1
         self.rows += state.shape[0]
         return predicted
@@ -109,10 +116,10 @@ def _rs_plan_ms(
     )
     for _ in range(20):
         planner.plan(state)
-    started = time.perf_counter()
+    started = _now()
     for _ in range(repeats):
         planner.plan(state)
-    return _ms(time.perf_counter() - started, repeats)
+    return _ms(_now() - started, repeats)
 
 
 def _eff_epoch(
@@ -137,9 +144,9 @@ def _eff_epoch(
     states, replans, planning = [], [], 0.0
     for _ in range(steps):
         state = torch.as_tensor(observation, dtype=torch.float32)
-        started = time.perf_counter()
+        started = _now()
         plan = planner.plan(state)
-        planning += time.perf_counter() - started
+        planning += _now() - started
         states.append(state)
         replans.append(plan.replans)
         observation, _, terminated, truncated, _ = env.step(plan.action.numpy())
@@ -154,22 +161,24 @@ def _eff_anatomy(
     states: list[torch.Tensor],
     low: torch.Tensor,
     high: torch.Tensor,
+    config: EffectiveActionConfig,
+    prefix: str,
 ) -> tuple[dict[str, float], list[int]]:
     """The effective-action planner replayed on ``states`` (the same pools: same seed) through
     a counting model: its model calls, rows and model time per step, and its re-plans."""
     counting = CountingModel(model)
     planner = EffectiveActionPlanner(
-        counting, reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
+        counting, reward, low, high, config, torch.Generator().manual_seed(2)
     )
-    started = time.perf_counter()
+    started = _now()
     replans = [planner.plan(state).replans for state in states]
-    total = time.perf_counter() - started
+    total = _now() - started
     steps = len(states)
     return {
-        "eff_model_calls_per_step": counting.calls / steps,
-        "eff_rows_per_step": counting.rows / steps,
-        "eff_model_ms_per_step": _ms(counting.seconds, steps),
-        "eff_outside_model_ms_per_step": _ms(total - counting.seconds, steps),
+        f"{prefix}_model_calls_per_step": counting.calls / steps,
+        f"{prefix}_rows_per_step": counting.rows / steps,
+        f"{prefix}_model_ms_per_step": _ms(counting.seconds, steps),
+        f"{prefix}_outside_model_ms_per_step": _ms(total - counting.seconds, steps),
     }, replans
 
 
@@ -179,10 +188,10 @@ def _call_ms(model: NextStateModel, state_dim: int, action_dim: int, rows: int) 
     for _ in range(20):
         model.predict_next(states, actions)
     repeats = max(50, 20_000 // rows)
-    started = time.perf_counter()
+    started = _now()
     for _ in range(repeats):
         model.predict_next(states, actions)
-    return _ms(time.perf_counter() - started, repeats)
+    return _ms(_now() - started, repeats)
 
 
 def _same_choice(
@@ -212,7 +221,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=512)
     parser.add_argument("--samples", type=int, default=None, help="random transitions to fit")
     parser.add_argument("--fit-epochs", type=int, default=60)
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
     args = parser.parse_args()
+    if args.clock == "cpu" and args.threads != 1:
+        parser.error("--clock cpu measures one thread: use --threads 1")
+    global _now
+    _now = CLOCKS[args.clock]
     torch.set_num_threads(args.threads)
 
     task = make_task(args.task)
@@ -247,12 +261,12 @@ def main() -> None:
     with torch.inference_mode():
         for _ in range(20):
             model.network(inputs)
-        started = time.perf_counter()
+        started = _now()
         for _ in range(args.repeats):
             x = inputs
             for _ in range(horizon):
                 x = torch.cat((model.network(x), x[:, state_dim:]), dim=1)
-        floor_ms = _ms(time.perf_counter() - started, args.repeats)
+        floor_ms = _ms(_now() - started, args.repeats)
 
     # (b) one random-shooting plan, through the planning form and through the bare module.
     planning = PlanningModel(model)
@@ -266,12 +280,17 @@ def main() -> None:
     int8_eff_ms, int8_replans, _ = _eff_epoch(int8, task.reward, env, args.steps, low, high)
     # The literal (fresh-set) reading of Algorithm 1 over an epoch of its own.
     fresh = EffectiveActionConfig(replanning="fresh")
-    fresh_ms, fresh_replans, _ = _eff_epoch(
+    fresh_ms, fresh_replans, fresh_states = _eff_epoch(
         planning, task.reward, env, args.steps, low, high, fresh
     )
     same_choice = _same_choice(planning, int8, task.reward, states, low, high)
     # What bounds (c): its model calls replayed on the same states, and the cost of one call.
-    anatomy, anatomy_replans = _eff_anatomy(planning, task.reward, states, low, high)
+    anatomy, anatomy_replans = _eff_anatomy(
+        planning, task.reward, states, low, high, EffectiveActionConfig(), "eff"
+    )
+    fresh_anatomy, fresh_anatomy_replans = _eff_anatomy(
+        planning, task.reward, fresh_states, low, high, fresh, "fresh"
+    )
     call_ms = {rows: _call_ms(planning, state_dim, action_dim, rows) for rows in (10, 100, 400)}
 
     # The literal incremental evaluation (v new sequences per re-plan) on the same states.
@@ -284,17 +303,17 @@ def main() -> None:
         torch.Generator().manual_seed(2),
         evaluation="incremental",
     )
-    started = time.perf_counter()
+    started = _now()
     incremental_replans = [incremental.plan(state).replans for state in states]
-    incremental_ms = _ms(time.perf_counter() - started, args.steps)
+    incremental_ms = _ms(_now() - started, args.steps)
 
     # (d) the naive reading on the same states, drawing the same pools.
     naive = NaiveEffectiveActionPlanner(
         planning, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(2)
     )
-    started = time.perf_counter()
+    started = _now()
     naive_replans = [naive.plan(state).replans for state in states]
-    naive_ms = _ms(time.perf_counter() - started, args.steps)
+    naive_ms = _ms(_now() - started, args.steps)
 
     cpu = torch.device("cpu")
     auto_rs = choose_precision("auto", cpu, (500, 500), count, horizon)
@@ -306,6 +325,7 @@ def main() -> None:
         "cpu": cpu_description(),
         "torch": torch.__version__,
         "threads": args.threads,
+        "clock": args.clock,
         "random_samples": samples,
         "fit_epochs": args.fit_epochs,
         "steps": args.steps,
@@ -319,6 +339,9 @@ def main() -> None:
         "call_ms_400_rows": call_ms[400],
         "fresh_ms_per_step": fresh_ms,
         "fresh_replans_per_step": float(np.mean(fresh_replans)),
+        **fresh_anatomy,
+        "fresh_same_replans": fresh_replans == fresh_anatomy_replans,
+        "ratio_fresh_over_rs": fresh_ms / rs_ms,
         "incremental_eff_ms_per_step": incremental_ms,
         "naive_eff_ms_per_step": naive_ms,
         "same_replans": naive_replans == replans == incremental_replans == anatomy_replans,

@@ -151,7 +151,7 @@ def time_hidden_layers(
     horizon: int,
     budget_s: float = MEASUREMENT_BUDGET_S,
     repeats: int = MEASUREMENT_REPEATS,
-    clock: Callable[[], float] = time.perf_counter,
+    clock: Callable[[], float] | None = None,
 ) -> PrecisionTiming:
     """Time ``horizon`` chained passes of ``rows[rows, hidden_sizes[0]]`` inputs through the
     hidden-to-hidden layers of a ``hidden_sizes`` model, float32 and int8 alternately, after a
@@ -162,7 +162,13 @@ def time_hidden_layers(
     speed does not depend on the weights, so random ones stand in for the model's. torch's
     global random state is left as it was, so that a run resolved to a precision computes what
     a run configured with it computes.
+
+    ``clock`` defaults to this thread's CPU time when torch runs one thread (its kernels then run
+    on this thread): on a shared, busy machine, time spent descheduled does not count, only the
+    arithmetic does. With more threads it is the wall clock.
     """
+    if clock is None:
+        clock = time.thread_time if torch.get_num_threads() == 1 else time.perf_counter
     with torch.random.fork_rng(devices=[]):
         generator = torch.Generator().manual_seed(0)
         float_layers, int8_layers = [], []

@@ -45,14 +45,17 @@ def test_figure_5_pieces_make_three_seeds_of_every_planner_and_trpo() -> None:
         "eff-planner/fresh": 3,
         "trpo": 3,
     }
-    assert {config.experiment for config in configs} == {"cheetah-fig5"}
+    assert {config.experiment for config in configs} == {"fig5"}
     for piece, seed in zip(pieces, range(3), strict=True):
         assert {config.seed for config in piece.configs} == {seed}
     planners = [c for c in configs if c.method != "trpo"]
-    assert {(c.teacher.epochs, c.teacher.pretrain_samples) for c in planners} == {(20, None)}
-    # TRPO from scratch gets the planners' real samples: 50,000 random + 20 x 512.
+    assert {(c.teacher.epochs, c.teacher.pretrain_samples) for c in planners} == {(30, None)}
+    # TRPO from scratch gets the planners' real samples: 50,000 random + 30 x 512.
     trpo = [c for c in configs if c.method == "trpo"]
-    assert {c.learner.timesteps for c in trpo} == {50_000 + 20 * 512}
+    assert {c.learner.timesteps for c in trpo} == {50_000 + 30 * 512}
+    # sweeps/fig5.yaml's 9 runs are among them (same run ids): nothing is run twice.
+    paper = {config.run_id() for config in load_sweep(SWEEPS / "fig5.yaml").configs}
+    assert len(paper) == 9 and paper <= {config.run_id() for config in configs}
 
 
 def test_figure_9_pieces_make_three_seeds_of_every_learner() -> None:
@@ -66,4 +69,4 @@ def test_figure_9_pieces_make_three_seeds_of_every_learner() -> None:
     # TRPO from scratch starts with the clone's std (the default), as the issue asks.
     assert all(c.learner.log_std_init == c.transfer.log_std for c in configs)
     teachers = [c for c in configs if c.method != "trpo"]
-    assert {(c.teacher.epochs, c.transfer.samples) for c in teachers} == {(90, 100_000)}
+    assert {(c.teacher.epochs, c.transfer.samples) for c in teachers} == {(100, 100_000)}
