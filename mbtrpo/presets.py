@@ -10,6 +10,7 @@ cannot change what a stored run means.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 ZOO_HALFCHEETAH: dict[str, Any] = {
@@ -63,4 +64,4 @@ def expand_learner_preset(values: dict[str, Any]) -> None:
         known = ", ".join(sorted(LEARNER_PRESETS))
         raise ValueError(f"learner.preset: unknown preset {name!r}; known presets: {known}")
     for key, value in LEARNER_PRESETS[name].items():
-        learner.setdefault(key, value)
+        learner.setdefault(key, copy.deepcopy(value))  # a preset is never shared or changed
