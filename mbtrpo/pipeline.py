@@ -28,7 +28,14 @@ import torch
 from mbtrpo.artifacts import write_artifacts
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.devices import device_label
-from mbtrpo.methods import Progress, device_of, run_method, task_of
+from mbtrpo.methods import (
+    Progress,
+    device_of,
+    planning_precision_of,
+    run_method,
+    task_of,
+    with_precision,
+)
 from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 
@@ -47,15 +54,27 @@ PACKAGES = (
     "ray",
     "optuna",
 )
-CPU_FEATURES = ("avx", "avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile")
-"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic)."""
+CPU_FEATURES = (
+    "avx",
+    "avx2",
+    "fma",
+    "avx_vnni",
+    "avx512f",
+    "avx512_vnni",
+    "avx512_bf16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+)
+"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic): int8
+pays where fbgemm finds VNNI (README: on an AVX2-only CPU it was no faster than float32)."""
 
 
-def cpu_description() -> str:
+def cpu_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     """The CPU model and its vector extensions, e.g. ``Intel Xeon ... (avx2, avx512f)``."""
     model, flags = platform.processor() or platform.machine(), set()
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
+        for line in cpuinfo.read_text().splitlines():
             key, _, value = line.partition(":")
             if key.strip() == "model name":
                 model = value.strip()
@@ -123,6 +142,8 @@ class RunSummary:
     eval_last: float | None = None
     """Mean deterministic evaluation return at the end of training."""
     error: str | None = None
+    planning_precision: str | None = None
+    """The precision the planners ran in (``auto`` resolved); None without a planner."""
 
 
 def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64]]:
@@ -156,6 +177,9 @@ def summarise(store: ResultStore, config: ExperimentConfig, run_id: str) -> RunS
         eval_first=float(learner["eval_return_mean"].iloc[0]) if len(learner) else None,
         eval_last=float(learner["eval_return_mean"].iloc[-1]) if len(learner) else None,
         error=None if pd.isna(run["error"]) else str(run["error"]),
+        planning_precision=None
+        if pd.isna(run["planning_precision"])
+        else str(run["planning_precision"]),
     )
 
 
@@ -247,7 +271,14 @@ def run_experiment(
     try:
         if isinstance(device, ConfigError):
             raise device
-        rows = run_method(task_of(config), config, device, progress)
+        # `auto` is measured once, here, with the run's threads; the run then computes what a
+        # run configured with the outcome computes, and its row says which precision ran.
+        choice = planning_precision_of(config, device)
+        run_config = config
+        if choice is not None:
+            run_row["planning_precision"] = choice.precision
+            run_config = with_precision(config, choice.precision)
+        rows = run_method(task_of(config), run_config, device, progress)
         # Artefacts before the runs row: a run is finished only once everything is written.
         if config.artifacts:
             run_row["artifacts"] = write_artifacts(store.root, config, run_id, rows.trained)

@@ -195,7 +195,9 @@ def _step_epoch(
     epoch = _EpochSteps()
     for _ in range(steps):
         plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
-        action = plan.action.cpu().numpy()
+        # A copy: the action is a view of the planner's whole pool, which the epoch's list
+        # would otherwise keep alive (fresh sets: 1.9 MB per step, about 1 GB per epoch).
+        action = plan.action.cpu().numpy().copy()
         next_observation, reward, terminated, truncated, _ = env.step(action)
         epoch.states.append(observation)
         epoch.actions.append(action)
@@ -282,6 +284,12 @@ def run_teacher(
         on_epoch: called with each epoch's metrics as it ends.
         on_pretrain_epoch: called with (pass, loss) after each pass of the model's pretraining.
     """
+    precision = dynamics.planning_precision
+    if precision == "auto":
+        raise ValueError(
+            "dynamics.planning_precision auto is resolved before the teacher runs "
+            "(mbtrpo.methods.teacher_of does it)"
+        )
     env = task.make_env()
     action_low, action_high = _box_bounds(env)
     random_data = collect_random(env, pretrain_samples, seeds.random_data)
@@ -289,7 +297,7 @@ def run_teacher(
         random_data, action_low.shape[0], dynamics, device, seeds, on_pretrain_epoch
     )
     # The planners call the model's planning form, re-derived after every fit.
-    planning_model = PlanningModel(model.network, dynamics.planning_precision)
+    planning_model = PlanningModel(model.network, precision)
     planner = make_planner(planning_model, action_low.to(device), action_high.to(device))
 
     planner_data = Transitions.empty(random_data.states.shape[1], action_low.shape[0])
