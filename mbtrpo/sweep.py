@@ -12,7 +12,8 @@ atomically and under a run id derived from its configuration, so that:
   and the other trials go on.
 
 With no address (and no ``RAY_ADDRESS``, which ``ray job submit`` sets), Ray starts on this
-machine with all its cores and no dashboard; the results are the same in content either way.
+machine with all its cores and no dashboard, every socket of it on 127.0.0.1; the results are the
+same in content either way.
 """
 
 from __future__ import annotations
@@ -58,13 +59,46 @@ def connect(address: str | None) -> str:
         ray.init(address=address, log_to_driver=False)
         return address
     # address="local": always a Ray of our own, never another one running on this machine.
+    _single_machine_mode()
     ray.init(
         address="local",
         num_cpus=os.cpu_count() or 1,
         include_dashboard=False,
         log_to_driver=False,
     )
+    node_ip = ray.util.get_node_ip_address()  # type: ignore[no-untyped-call]
+    if node_ip != LOOPBACK:
+        print(
+            f"warning: the local Ray's node address is {node_ip}, not {LOOPBACK}: its servers "
+            "listen on every interface; keep this machine's firewall closed to Ray's ports",
+            flush=True,
+        )
     return "local"
+
+
+LOOPBACK = "127.0.0.1"
+
+# Ray's switch between its single-machine mode (the default on macOS and Windows) and cluster
+# mode (the default on Linux).
+SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def _single_machine_mode() -> None:
+    """Make the local Ray about to start listen on 127.0.0.1 only, every one of its servers.
+
+    Ray's servers bind loopback alone exactly when the node address they are given is
+    ``127.0.0.1`` (GCS, raylet, object manager and core workers compare it in C++; the
+    dashboard agent, runtime-env agent and metrics exporters test ``is_localhost``), and all
+    interfaces otherwise. In cluster mode Ray replaces a loopback node address by the
+    machine's outward one (``ray._private.services.resolve_ip_for_localhost``, even for
+    ``ray.init(_node_ip_address="127.0.0.1")``); in single-machine mode its node address is
+    ``127.0.0.1``. Ray reads the switch from the environment when it is first imported, and the
+    processes it starts inherit the environment: both are set.
+    """
+    os.environ[SINGLE_MACHINE_ENV] = "0"
+    from ray._private import ray_constants
+
+    ray_constants.ENABLE_RAY_CLUSTER = False  # read at import: Ray may be imported already
 
 
 def check_resources(cpus_per_trial: float, gpus_per_trial: float, local: bool = True) -> None:

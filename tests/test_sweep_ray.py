@@ -4,6 +4,7 @@ These start real Ray processes (a local Ray per sweep, one head for the job test
 """
 
 import contextlib
+import ipaddress
 import os
 import signal
 import socket
@@ -82,6 +83,72 @@ def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
     resumed = _sweep(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
     _assert_complete(out, 4)
+
+
+def _is_loopback(ip: str) -> bool:
+    """127.0.0.0/8 or ::1, also written as an IPv4-mapped IPv6 address (::ffff:127.0.0.1)."""
+    address = ipaddress.ip_address(ip)
+    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
+        return address.ipv4_mapped.is_loopback
+    return address.is_loopback
+
+
+def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
+    """Every listening TCP socket and bound UDP socket of a process and its descendants now:
+    (address, port) -> the owning process's command (program name and arguments, 60 characters)."""
+    found: dict[tuple[str, int], str] = {}
+    try:
+        root = psutil.Process(root_pid)
+        tree = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return found
+    for process in tree:
+        try:
+            connections = process.net_connections(kind="inet")
+            argv = process.cmdline()
+            command = " ".join([Path(argv[0]).name, *argv[1:]])[:60] if argv else "?"
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        for connection in connections:
+            listening = connection.status == psutil.CONN_LISTEN
+            bound_udp = connection.type == socket.SOCK_DGRAM and connection.laddr
+            if listening or bound_udp:
+                found[(connection.laddr.ip, connection.laddr.port)] = command
+    return found
+
+
+def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
+    # Sampled every 0.1 s while the sweep runs, over the sweep's own process tree: the driver,
+    # the GCS, raylet, agents and trial workers of its local Ray (never another Ray here).
+    path = write_sweep(tmp_path / "loopback.yaml", [{**PLANNERS, "seeds": [0]}])
+    out = tmp_path / "out"
+    with (tmp_path / "stdout").open("w") as stdout, (tmp_path / "stderr").open("w") as stderr:
+        driver = subprocess.Popen(
+            [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+            stdout=stdout,
+            stderr=stderr,
+            cwd=REPO,
+            start_new_session=True,
+        )
+        seen: dict[tuple[str, int], str] = {}
+        try:
+            deadline = time.time() + 300
+            while driver.poll() is None and time.time() < deadline:
+                seen.update(_bound_sockets(driver.pid))
+                time.sleep(0.1)
+            driver.wait(timeout=60)
+        finally:
+            _kill_tree(driver.pid)  # on a timeout: the driver and its Ray, nothing else
+    output = (tmp_path / "stdout").read_text() + (tmp_path / "stderr").read_text()
+    assert driver.returncode == 0, output[-3000:]
+    commands = " ".join(seen.values())
+    for server in ("gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent", "ImplicitFunc"):
+        assert server in commands, (server, seen)  # the sampling saw every kind of Ray process
+    exposed = {
+        f"{ip}:{port}": command for (ip, port), command in seen.items() if not _is_loopback(ip)
+    }
+    assert not exposed, exposed
+    assert "2 ok, 0 failed" in output and "warning: the local Ray" not in output
 
 
 def test_job_submit_to_a_local_head(tmp_path: Path) -> None:
