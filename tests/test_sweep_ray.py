@@ -1,6 +1,7 @@
-"""Sweeps on a real Ray: local mode, `ray job submit` against a head on 127.0.0.1, faults.
+"""Sweeps on a real Ray: local mode, `ray job submit` to a two-node cluster on 127.0.0.1, faults.
 
-These start real Ray processes (a local Ray per sweep, one head for the job test) and stop them.
+These start real Ray processes (a local Ray per sweep; a head and a second node, each in its own
+process group and temp dir, for the cluster tests: tests/ray_cluster.py) and stop exactly those.
 """
 
 import contextlib
@@ -11,15 +12,19 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
 import psutil
+import pytest
 
+from tests.ray_cluster import LoopbackCluster
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 
 PYTHON = sys.executable
-RAY = str(Path(sys.executable).parent / "ray")
 PLANNERS = {"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"]}
 
 
@@ -31,12 +36,6 @@ def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]
         timeout=timeout,
         cwd=REPO,
     )
-
-
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
@@ -151,80 +150,116 @@ def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
     assert "2 ok, 0 failed" in output and "warning: the local Ray" not in output
 
 
-def test_job_submit_to_a_local_head(tmp_path: Path) -> None:
-    port, dashboard = _free_port(), _free_port()
-    started = subprocess.run(
-        [
-            RAY,
-            "start",
-            "--head",
-            "--node-ip-address",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--dashboard-host",
-            "127.0.0.1",
-            "--dashboard-port",
-            str(dashboard),
-            "--num-cpus",
-            "2",
-            "--include-dashboard",
-            "true",
-            "--disable-usage-stats",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
-    assert started.returncode == 0, started.stderr
+@pytest.fixture
+def two_nodes() -> Iterator[LoopbackCluster]:
+    """A head and a second node, one CPU each, on 127.0.0.1; killed after the test."""
+    cluster = LoopbackCluster()
     try:
-        out = tmp_path / "submitted"
-        job = subprocess.run(
-            [
-                RAY,
-                "job",
-                "submit",
-                "--address",
-                f"http://127.0.0.1:{dashboard}",
-                "--working-dir",
-                str(REPO),
-                "--",
-                PYTHON,
-                "-m",
-                "mbtrpo",
-                "sweep",
-                "sweeps/smoke.yaml",
-                "--out",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=600,
-            cwd=REPO,
-        )
-        assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-3000:]
-        assert "6 ok, 0 failed" in job.stdout
-        assert f"on Ray (127.0.0.1:{port})" in job.stdout or "on Ray (" in job.stdout
-        _assert_complete(out, 6)
+        cluster.start_head()
+        cluster.add_node()
+        yield cluster
     finally:
-        subprocess.run([RAY, "stop"], capture_output=True, timeout=120)
+        cluster.stop()
 
 
-def _trial_workers(driver_pid: int) -> list[psutil.Process]:
-    """The Tune trial workers this sweep's driver started.
+def _job(cluster: LoopbackCluster, *sweep_args: str, timeout: float = 600) -> tuple[int, str]:
+    """`ray job submit -- python -m mbtrpo sweep ...`: its exit code and output."""
+    job = cluster.submit(REPO, PYTHON, "-m", "mbtrpo", "sweep", *sweep_args)
+    try:
+        output, _ = job.communicate(timeout=timeout)
+    finally:
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)  # the client; the job dies with the cluster
+    return job.returncode, output
 
-    Only the driver's own descendants count: a worker another Ray left behind (the job test's
-    head, shutting down) also names itself ImplicitFunc, and killing it would prove nothing.
-    """
+
+def test_job_submit_to_two_nodes_runs_trials_on_both(
+    two_nodes: LoopbackCluster, tmp_path: Path
+) -> None:
+    head, second = (node.node_id() for node in two_nodes.nodes)
+    with pytest.raises(urllib.error.HTTPError) as refused:  # token authentication is on
+        urllib.request.urlopen(f"{two_nodes.dashboard}/api/jobs/", timeout=30)
+    assert refused.value.code in (401, 403)
+
+    local = tmp_path / "head-local"
+    code, output = _job(two_nodes, "sweeps/smoke.yaml", "--out", str(local))
+    assert code != 0, output[-3000:]
+    assert f"--out {local} is a local path but the cluster has 2 nodes" in output
+    assert not local.exists()  # refused before anything was written
+
+    # A path every node reaches (on this machine, any path): --shared-storage says so.
+    out = tmp_path / "shared"
+    code, output = _job(two_nodes, "sweeps/smoke.yaml", "--out", str(out), "--shared-storage")
+    assert code == 0, output[-3000:]
+    assert "6 ok, 0 failed" in output
+    assert f"on Ray (127.0.0.1:{two_nodes.gcs_port})" in output
+    _assert_complete(out, 6)
+    runs = pd.read_parquet(out / "runs")
+    assert set(runs["node_id"]) == {head, second}  # trials ran on both nodes
+
+
+def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
+    two_nodes: LoopbackCluster, tmp_path: Path
+) -> None:
+    head, second = two_nodes.nodes
+    epochs = 30  # about 10 s a trial here: the kill lands inside a run
+    path = write_sweep(
+        tmp_path / "node-kill.yaml",
+        [
+            {
+                **PLANNERS,
+                "seeds": [0],
+                "set": {"teacher.epochs": epochs, "teacher.steps_per_epoch": 128},
+            }
+        ],
+    )
+    out = tmp_path / "out"
+    job = two_nodes.submit(
+        REPO, PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--shared-storage"
+    )
+    try:
+        # Two one-CPU trials on two one-CPU nodes: one of them runs on the second node.
+        deadline = time.time() + 300
+        while time.time() < deadline and not _running_trials(second.processes()):
+            time.sleep(0.2)
+        assert _running_trials(second.processes()), "no trial started on the second node"
+        time.sleep(1.0)  # let it get into its run
+        second.kill()
+        output, _ = job.communicate(timeout=480)
+    finally:
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)
+    assert job.returncode == 0, output[-3000:]
+    assert "worker failed; retrying" in output
+    _assert_complete(out, 2, epochs=epochs)
+    runs = pd.read_parquet(out / "runs")
+    assert set(runs["node_id"]) == {head.node_id()}  # the killed node's trial finished on the head
+
+
+def _running_trials(processes: list[psutil.Process]) -> list[psutil.Process]:
+    """The Tune trial workers among ``processes`` that are inside their run (not starting up
+    or idle)."""
     found = []
-    for process in psutil.Process(driver_pid).children(recursive=True):
+    for process in processes:
         try:
             command = " ".join(process.cmdline())
         except psutil.NoSuchProcess:
             continue
-        if "ImplicitFunc.train" in command:  # inside its run, not starting up or idle
+        if "ImplicitFunc.train" in command:
             found.append(process)
     return found
+
+
+def _trial_workers(driver_pid: int) -> list[psutil.Process]:
+    """The Tune trial workers this sweep's driver started, inside their run.
+
+    Only the driver's own descendants count: a worker of another Ray here also names itself
+    ImplicitFunc, and killing it would prove nothing.
+    """
+    try:
+        return _running_trials(psutil.Process(driver_pid).children(recursive=True))
+    except psutil.NoSuchProcess:
+        return []
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
