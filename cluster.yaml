@@ -1,5 +1,4 @@
 # Ray cluster launcher configuration for mbtrpo sweeps.
-#   ray get-auth-token --generate            # once, on this machine: ~/.ray/auth_token
 #   ray up cluster.yaml                      # start the head and the workers
 #   ray dashboard cluster.yaml &             # forwards the head's 127.0.0.1:8265 over SSH
 #   RAY_AUTH_MODE=token ray job submit --address http://127.0.0.1:8265 --working-dir . -- \
@@ -7,14 +6,17 @@
 #   ray down cluster.yaml
 # Security: Ray's job API runs arbitrary code. The dashboard (and with it the job API) listens on
 # the head's loopback only and is reached through the SSH tunnel above; every node runs with
-# token authentication (RAY_AUTH_MODE=token, the token file copied by file_mounts). Ray's other
-# ports (GCS 6379, raylets, object managers, workers) must reach the other nodes: firewall them
-# to the cluster's own network.
+# token authentication (`auth_mode: token`: `ray up` creates ~/.ray/auth_token here if missing,
+# ships it to the nodes and starts Ray with RAY_AUTH_MODE=token). Ray's other ports (GCS 6379,
+# raylets, object managers, workers) must reach the other nodes: firewall them to the cluster's
+# own network.
 # Results must go to storage that every node reaches (here a shared mount, e.g. NFS at /shared):
 # `mbtrpo sweep` refuses a head-local --out path when the cluster has more than one node unless
 # --shared-storage says the path is such a mount.
+# tests/test_deploy.py checks this file with the launcher's own schema (as `ray up` does).
 
 cluster_name: mbtrpo
+auth_mode: token
 
 # On-premise machines reachable over SSH. Replace the placeholders.
 provider:
@@ -35,7 +37,6 @@ idle_timeout_minutes: 10
 # pinned by constraints.txt). Python 3.11 must be on the nodes.
 file_mounts:
   ~/mbtrpo: .
-  ~/.ray/auth_token: ~/.ray/auth_token    # the cluster's token (ray get-auth-token --generate)
 rsync_exclude: [".venv", "results", "**/__pycache__"]
 
 setup_commands:
@@ -44,12 +45,12 @@ setup_commands:
 
 head_start_ray_commands:
   - ~/mbtrpo/.venv/bin/ray stop
-  - ulimit -n 65536; RAY_AUTH_MODE=token ~/mbtrpo/.venv/bin/ray start --head --port=6379
+  - ulimit -n 65536; ~/mbtrpo/.venv/bin/ray start --head --port=6379
     --dashboard-host=127.0.0.1 --autoscaling-config=~/ray_bootstrap_config.yaml
 
 worker_start_ray_commands:
   - ~/mbtrpo/.venv/bin/ray stop
-  - ulimit -n 65536; RAY_AUTH_MODE=token ~/mbtrpo/.venv/bin/ray start --address=$RAY_HEAD_IP:6379
+  - ulimit -n 65536; ~/mbtrpo/.venv/bin/ray start --address=$RAY_HEAD_IP:6379
 
 # --- A cloud variant (AWS), instead of the `provider` and `auth` blocks above: -------------
 # Results must still go to a mount every node reaches (EFS, say): remote URIs such as s3://

@@ -1,21 +1,38 @@
 """Parallel speed-up of `mbtrpo sweep` on two CPUs over the same runs one after another.
 
 Runs N independent Pothole planner experiments (different seeds) twice, in one invocation:
-through `mbtrpo sweep` on a local Ray with 2 CPUs (Ray start-up included, as a user pays it),
-and one after another in this process with `run_experiment`. Prints both times and, on the last
-line, a JSON object with ``ratio_parallel_over_sequential`` (target <= 0.55 on 2 cores).
+through `mbtrpo sweep` on Ray with 2 CPUs (start-up included, as a user pays it), and one after
+another in this process with `run_experiment`. The sweep's wall time splits exactly into
 
-    python benchmarks/sweep_scaling.py [--runs 4] [--epochs 4]
+    parallel_s = startup_s + sequential_s / cpus + per_trial_overhead_s * runs / cpus + teardown_s
+
+- ``startup_s``: from launching `mbtrpo sweep` to its first trial starting (Python and Ray
+  start-up, Tune's set-up);
+- ``per_trial_overhead_s``: what each trial costs beyond its run alone in a warm process (its
+  worker's start-up and imports, Tune's bookkeeping, two runs sharing caches and memory bus),
+  from the span between the first trial's start and the last one's end;
+- ``teardown_s``: from the last trial's end to the sweep's exit (summary, Ray shutdown).
+
+The last line is a JSON object with these and ``ratio_parallel_over_sequential`` (target <= 0.55
+on 2 cores). ``--warm-head`` runs the sweep against a Ray head this script starts beforehand (on
+127.0.0.1, in its own session, killed at the end), as a user who keeps a head up between sweeps.
+
+    python benchmarks/sweep_scaling.py [--runs 4] [--epochs 4] [--warm-head]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -25,16 +42,134 @@ from mbtrpo.pipeline import run_experiment
 from mbtrpo.results import ResultStore
 
 REPO = Path(__file__).resolve().parent.parent
+CPUS = 2
+RAY = str(Path(sys.executable).parent / "ray")
+
+
+@dataclass(frozen=True)
+class SweepTimes:
+    """Seconds from launching `mbtrpo sweep`, and the CPU seconds of its whole process tree."""
+
+    first_start: float
+    last_end: float
+    exit: float
+    cpu: float
+
+
+def children_cpu() -> float:
+    """User + system CPU seconds of every finished descendant this process has waited for
+    (Ray's processes are waited for by their parents: the sweep's whole tree)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def own_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
+    """Run `mbtrpo sweep`, timing its progress lines as they come."""
+    started = time.perf_counter()
+    cpu_before = children_cpu()
+    first_start = last_end = None
+    with tempfile.TemporaryFile("w+") as errors:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "mbtrpo", "sweep", str(sweep_file), "--out", str(out)],
+            stdout=subprocess.PIPE,
+            stderr=errors,
+            text=True,
+            cwd=REPO,
+            env=env,
+        )
+        assert process.stdout is not None
+        for line in process.stdout:
+            now = time.perf_counter() - started
+            if line.rstrip().endswith(": started") and first_start is None:
+                first_start = now
+            if line.rstrip().endswith((": ok", ": failed")) or ": failed (" in line:
+                last_end = now
+        process.wait()
+        end = time.perf_counter() - started
+        if process.returncode != 0 or first_start is None or last_end is None:
+            errors.seek(0)
+            raise SystemExit(f"sweep failed: {errors.read()[-2000:]}")
+    return SweepTimes(first_start, last_end, end, children_cpu() - cpu_before)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def start_head(temp_dir: Path) -> tuple[subprocess.Popen[bytes], str]:
+    """A Ray head with 2 CPUs on 127.0.0.1 in its own session; returns it and its address."""
+    port = free_port()
+    log = temp_dir / "head.log"
+    env = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
+    with log.open("w") as output:
+        head = subprocess.Popen(
+            [
+                RAY,
+                "start",
+                "--head",
+                "--node-ip-address=127.0.0.1",
+                f"--port={port}",
+                f"--num-cpus={CPUS}",
+                "--include-dashboard=false",
+                f"--ray-client-server-port={free_port()}",
+                f"--dashboard-agent-listen-port={free_port()}",
+                f"--temp-dir={temp_dir / 'ray'}",
+                "--block",
+            ],
+            stdout=output,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
+    deadline = time.time() + 180
+    while "Ray runtime started." not in log.read_text():
+        if time.time() > deadline or head.poll() is not None:
+            os.killpg(head.pid, signal.SIGKILL)
+            raise SystemExit(f"ray start failed: {log.read_text()[-2000:]}")
+        time.sleep(0.5)
+    return head, f"127.0.0.1:{port}"
+
+
+def stop_head(head: subprocess.Popen[bytes]) -> None:
+    """Kill the head's session: every process of it, nothing else."""
+    import psutil
+
+    victims = []
+    for process in psutil.process_iter():
+        try:
+            if os.getsid(process.pid) == head.pid:
+                victims.append(process)
+        except (psutil.NoSuchProcess, ProcessLookupError):
+            continue
+    for process in victims:
+        try:
+            process.kill()
+        except psutil.NoSuchProcess:
+            continue
+    psutil.wait_procs(victims, timeout=30)
+    head.wait(timeout=30)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=4)
     parser.add_argument("--epochs", type=int, default=4)
+    parser.add_argument(
+        "--warm-head",
+        action="store_true",
+        help="run the sweep against a Ray head started beforehand (not timed)",
+    )
     args = parser.parse_args()
     seeds = list(range(args.runs))
     base = {"teacher": {"epochs": args.epochs}}
-    with tempfile.TemporaryDirectory() as scratch:
+    with tempfile.TemporaryDirectory(prefix="sweep-scaling-", dir="/tmp") as scratch:
         sweep_file = Path(scratch) / "scaling.yaml"
         sweep_file.write_text(
             yaml.safe_dump(
@@ -45,43 +180,48 @@ def main() -> None:
                 }
             )
         )
-        started = time.perf_counter()
-        swept = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "mbtrpo",
-                "sweep",
-                str(sweep_file),
-                "--out",
-                str(Path(scratch) / "parallel"),
-            ],
-            capture_output=True,
-            text=True,
-            cwd=REPO,
-        )
-        parallel = time.perf_counter() - started
-        if swept.returncode != 0:
-            raise SystemExit(f"sweep failed: {swept.stderr[-2000:]}")
-        print(f"parallel (mbtrpo sweep, 2 CPUs): {parallel:.1f} s")
+        env = {key: value for key, value in os.environ.items() if key != "RAY_ADDRESS"}
+        head = None
+        if args.warm_head:
+            head, env["RAY_ADDRESS"] = start_head(Path(scratch))
+        try:
+            times = timed_sweep(sweep_file, Path(scratch) / "parallel", env)
+        finally:
+            if head is not None:
+                stop_head(head)
+        parallel = times.exit
+        where = "a head started beforehand" if args.warm_head else "local Ray"
+        print(f"parallel (mbtrpo sweep, {where}, {CPUS} CPUs): {parallel:.1f} s")
 
         store = ResultStore.open(Path(scratch) / "sequential")
-        started = time.perf_counter()
+        started, cpu_before = time.perf_counter(), own_cpu()
         for seed in seeds:
             config = build_config(
                 base, {"experiment": "scaling", "method": "eff-planner", "seed": seed}
             )
             run_experiment(config, store)
-        sequential = time.perf_counter() - started
+        sequential, sequential_cpu = time.perf_counter() - started, own_cpu() - cpu_before
         print(f"sequential (one process): {sequential:.1f} s")
+    trials_s = times.last_end - times.first_start
     print(
         json.dumps(
             {
                 "runs": args.runs,
                 "epochs": args.epochs,
-                "parallel_s": parallel,
-                "sequential_s": sequential,
-                "ratio_parallel_over_sequential": parallel / sequential,
+                "warm_head": args.warm_head,
+                "parallel_s": round(parallel, 2),
+                "sequential_s": round(sequential, 2),
+                "startup_s": round(times.first_start, 2),
+                "per_trial_overhead_s": round((trials_s - sequential / CPUS) * CPUS / args.runs, 2),
+                "teardown_s": round(times.exit - times.last_end, 2),
+                "ratio_parallel_over_sequential": round(parallel / sequential, 3),
+                # CPU seconds: what the sweep costs beyond the runs, whatever else loads the
+                # machine (wall times stretch with other work; these barely do).
+                # (Not with --warm-head: the head's workers are not the sweep's children.)
+                "sweep_cpu_s": None if args.warm_head else round(times.cpu, 2),
+                "sequential_cpu_s": round(sequential_cpu, 2),
+                "overhead_cpu_s": None if args.warm_head else round(times.cpu - sequential_cpu, 2),
+                "load_average_1min": round(os.getloadavg()[0], 2),
             }
         )
     )

@@ -19,6 +19,7 @@ same in content either way.
 from __future__ import annotations
 
 import datetime as dt
+import ipaddress
 import os
 import sys
 from dataclasses import dataclass
@@ -56,6 +57,10 @@ def connect(address: str | None) -> str:
     if ray.is_initialized():
         return address or "local"
     if address:
+        if _is_loopback_address(address):
+            # Cluster mode would replace 127.0.0.1 by the outward address, where a head that
+            # listens on loopback only (one started in single-machine mode) is not reached.
+            _single_machine_mode()
         ray.init(address=address, log_to_driver=False)
         return address
     # address="local": always a Ray of our own, never another one running on this machine.
@@ -81,6 +86,19 @@ LOOPBACK = "127.0.0.1"
 # Ray's switch between its single-machine mode (the default on macOS and Windows) and cluster
 # mode (the default on Linux).
 SINGLE_MACHINE_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def _is_loopback_address(address: str) -> bool:
+    """Whether a Ray address ``HOST:PORT`` names this machine's loopback (not ``ray://``)."""
+    if "://" in address:
+        return False
+    host = address.rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def _single_machine_mode() -> None:
