@@ -31,10 +31,12 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import psutil
 import yaml
 
 from mbtrpo.config import build_config
@@ -48,7 +50,8 @@ RAY = str(Path(sys.executable).parent / "ray")
 
 @dataclass(frozen=True)
 class SweepTimes:
-    """Seconds from launching `mbtrpo sweep`, and the CPU seconds of its whole process tree."""
+    """Seconds from launching `mbtrpo sweep`, and the CPU seconds of its whole process tree
+    (the driver, its local Ray and the trial workers)."""
 
     first_start: float
     last_end: float
@@ -56,11 +59,35 @@ class SweepTimes:
     cpu: float
 
 
-def children_cpu() -> float:
-    """User + system CPU seconds of every finished descendant this process has waited for
-    (Ray's processes are waited for by their parents: the sweep's whole tree)."""
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return usage.ru_utime + usage.ru_stime
+class TreeCpu(threading.Thread):
+    """Samples the CPU seconds of a process and all its descendants every 0.2 s; ``total``
+    sums each process's last sample (a process's final fraction of a second may be missed)."""
+
+    def __init__(self, root: int) -> None:
+        super().__init__(daemon=True)
+        self.root = root
+        self.last: dict[tuple[int, float], float] = {}  # (pid, creation time) -> CPU seconds
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.is_set():
+            try:
+                root = psutil.Process(self.root)
+                tree = [root, *root.children(recursive=True)]
+            except psutil.NoSuchProcess:
+                tree = []
+            for process in tree:
+                try:
+                    times = process.cpu_times()
+                    key = (process.pid, process.create_time())
+                except psutil.NoSuchProcess:
+                    continue
+                self.last[key] = times.user + times.system
+            self.done.wait(0.2)
+
+    @property
+    def total(self) -> float:
+        return sum(self.last.values())
 
 
 def own_cpu() -> float:
@@ -71,7 +98,6 @@ def own_cpu() -> float:
 def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
     """Run `mbtrpo sweep`, timing its progress lines as they come."""
     started = time.perf_counter()
-    cpu_before = children_cpu()
     first_start = last_end = None
     with tempfile.TemporaryFile("w+") as errors:
         process = subprocess.Popen(
@@ -83,6 +109,8 @@ def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
             env=env,
         )
         assert process.stdout is not None
+        cpu = TreeCpu(process.pid)
+        cpu.start()
         for line in process.stdout:
             now = time.perf_counter() - started
             if line.rstrip().endswith(": started") and first_start is None:
@@ -91,10 +119,12 @@ def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
                 last_end = now
         process.wait()
         end = time.perf_counter() - started
+        cpu.done.set()
+        cpu.join()
         if process.returncode != 0 or first_start is None or last_end is None:
             errors.seek(0)
             raise SystemExit(f"sweep failed: {errors.read()[-2000:]}")
-    return SweepTimes(first_start, last_end, end, children_cpu() - cpu_before)
+    return SweepTimes(first_start, last_end, end, cpu.total)
 
 
 def free_port() -> int:
@@ -139,8 +169,6 @@ def start_head(temp_dir: Path) -> tuple[subprocess.Popen[bytes], str]:
 
 def stop_head(head: subprocess.Popen[bytes]) -> None:
     """Kill the head's session: every process of it, nothing else."""
-    import psutil
-
     victims = []
     for process in psutil.process_iter():
         try:

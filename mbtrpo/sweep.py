@@ -348,7 +348,10 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
             "imports": sweep.imports,
         },
         tune_config=tune.TuneConfig(
-            reuse_actors=False,
+            # A trial's worker process runs the next trial too: torch, gymnasium and the
+            # pipeline are imported once per worker, not once per trial (each run seeds itself
+            # and rebuilds its state: results do not depend on what ran before).
+            reuse_actors=True,
             trial_dirname_creator=lambda trial: f"trial-{trial.trial_id}",
             trial_name_creator=_trial_name,
         ),

@@ -21,6 +21,9 @@ import pandas as pd
 import psutil
 import pytest
 
+from mbtrpo.pipeline import run_experiment
+from mbtrpo.results import ResultStore
+from mbtrpo.sweep_file import load_sweep
 from tests.ray_cluster import LoopbackCluster
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 
@@ -50,6 +53,14 @@ def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
     assert not teacher.duplicated(["run_id", "step"]).any()
 
 
+def _rows(table: Path) -> pd.DataFrame:
+    """A table's rows in a fixed order, without the wall times (the only non-deterministic
+    column)."""
+    frame = pd.read_parquet(table).drop(columns=["wall_time_s"], errors="ignore")
+    keys = [column for column in ("run_id", "stage", "step", "episode") if column in frame]
+    return frame.sort_values(keys).reset_index(drop=True)
+
+
 def _kill_tree(root_pid: int) -> None:
     """Kill a process and every descendant it has now (its own local Ray included): only what
     this test started, never another Ray on the machine."""
@@ -76,6 +87,15 @@ def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
     runs = pd.read_parquet(out / "runs")
     assert runs["node_id"].notna().all()  # the Ray node that ran each trial
     assert (runs["artifacts"].notna()).all()
+
+    # 4 trials on 2 CPUs: two of them ran in a worker process that had run another trial
+    # (reuse_actors). Each run is still what it is alone: the same rows as one by one here.
+    alone = ResultStore.open(tmp_path / "alone")
+    for config in load_sweep(path).configs:
+        run_experiment(config, alone)
+    for table in ("curves", "episodes"):
+        swept, single = (_rows(store / table) for store in (out, alone.root))
+        pd.testing.assert_frame_equal(swept, single)
 
     again = _sweep(str(path), "--out", str(out))
     assert again.returncode == 2 and "pass --resume" in again.stderr
