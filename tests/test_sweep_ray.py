@@ -1,24 +1,33 @@
-"""Sweeps on a real Ray: local mode, `ray job submit` against a head on 127.0.0.1, faults.
+"""Sweeps on a real Ray: local mode, `ray job submit` to a two-node cluster on 127.0.0.1, faults.
 
-These start real Ray processes (a local Ray per sweep, one head for the job test) and stop them.
+These start real Ray processes (a local Ray per sweep; a head and a second node, each in its own
+process group and temp dir, for the cluster tests: tests/ray_cluster.py) and stop exactly those.
 """
 
 import contextlib
+import ipaddress
 import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+import urllib.error
+import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
 import psutil
+import pytest
 
+from mbtrpo.pipeline import run_experiment
+from mbtrpo.results import ResultStore
+from mbtrpo.sweep_file import load_sweep
+from tests.ray_cluster import LoopbackCluster
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 
 PYTHON = sys.executable
-RAY = str(Path(sys.executable).parent / "ray")
 PLANNERS = {"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"]}
 
 
@@ -32,12 +41,6 @@ def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]
     )
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
     counts = table_counts(out)
     assert len(counts["runs"]) == run_count and (counts["runs"] == 1).all()
@@ -48,6 +51,14 @@ def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
     per_run = teacher.groupby("run_id").size()
     assert (per_run == epochs).all()  # every epoch once: nothing lost, nothing duplicated
     assert not teacher.duplicated(["run_id", "step"]).any()
+
+
+def _rows(table: Path) -> pd.DataFrame:
+    """A table's rows in a fixed order, without the wall times (the only non-deterministic
+    column)."""
+    frame = pd.read_parquet(table).drop(columns=["wall_time_s"], errors="ignore")
+    keys = [column for column in ("run_id", "stage", "step", "episode") if column in frame]
+    return frame.sort_values(keys).reset_index(drop=True)
 
 
 def _kill_tree(root_pid: int) -> None:
@@ -77,6 +88,15 @@ def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
     assert runs["node_id"].notna().all()  # the Ray node that ran each trial
     assert (runs["artifacts"].notna()).all()
 
+    # 4 trials on 2 CPUs: two of them ran in a worker process that had run another trial
+    # (reuse_actors). Each run is still what it is alone: the same rows as one by one here.
+    alone = ResultStore.open(tmp_path / "alone")
+    for config in load_sweep(path).configs:
+        run_experiment(config, alone)
+    for table in ("curves", "episodes"):
+        swept, single = (_rows(store / table) for store in (out, alone.root))
+        pd.testing.assert_frame_equal(swept, single)
+
     again = _sweep(str(path), "--out", str(out))
     assert again.returncode == 2 and "pass --resume" in again.stderr
     resumed = _sweep(str(path), "--out", str(out), "--resume")
@@ -84,80 +104,182 @@ def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
     _assert_complete(out, 4)
 
 
-def test_job_submit_to_a_local_head(tmp_path: Path) -> None:
-    port, dashboard = _free_port(), _free_port()
-    started = subprocess.run(
-        [
-            RAY,
-            "start",
-            "--head",
-            "--node-ip-address",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--dashboard-host",
-            "127.0.0.1",
-            "--dashboard-port",
-            str(dashboard),
-            "--num-cpus",
-            "2",
-            "--include-dashboard",
-            "true",
-            "--disable-usage-stats",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
-    assert started.returncode == 0, started.stderr
+def _is_loopback(ip: str) -> bool:
+    """127.0.0.0/8 or ::1, also written as an IPv4-mapped IPv6 address (::ffff:127.0.0.1)."""
+    address = ipaddress.ip_address(ip)
+    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
+        return address.ipv4_mapped.is_loopback
+    return address.is_loopback
+
+
+def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
+    """Every listening TCP socket and bound UDP socket of a process and its descendants now:
+    (address, port) -> the owning process's command (program name and arguments, 60 characters)."""
+    found: dict[tuple[str, int], str] = {}
     try:
-        out = tmp_path / "submitted"
-        job = subprocess.run(
-            [
-                RAY,
-                "job",
-                "submit",
-                "--address",
-                f"http://127.0.0.1:{dashboard}",
-                "--working-dir",
-                str(REPO),
-                "--",
-                PYTHON,
-                "-m",
-                "mbtrpo",
-                "sweep",
-                "sweeps/smoke.yaml",
-                "--out",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=600,
+        root = psutil.Process(root_pid)
+        tree = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return found
+    for process in tree:
+        try:
+            connections = process.net_connections(kind="inet")
+            argv = process.cmdline()
+            command = " ".join([Path(argv[0]).name, *argv[1:]])[:60] if argv else "?"
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+        for connection in connections:
+            listening = connection.status == psutil.CONN_LISTEN
+            bound_udp = connection.type == socket.SOCK_DGRAM and connection.laddr
+            if listening or bound_udp:
+                found[(connection.laddr.ip, connection.laddr.port)] = command
+    return found
+
+
+def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
+    # Sampled every 0.1 s while the sweep runs, over the sweep's own process tree: the driver,
+    # the GCS, raylet, agents and trial workers of its local Ray (never another Ray here).
+    path = write_sweep(tmp_path / "loopback.yaml", [{**PLANNERS, "seeds": [0]}])
+    out = tmp_path / "out"
+    with (tmp_path / "stdout").open("w") as stdout, (tmp_path / "stderr").open("w") as stderr:
+        driver = subprocess.Popen(
+            [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+            stdout=stdout,
+            stderr=stderr,
             cwd=REPO,
+            start_new_session=True,
         )
-        assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-3000:]
-        assert "6 ok, 0 failed" in job.stdout
-        assert f"on Ray (127.0.0.1:{port})" in job.stdout or "on Ray (" in job.stdout
-        _assert_complete(out, 6)
+        seen: dict[tuple[str, int], str] = {}
+        try:
+            deadline = time.time() + 300
+            while driver.poll() is None and time.time() < deadline:
+                seen.update(_bound_sockets(driver.pid))
+                time.sleep(0.1)
+            driver.wait(timeout=60)
+        finally:
+            _kill_tree(driver.pid)  # on a timeout: the driver and its Ray, nothing else
+    output = (tmp_path / "stdout").read_text() + (tmp_path / "stderr").read_text()
+    assert driver.returncode == 0, output[-3000:]
+    commands = " ".join(seen.values())
+    for server in ("gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent", "ImplicitFunc"):
+        assert server in commands, (server, seen)  # the sampling saw every kind of Ray process
+    exposed = {
+        f"{ip}:{port}": command for (ip, port), command in seen.items() if not _is_loopback(ip)
+    }
+    assert not exposed, exposed
+    assert "2 ok, 0 failed" in output and "warning: the local Ray" not in output
+
+
+@pytest.fixture
+def two_nodes() -> Iterator[LoopbackCluster]:
+    """A head and a second node, one CPU each, on 127.0.0.1; killed after the test."""
+    cluster = LoopbackCluster()
+    try:
+        cluster.start_head()
+        cluster.add_node()
+        yield cluster
     finally:
-        subprocess.run([RAY, "stop"], capture_output=True, timeout=120)
+        cluster.stop()
 
 
-def _trial_workers(driver_pid: int) -> list[psutil.Process]:
-    """The Tune trial workers this sweep's driver started.
+def _job(cluster: LoopbackCluster, *sweep_args: str, timeout: float = 600) -> tuple[int, str]:
+    """`ray job submit -- python -m mbtrpo sweep ...`: its exit code and output."""
+    job = cluster.submit(REPO, PYTHON, "-m", "mbtrpo", "sweep", *sweep_args)
+    try:
+        output, _ = job.communicate(timeout=timeout)
+    finally:
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)  # the client; the job dies with the cluster
+    return job.returncode, output
 
-    Only the driver's own descendants count: a worker another Ray left behind (the job test's
-    head, shutting down) also names itself ImplicitFunc, and killing it would prove nothing.
-    """
+
+def test_job_submit_to_two_nodes_runs_trials_on_both(
+    two_nodes: LoopbackCluster, tmp_path: Path
+) -> None:
+    head, second = (node.node_id() for node in two_nodes.nodes)
+    with pytest.raises(urllib.error.HTTPError) as refused:  # token authentication is on
+        urllib.request.urlopen(f"{two_nodes.dashboard}/api/jobs/", timeout=30)
+    assert refused.value.code in (401, 403)
+
+    local = tmp_path / "head-local"
+    code, output = _job(two_nodes, "sweeps/smoke.yaml", "--out", str(local))
+    assert code != 0, output[-3000:]
+    assert f"--out {local} is a local path but the cluster has 2 nodes" in output
+    assert not local.exists()  # refused before anything was written
+
+    # A path every node reaches (on this machine, any path): --shared-storage says so.
+    out = tmp_path / "shared"
+    code, output = _job(two_nodes, "sweeps/smoke.yaml", "--out", str(out), "--shared-storage")
+    assert code == 0, output[-3000:]
+    assert "6 ok, 0 failed" in output
+    assert f"on Ray (127.0.0.1:{two_nodes.gcs_port})" in output
+    _assert_complete(out, 6)
+    runs = pd.read_parquet(out / "runs")
+    assert set(runs["node_id"]) == {head, second}  # trials ran on both nodes
+
+
+def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
+    two_nodes: LoopbackCluster, tmp_path: Path
+) -> None:
+    head, second = two_nodes.nodes
+    epochs = 30  # about 10 s a trial here: the kill lands inside a run
+    path = write_sweep(
+        tmp_path / "node-kill.yaml",
+        [
+            {
+                **PLANNERS,
+                "seeds": [0],
+                "set": {"teacher.epochs": epochs, "teacher.steps_per_epoch": 128},
+            }
+        ],
+    )
+    out = tmp_path / "out"
+    job = two_nodes.submit(
+        REPO, PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--shared-storage"
+    )
+    try:
+        # Two one-CPU trials on two one-CPU nodes: one of them runs on the second node.
+        deadline = time.time() + 300
+        while time.time() < deadline and not _running_trials(second.processes()):
+            time.sleep(0.2)
+        assert _running_trials(second.processes()), "no trial started on the second node"
+        time.sleep(1.0)  # let it get into its run
+        second.kill()
+        output, _ = job.communicate(timeout=480)
+    finally:
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)
+    assert job.returncode == 0, output[-3000:]
+    assert "worker failed; retrying" in output
+    _assert_complete(out, 2, epochs=epochs)
+    runs = pd.read_parquet(out / "runs")
+    assert set(runs["node_id"]) == {head.node_id()}  # the killed node's trial finished on the head
+
+
+def _running_trials(processes: list[psutil.Process]) -> list[psutil.Process]:
+    """The Tune trial workers among ``processes`` that are inside their run (not starting up
+    or idle)."""
     found = []
-    for process in psutil.Process(driver_pid).children(recursive=True):
+    for process in processes:
         try:
             command = " ".join(process.cmdline())
         except psutil.NoSuchProcess:
             continue
-        if "ImplicitFunc.train" in command:  # inside its run, not starting up or idle
+        if "ImplicitFunc.train" in command:
             found.append(process)
     return found
+
+
+def _trial_workers(driver_pid: int) -> list[psutil.Process]:
+    """The Tune trial workers this sweep's driver started, inside their run.
+
+    Only the driver's own descendants count: a worker of another Ray here also names itself
+    ImplicitFunc, and killing it would prove nothing.
+    """
+    try:
+        return _running_trials(psutil.Process(driver_pid).children(recursive=True))
+    except psutil.NoSuchProcess:
+        return []
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
