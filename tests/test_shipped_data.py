@@ -2,15 +2,37 @@
 
 from pathlib import Path
 
+import pandas as pd
+import pytest
+
 from mbtrpo.cli import main
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 
+README_READINGS = [
+    # (claim, reading, cell of readings.md) as quoted in the README
+    (
+        "The effective-action planner reaches the goal more often",
+        "default",
+        "20.0 [18.3, 21.7] supported",
+    ),
+    (
+        "The effective-action planner collides less",
+        "fresh re-planning",
+        "0.52 [0.24, 0.79] opposite",
+    ),
+    (
+        "MB-TRPO has a jumpstart over TRPO (pothole)",
+        "default",
+        "-3213.0 [-4646.2, -2346.4] opposite",
+    ),
+]
+
 
 def test_the_replanning_readings_regenerate_the_readme_numbers(capsys) -> None:
-    assert main(["check", str(DATA / "readings-replanning")]) == 0
+    assert main(["check", str(DATA / "readings")]) == 0
     capsys.readouterr()
-    assert main(["summary", str(DATA / "readings-replanning")]) == 0
+    assert main(["summary", str(DATA / "readings")]) == 0
     printed = capsys.readouterr().out
     # goals per run, goals (all runs), steps to goal: README "What depends on the choices ..."
     assert "| rs-planner | 3 | 30 | 110.3 ± 1.2 | 331 | 138.4 ± 14.4 |" in printed
@@ -18,6 +40,33 @@ def test_the_replanning_readings_regenerate_the_readme_numbers(capsys) -> None:
     assert (
         "| eff-planner (fresh re-planning) | 3 | 30 | 151.3 ± 0.6 | 454 | 100.9 ± 6.4 |" in printed
     )
+
+
+@pytest.fixture(scope="module")
+def readings_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("readings-report")
+    assert main(["report", str(DATA / "readings"), "--out", str(out)]) == 0
+    return out
+
+
+def test_the_shipped_runs_regenerate_the_readme_table1(readings_report: Path) -> None:
+    # README "Planner comparison (Table I setting)", the report's Table I.
+    table = (readings_report / "table1.md").read_text()
+    assert (
+        "| goals reached per run (mean over seeds) | 110.3 [109.0, 111.0] | 130.3 [129.0, 132.0] "
+        "| 1.18 [1.17, 1.20] | 63 | 129 | 2.05 |" in table
+    )
+    assert (
+        "| steps to goal, mean over goal-reaching episodes | 138.4 [137.2, 139.8] "
+        "| 117.4 [116.2, 118.5] | 0.85 [0.84, 0.86] | 234 | 114 | 0.49 |" in table
+    )
+
+
+def test_the_shipped_readings_regenerate_the_readme_verdicts(readings_report: Path) -> None:
+    # README "What depends on the choices the paper leaves open", from readings.md.
+    readings = pd.read_csv(readings_report / "readings.csv").set_index("claim (paper)")
+    for claim, reading, cell in README_READINGS:
+        assert readings.loc[claim, reading] == cell, (claim, reading)
 
 
 def test_the_rendered_episode_comes_from_a_shipped_run(capsys) -> None:
