@@ -13,7 +13,8 @@ another in this process with `run_experiment`. The sweep's wall time splits exac
   from the span between the first trial's start and the last one's end;
 - ``teardown_s``: from the last trial's end to the sweep's exit (summary, Ray shutdown).
 
-The last line is a JSON object with these and ``ratio_parallel_over_sequential`` (target <= 0.55
+It also prints the CPU seconds of each kind of process of the sweep (sampled with psutil). The
+last line is a JSON object with these and ``ratio_parallel_over_sequential`` (target <= 0.55
 on 2 cores). ``--warm-head`` runs the sweep against a Ray head this script starts beforehand (on
 127.0.0.1, in its own session, killed at the end), as a user who keeps a head up between sweeps.
 
@@ -56,7 +57,7 @@ class SweepTimes:
     first_start: float
     last_end: float
     exit: float
-    cpu: float
+    cpu: TreeCpu
 
 
 class TreeCpu(threading.Thread):
@@ -67,6 +68,7 @@ class TreeCpu(threading.Thread):
         super().__init__(daemon=True)
         self.root = root
         self.last: dict[tuple[int, float], float] = {}  # (pid, creation time) -> CPU seconds
+        self.names: dict[tuple[int, float], str] = {}  # (pid, creation time) -> process title
         self.done = threading.Event()
 
     def run(self) -> None:
@@ -80,6 +82,7 @@ class TreeCpu(threading.Thread):
                 try:
                     times = process.cpu_times()
                     key = (process.pid, process.create_time())
+                    self.names[key] = " ".join(process.cmdline())
                 except psutil.NoSuchProcess:
                     continue
                 self.last[key] = times.user + times.system
@@ -88,6 +91,18 @@ class TreeCpu(threading.Thread):
     @property
     def total(self) -> float:
         return sum(self.last.values())
+
+    def by_kind(self) -> list[tuple[str, int, float]]:
+        """(kind of process, how many, CPU seconds), most CPU first."""
+        kinds = ["ImplicitFunc", "gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent"]
+        kinds += ["dashboard.py", "log_monitor.py", "monitor.py", "mbtrpo sweep"]
+        count: dict[str, int] = {}
+        seconds: dict[str, float] = {}
+        for key, cpu in self.last.items():
+            kind = next((k for k in kinds if k in self.names.get(key, "")), "other")
+            count[kind] = count.get(kind, 0) + 1
+            seconds[kind] = seconds.get(kind, 0.0) + cpu
+        return sorted(((k, count[k], seconds[k]) for k in count), key=lambda row: -row[2])
 
 
 def own_cpu() -> float:
@@ -124,7 +139,7 @@ def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
         if process.returncode != 0 or first_start is None or last_end is None:
             errors.seek(0)
             raise SystemExit(f"sweep failed: {errors.read()[-2000:]}")
-    return SweepTimes(first_start, last_end, end, cpu.total)
+    return SweepTimes(first_start, last_end, end, cpu)
 
 
 def free_port() -> int:
@@ -220,6 +235,9 @@ def main() -> None:
         parallel = times.exit
         where = "a head started beforehand" if args.warm_head else "local Ray"
         print(f"parallel (mbtrpo sweep, {where}, {CPUS} CPUs): {parallel:.1f} s")
+        if not args.warm_head:
+            for kind, count, seconds in times.cpu.by_kind():
+                print(f"  CPU {seconds:6.1f} s in {count} process(es): {kind}")
 
         store = ResultStore.open(Path(scratch) / "sequential")
         started, cpu_before = time.perf_counter(), own_cpu()
@@ -246,9 +264,11 @@ def main() -> None:
                 # CPU seconds: what the sweep costs beyond the runs, whatever else loads the
                 # machine (wall times stretch with other work; these barely do).
                 # (Not with --warm-head: the head's workers are not the sweep's children.)
-                "sweep_cpu_s": None if args.warm_head else round(times.cpu, 2),
+                "sweep_cpu_s": None if args.warm_head else round(times.cpu.total, 2),
                 "sequential_cpu_s": round(sequential_cpu, 2),
-                "overhead_cpu_s": None if args.warm_head else round(times.cpu - sequential_cpu, 2),
+                "overhead_cpu_s": (
+                    None if args.warm_head else round(times.cpu.total - sequential_cpu, 2)
+                ),
                 "load_average_1min": round(os.getloadavg()[0], 2),
             }
         )
