@@ -9,7 +9,7 @@ import pytest
 
 from mbtrpo.report import build_report
 from mbtrpo.report.load import load
-from mbtrpo.report.readings import Reading, readings_in, under
+from mbtrpo.report.readings import Reading, readings_in, readings_table, under
 from mbtrpo.results import ResultStore
 from tests.test_report import _learner, _run_row, _teacher
 
@@ -100,3 +100,14 @@ def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None
     checklist = pd.read_csv(out / "claims.csv")
     stochastic = checklist[checklist["where"] == "Fig. 8, stochastic evaluation"]
     assert len(stochastic) == 6  # jumpstart, threshold, asymptote against TRPO and MB-MF
+
+
+def test_a_reading_that_judges_nothing_is_left_out(tmp_path: Path) -> None:
+    root = _dataset(tmp_path / "r")
+    store = ResultStore.open(root)
+    # Random shooting alone under the wall layout: no claim can be judged under it.
+    wall = {"task_options.layout": "wall"}
+    store.write_run(_run_row("rs-planner", 0, **wall), *_teacher("rs-planner", 0, 100.0, 1))
+    table = readings_table(load(root))
+    assert "layout wall" not in table.columns
+    assert {"default", "layout offset"} <= set(table.columns)

@@ -11,7 +11,8 @@ effective-action planner with the same random-shooting runs as the default does)
 stochastic evaluation protocol is a reading of the learner runs made under the default
 options.
 
-Rows are claims, columns readings; a claim with no data under any reading is left out.
+Rows are claims, columns readings; a claim with no data under any reading, and a reading with
+no data for any claim, are left out.
 """
 
 from __future__ import annotations
@@ -155,8 +156,14 @@ def readings_table(data: ReportData) -> pd.DataFrame:
             **columns,
         }
     )
-    judged = table[list(columns)].isin(["no data", NOT_APPLICABLE]).all(axis=1)
-    return table[~judged].reset_index(drop=True)
+    unjudged = table[list(columns)].isin(["no data", NOT_APPLICABLE])
+    # A claim no reading can judge, and a reading that judges no claim (its runs have no
+    # counterpart yet, say random shooting alone under a layout), are left out.
+    kept = [name for name in columns if not unjudged[name].all()]
+    rows = ~unjudged[kept].all(axis=1)
+    return table.loc[rows, ["claim (paper)", "where", "measured effect", *kept]].reset_index(
+        drop=True
+    )
 
 
 READINGS_NOTE = (
