@@ -26,6 +26,21 @@ README_READINGS = [
         "default",
         "-3213.0 [-4646.2, -2346.4] opposite",
     ),
+    (
+        "MB-TRPO has a jumpstart over TRPO (pothole)",
+        "stochastic evaluation",
+        "4117.5 [-743.3, 11741.0] not supported",
+    ),
+    (
+        "MB-TRPO has better asymptotic performance than TRPO (pothole)",
+        "default",
+        "36.5 [34.9, 37.9] supported",
+    ),
+    (
+        "The effective-action planner reaches the goal more often",
+        "reward timed",
+        "33.3 [31.7, 35.0] supported",
+    ),
 ]
 
 
