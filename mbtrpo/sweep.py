@@ -323,7 +323,7 @@ def run_sweep(
     )
     if todo:
         store.initialise()  # before Tune writes its state under out/_tune
-        _fit(sweep, todo, store, out)
+        _fit(sweep, todo, store, out, reuse_workers=where == "local")
     runs = store.read("runs")
     ids = {config.run_id() for config in sweep.configs}
     mine = runs[runs["run_id"].isin(ids)]
@@ -331,7 +331,16 @@ def run_sweep(
     return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
 
 
-def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str) -> None:
+def _fit(
+    sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str, reuse_workers: bool
+) -> None:
+    """Run ``todo`` as Tune trials; ``reuse_workers``: a trial's worker process runs the next
+    trial too (a local Ray: torch, gymnasium and the pipeline imported once per CPU, not once per
+    trial; each run seeds itself and rebuilds its state, so results do not depend on what ran
+    before). Not on a cluster: there a warm worker takes every short trial before the workers of
+    nodes still starting up are ready (measured: all of smoke.yaml's 6 trials on the head of a
+    two-node cluster), and trials long enough to need a cluster make a worker's start-up
+    negligible."""
     from ray import tune
 
     from mbtrpo.pipeline import record_failure
@@ -348,10 +357,7 @@ def _fit(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: st
             "imports": sweep.imports,
         },
         tune_config=tune.TuneConfig(
-            # A trial's worker process runs the next trial too: torch, gymnasium and the
-            # pipeline are imported once per worker, not once per trial (each run seeds itself
-            # and rebuilds its state: results do not depend on what ran before).
-            reuse_actors=True,
+            reuse_actors=reuse_workers,
             trial_dirname_creator=lambda trial: f"trial-{trial.trial_id}",
             trial_name_creator=_trial_name,
         ),

@@ -75,35 +75,6 @@ def _kill_tree(root_pid: int) -> None:
     psutil.wait_procs(tree, timeout=30)
 
 
-def test_local_sweep_runs_every_trial_once(tmp_path: Path) -> None:
-    path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
-    out = tmp_path / "out"
-    finished = _sweep(str(path), "--out", str(out))
-    assert finished.returncode == 0, finished.stdout + finished.stderr
-    assert "4 ok, 0 failed" in finished.stdout
-    assert finished.stdout.count(": started") == 4  # a line per trial
-    assert finished.stdout.count(": epoch 2: reward") == 4  # a line per teacher epoch
-    _assert_complete(out, 4)
-    runs = pd.read_parquet(out / "runs")
-    assert runs["node_id"].notna().all()  # the Ray node that ran each trial
-    assert (runs["artifacts"].notna()).all()
-
-    # 4 trials on 2 CPUs: two of them ran in a worker process that had run another trial
-    # (reuse_actors). Each run is still what it is alone: the same rows as one by one here.
-    alone = ResultStore.open(tmp_path / "alone")
-    for config in load_sweep(path).configs:
-        run_experiment(config, alone)
-    for table in ("curves", "episodes"):
-        swept, single = (_rows(store / table) for store in (out, alone.root))
-        pd.testing.assert_frame_equal(swept, single)
-
-    again = _sweep(str(path), "--out", str(out))
-    assert again.returncode == 2 and "pass --resume" in again.stderr
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
-    assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
-    _assert_complete(out, 4)
-
-
 def _is_loopback(ip: str) -> bool:
     """127.0.0.0/8 or ::1, also written as an IPv4-mapped IPv6 address (::ffff:127.0.0.1)."""
     address = ipaddress.ip_address(ip)
@@ -136,14 +107,15 @@ def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
     return found
 
 
-def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
-    # Sampled every 0.1 s while the sweep runs, over the sweep's own process tree: the driver,
-    # the GCS, raylet, agents and trial workers of its local Ray (never another Ray here).
-    path = write_sweep(tmp_path / "loopback.yaml", [{**PLANNERS, "seeds": [0]}])
-    out = tmp_path / "out"
+def _sweep_sampling_sockets(
+    tmp_path: Path, *args: str
+) -> tuple[int, str, dict[tuple[str, int], str]]:
+    """Run `mbtrpo sweep` and sample, every 0.1 s while it runs, the sockets its process tree
+    listens on (the driver, the GCS, raylet, agents and trial workers of its local Ray; never
+    another Ray here): exit code, output, and every (address, port) -> process seen."""
     with (tmp_path / "stdout").open("w") as stdout, (tmp_path / "stderr").open("w") as stderr:
         driver = subprocess.Popen(
-            [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+            [PYTHON, "-m", "mbtrpo", "sweep", *args],
             stdout=stdout,
             stderr=stderr,
             cwd=REPO,
@@ -151,7 +123,7 @@ def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
         )
         seen: dict[tuple[str, int], str] = {}
         try:
-            deadline = time.time() + 300
+            deadline = time.time() + 600
             while driver.poll() is None and time.time() < deadline:
                 seen.update(_bound_sockets(driver.pid))
                 time.sleep(0.1)
@@ -159,15 +131,44 @@ def test_a_local_sweep_listens_on_loopback_only(tmp_path: Path) -> None:
         finally:
             _kill_tree(driver.pid)  # on a timeout: the driver and its Ray, nothing else
     output = (tmp_path / "stdout").read_text() + (tmp_path / "stderr").read_text()
-    assert driver.returncode == 0, output[-3000:]
+    return driver.returncode, output, seen
+
+
+def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> None:
+    path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
+    out = tmp_path / "out"
+    code, output, seen = _sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
+    assert code == 0, output[-3000:]
     commands = " ".join(seen.values())
     for server in ("gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent", "ImplicitFunc"):
         assert server in commands, (server, seen)  # the sampling saw every kind of Ray process
     exposed = {
         f"{ip}:{port}": command for (ip, port), command in seen.items() if not _is_loopback(ip)
     }
-    assert not exposed, exposed
-    assert "2 ok, 0 failed" in output and "warning: the local Ray" not in output
+    assert not exposed, exposed  # every socket of the local Ray on 127.0.0.1 (or ::1)
+    assert "warning: the local Ray" not in output
+    assert "4 ok, 0 failed" in output
+    assert output.count(": started") == 4  # a line per trial
+    assert output.count(": epoch 2: reward") == 4  # a line per teacher epoch
+    _assert_complete(out, 4)
+    runs = pd.read_parquet(out / "runs")
+    assert runs["node_id"].notna().all()  # the Ray node that ran each trial
+    assert (runs["artifacts"].notna()).all()
+
+    # 4 trials on 2 CPUs: two of them ran in a worker process that had run another trial
+    # (reuse_actors). Each run is still what it is alone: the same rows as one by one here.
+    alone = ResultStore.open(tmp_path / "alone")
+    for config in load_sweep(path).configs:
+        run_experiment(config, alone)
+    for table in ("curves", "episodes"):
+        swept, single = (_rows(store / table) for store in (out, alone.root))
+        pd.testing.assert_frame_equal(swept, single)
+
+    again = _sweep(str(path), "--out", str(out))
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
+    _assert_complete(out, 4)
 
 
 @pytest.fixture
