@@ -4,7 +4,6 @@ loopback): issue 13's end-to-end check. Slow (two Ray nodes, six trials): `make 
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import uuid
@@ -14,20 +13,14 @@ import pyarrow.fs as pafs
 import pytest
 from moto.server import ThreadedMotoServer
 
-from tests.ray_cluster import RAY, LoopbackCluster
+from tests.ray_cluster import RAY, LoopbackCluster, free_port
 from tests.sweep_helpers import REPO
 
 pytestmark = pytest.mark.slow
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 def test_a_job_on_two_nodes_writes_its_sweep_to_s3() -> None:
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=_free_port(), verbose=False)
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=free_port(), verbose=False)
     server.start()
     cluster = LoopbackCluster()
     try:
