@@ -52,19 +52,26 @@ def _mean_std(values: np.ndarray) -> str:
 
 
 def summary_table(store: ResultStore) -> pd.DataFrame:
-    """Per (experiment, task, variant): seeds, goals, steps to goal, collisions, wall time.
+    """Per (experiment, task, variant): seeds, goals, steps to goal, collisions, the learner's
+    final return, wall time.
 
     ``goals per run`` and ``collisions per epoch`` are mean ± std over runs (seeds);
     ``steps to goal`` is mean ± std over all goal-reaching episodes of those runs, as in the
-    paper's Table I. Only runs with status ``ok`` count.
+    paper's Table I. ``final learner return`` is mean ± std over runs of each run's last
+    deterministic evaluation (its ``eval_episodes`` episodes' mean return) and ``learner
+    steps`` the most TRPO steps behind one; "–" and 0 for methods without a learner. Only runs
+    with status ``ok`` count.
     """
     runs = store.read("runs")
     runs = runs[runs["status"] == "ok"].copy()
     if runs.empty:
         return pd.DataFrame()
     runs["variant"] = _labels(runs)
-    curves = store.read("curves")
-    curves = curves[curves["stage"] == Stage.TEACHER]
+    all_curves = store.read("curves")
+    curves = all_curves[all_curves["stage"] == Stage.TEACHER]
+    evaluations = all_curves[
+        (all_curves["stage"] == Stage.LEARNER) & all_curves["eval_return_mean"].notna()
+    ]
     episodes = store.read("episodes")
     rows = []
     for (experiment, task, variant), group in runs.groupby(
@@ -81,6 +88,13 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
         )
         to_goal = run_episodes.loc[run_episodes["reached_goal"].astype(bool), "length"]
         collisions = run_curves.groupby("run_id", observed=True)["collisions"].mean()
+        # Each run's last evaluation (its learner's final policy, mean action).
+        last = (
+            evaluations[evaluations["run_id"].isin(ids)]
+            .sort_values("step")
+            .groupby("run_id", observed=True)
+            .tail(1)
+        )
         rows.append(
             {
                 "experiment": experiment,
@@ -95,6 +109,8 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
                 "reward per epoch": _mean_std(
                     run_curves.groupby("run_id", observed=True)["reward"].mean().to_numpy(float)
                 ),
+                "final learner return": _mean_std(last["eval_return_mean"].to_numpy(float)),
+                "learner steps": int(last["learner_samples"].max()) if len(last) else 0,
                 "wall time per run (s)": _mean_std(group["wall_time_s"].to_numpy(float)),
             }
         )

@@ -326,10 +326,12 @@ def run_sweep(
             "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
         )
     todo = plan(sweep, store, resume)
-    where = connect(address)
-    check_storage(out, local=where == "local" or shared_storage)
-    check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
     skipped = len(sweep.configs) - len(todo)
+    # A resume with nothing left to run starts no Ray (20-40 s of start-up and shut-down here).
+    where = connect(address) if todo else "not started: nothing to run"
+    if todo:
+        check_storage(out, local=where == "local" or shared_storage)
+        check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
     print(
         f"sweep {sweep.name}: {len(sweep.configs)} runs, {skipped} already finished, "
         f"{len(todo)} to run on Ray ({where}); results in {out}",

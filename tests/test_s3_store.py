@@ -224,7 +224,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
 
     again = _sweep(str(path), "--out", uri, "--resume")
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "2 already finished, 0 to run" in again.stdout
+    assert "2 already finished, 0 to run on Ray (not started: nothing to run)" in again.stdout
     assert len(_frame(endpoint, uri, "runs")) == 2
 
     capsys.readouterr()

@@ -168,6 +168,7 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     assert again.returncode == 2 and "pass --resume" in again.stderr
     resumed = _sweep(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
+    assert "Ray (not started: nothing to run)" in resumed.stdout  # a no-op resume starts no Ray
     _assert_complete(out, 4)
 
 
