@@ -339,12 +339,25 @@ def run_sweep(
     )
     if todo:
         store.initialise()  # before Tune writes its state under out/_tune
-        _fit(sweep, todo, store, out, reuse_workers=where == "local")
+        _fit(sweep, todo, store, out, reuse_workers=_one_node(where))
     runs = store.read("runs")
     ids = {config.run_id() for config in sweep.configs}
     mine = runs[runs["run_id"].isin(ids)]
     ok = int((mine["status"] == "ok").sum())
     return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
+
+
+def _one_node(where: str) -> bool:
+    """Whether every trial runs on this one machine: a local Ray, or a head on loopback (one
+    kept up between sweeps) that no other node has joined."""
+    if where == "local":
+        return True
+    if not _is_loopback_address(where):
+        return False
+    import ray
+
+    nodes: list[dict[str, Any]] = ray.nodes()  # type: ignore[no-untyped-call]
+    return sum(1 for node in nodes if node.get("Alive")) == 1
 
 
 def _fit(

@@ -143,6 +143,22 @@ def test_a_head_local_path_is_refused_when_the_cluster_has_other_nodes(monkeypat
     check_storage("/home/me/results", local=False)  # a one-node cluster is fine
 
 
+def test_workers_are_reused_only_where_every_trial_runs_on_this_machine(monkeypatch) -> None:
+    import ray
+
+    from mbtrpo.sweep import _one_node
+
+    head = {"NodeManagerAddress": "127.0.0.1", "Alive": True}
+    gone = {"NodeManagerAddress": "127.0.0.1", "Alive": False}
+    monkeypatch.setattr(ray, "nodes", lambda: [head, gone])
+    assert _one_node("local")
+    assert _one_node("127.0.0.1:6379")  # a head kept up on loopback, alone
+    assert not _one_node("10.0.0.1:6379")  # another machine's head: nodes may join any time
+    assert not _one_node("ray://127.0.0.1:10001")
+    monkeypatch.setattr(ray, "nodes", lambda: [head, {**head, "NodeManagerAddress": "127.0.0.2"}])
+    assert not _one_node("127.0.0.1:6379")  # a second node joined
+
+
 def test_a_trial_size_no_node_holds_is_refused(monkeypatch) -> None:
     import ray
 
