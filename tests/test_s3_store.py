@@ -153,6 +153,17 @@ def test_readers_pandas_pyarrow_and_duckdb(endpoint: str, store: str) -> None:
     assert count == dataset.count_rows() > 0
 
 
+def test_pandas_reads_the_store_through_fsspec_storage_options(endpoint: str, store: str) -> None:
+    """The README's second pandas reader: an ``s3://`` URI and s3fs, the endpoint given as
+    ``storage_options`` (the credentials from the environment, as everywhere)."""
+    pytest.importorskip("s3fs")
+    runs = pd.read_parquet(
+        f"{store}/runs", storage_options={"client_kwargs": {"endpoint_url": endpoint}}
+    )
+    assert list(runs["status"]) == ["ok"]
+    assert runs["run_id"].tolist() == _frame(endpoint, store, "runs")["run_id"].tolist()
+
+
 def test_check_names_damage_and_repair_moves_it_aside(endpoint: str, bucket: str, capsys) -> None:
     uri = f"s3://{bucket}/r"
     assert main([*RUN, "--method", "rs-planner", "--out", uri]) == 0
