@@ -41,6 +41,13 @@ README_READINGS = [
         "reward timed",
         "33.3 [31.7, 35.0] supported",
     ),
+    ("The effective-action planner collides less", "layout wall", "0.08 [0.02, 0.12] opposite"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset", "53.6 [51.6, 54.8] supported"),
+    (
+        "MB-TRPO has better asymptotic performance than TRPO (pothole)",
+        "layout wall",
+        "34.6 [30.4, 42.0] supported",
+    ),
 ]
 
 
