@@ -6,8 +6,11 @@ import pandas as pd
 import pytest
 
 from mbtrpo.cli import main
+from mbtrpo.results import ResultStore
+from mbtrpo.sweep_file import load_sweep
 
-DATA = Path(__file__).resolve().parent.parent / "data"
+REPO = Path(__file__).resolve().parent.parent
+DATA = REPO / "data"
 
 README_READINGS = [
     # (claim, reading, cell of readings.md) as quoted in the README
@@ -95,3 +98,11 @@ def test_the_rendered_episode_comes_from_a_shipped_run(capsys) -> None:
     run_id = "86a1d7e53a80c051"
     assert main(["evaluate", str(DATA / "pothole-episode"), run_id, "--episodes", "3"]) == 0
     assert "return 54.9 ± 0.4 over 3 episodes" in capsys.readouterr().out
+
+
+def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
+    sweep = load_sweep(REPO / "sweeps" / "readings.yaml")
+    runs = ResultStore(DATA / "readings").read("runs")
+    finished = set(runs.loc[runs["status"] == "ok", "run_id"])
+    assert len(sweep.configs) == 66
+    assert {config.run_id() for config in sweep.configs} <= finished
