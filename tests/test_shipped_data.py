@@ -106,3 +106,25 @@ def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
     finished = set(runs.loc[runs["status"] == "ok", "run_id"])
     assert len(sweep.configs) == 66
     assert {config.run_id() for config in sweep.configs} <= finished
+
+
+@pytest.fixture(scope="module")
+def table1_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("table1-report")
+    assert main(["report", str(DATA / "table1"), "--out", str(out)]) == 0
+    return out
+
+
+def test_the_shipped_table1_sweep_regenerates_the_readme_checklist(table1_report: Path) -> None:
+    # README "The report: Table I and Figures 4, 6 and 7": the claims checklist.
+    claims = pd.read_csv(table1_report / "claims.csv").set_index("claim (paper)")
+    effect = claims["effect [95% CI]"]
+    assert effect["Aggregation (D_rand ∪ D_RL) beats fine-tuning on D_RL alone"] == (
+        "-8.8 [-20.4, 2.7]"
+    )
+    assert effect["Our planner starts better than TRPO (pothole)"] == "3992.9 [1568.7, 7140.4]"
+    assert effect["Our planner learns faster than TRPO (pothole)"] == "2630.0 [1649.6, 4325.7]"
+    assert (
+        "| 110.3 [109.0, 111.0] | 130.3 [129.0, 132.0] |"
+        in (table1_report / "table1.md").read_text()
+    )
