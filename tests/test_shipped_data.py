@@ -1,5 +1,7 @@
 """The data behind the README's numbers is shipped, and regenerates them."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -128,3 +130,26 @@ def test_the_shipped_table1_sweep_regenerates_the_readme_checklist(table1_report
         "| 110.3 [109.0, 111.0] | 130.3 [129.0, 132.0] |"
         in (table1_report / "table1.md").read_text()
     )
+
+
+def _transfer_metrics(store: str, baseline: str) -> str:
+    script = REPO / "analysis" / "transfer_metrics_table.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(DATA / store), "--baseline", baseline],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return done.stdout
+
+
+def test_the_shipped_fig8_small_runs_regenerate_the_readme_transfer_metrics() -> None:
+    # README "Transfer comparison on Pothole": MB-TRPO (no critic pre-training) against TRPO
+    # from scratch with log std 0 (jumpstart, asymptote, ...), then the clone's std.
+    against_std_0 = _transfer_metrics("fig8-small", "trpo (log std 0)")
+    assert "| mbtrpo | 3 | -3213.0 ± 1249.8 | 54.0 ± 1.0 | 15.0 ± 1.8 | -293.5 ± 131.7 |" in (
+        against_std_0
+    )
+    assert "| mbmf (critic pre-training) | 3 | -5013.0 ± 4973.4 | 21.6 ± 28.8 |" in against_std_0
+    against_clone_std = _transfer_metrics("fig8-small", "trpo")
+    assert "| 17.5 ± 1.4 | -136.5 ± 91.7 |" in against_clone_std
