@@ -34,6 +34,13 @@ def test_the_zoo_sweep_runs_the_preset_beside_our_defaults() -> None:
         assert config.learner.timesteps == 1_000_000 and config.learner.n_envs == 1
 
 
+def test_the_zoo_preset_piece_is_the_zoo_half_of_the_full_sweep() -> None:
+    full = load_sweep(SWEEPS / "cheetah_trpo_zoo.yaml").configs
+    piece = load_sweep(SWEEPS / "cheetah_trpo_zoo_preset.yaml").configs
+    zoo = {c.run_id() for c in full if c.learner.normalize_rewards}
+    assert {c.run_id() for c in piece} == zoo and len(zoo) == 3
+
+
 def test_figure_5_pieces_make_three_seeds_of_every_planner_and_trpo() -> None:
     pieces = _pieces("fig5_multiseed")
     assert len(pieces) == 3
