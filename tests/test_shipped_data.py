@@ -153,3 +153,12 @@ def test_the_shipped_fig8_small_runs_regenerate_the_readme_transfer_metrics() ->
     assert "| mbmf (critic pre-training) | 3 | -5013.0 ± 4973.4 | 21.6 ± 28.8 |" in against_std_0
     against_clone_std = _transfer_metrics("fig8-small", "trpo")
     assert "| 17.5 ± 1.4 | -136.5 ± 91.7 |" in against_clone_std
+
+
+def test_the_shipped_int8_runs_regenerate_the_readme_int8_columns(capsys) -> None:
+    # README "The same 9 planner runs, float32 and int8 planning".
+    assert main(["summary", str(DATA / "table1-int8")]) == 0
+    printed = capsys.readouterr().out
+    assert "| rs-planner | 3 | 30 | 111.3 ± 0.6 | 334 | 137.4 ± 14.1 |" in printed
+    assert "| eff-planner | 3 | 30 | 131.0 ± 1.0 | 393 | 117.1 ± 10.3 |" in printed
+    assert "| eff-planner (no aggregation) | 3 | 30 | 129.7 ± 0.6 | 389 | 117.8 ± 10.7 |" in printed
