@@ -162,3 +162,9 @@ def test_the_shipped_int8_runs_regenerate_the_readme_int8_columns(capsys) -> Non
     assert "| rs-planner | 3 | 30 | 111.3 ± 0.6 | 334 | 137.4 ± 14.1 |" in printed
     assert "| eff-planner | 3 | 30 | 131.0 ± 1.0 | 393 | 117.1 ± 10.3 |" in printed
     assert "| eff-planner (no aggregation) | 3 | 30 | 129.7 ± 0.6 | 389 | 117.8 ± 10.7 |" in printed
+
+
+def test_the_shipped_vectorised_runs_regenerate_the_readme_asymptotes() -> None:
+    # README "Vectorised environments for the learner": 8 envs x 256 steps, both asymptotes.
+    table = _transfer_metrics("fig8-small-vec", "trpo")
+    assert "| mbtrpo | 3 |" in table and "| 9.7 ± 14.5 | -12979.9 ± 21997.5 |" in table
