@@ -168,3 +168,13 @@ def test_the_shipped_vectorised_runs_regenerate_the_readme_asymptotes() -> None:
     # README "Vectorised environments for the learner": 8 envs x 256 steps, both asymptotes.
     table = _transfer_metrics("fig8-small-vec", "trpo")
     assert "| mbtrpo | 3 |" in table and "| 9.7 ± 14.5 | -12979.9 ± 21997.5 |" in table
+
+
+def test_the_shipped_halfcheetah_runs_regenerate_the_readme_returns(capsys) -> None:
+    # README "HalfCheetah end to end (reduced budget)": each run's final evaluation return.
+    assert main(["summary", str(DATA / "halfcheetah-small")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    final = {
+        line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
+    }
+    assert final == {"mbtrpo": "1058.9", "trpo": "1934.7", "trpo (log std 0)": "-171.0"}
