@@ -178,3 +178,11 @@ def test_the_shipped_halfcheetah_runs_regenerate_the_readme_returns(capsys) -> N
         line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
     }
     assert final == {"mbtrpo": "1058.9", "trpo": "1934.7", "trpo (log std 0)": "-171.0"}
+
+
+def test_the_shipped_zoo_preset_runs_regenerate_the_readme_comparison(capsys) -> None:
+    # README "The TRPO baseline against rl-baselines3-zoo": 3 seeds x 1M steps, zoo preset.
+    assert main(["summary", str(DATA / "cheetah-trpo-zoo")]) == 0
+    assert "| 3 | 0 | 0.0 ± 0.0 | 0 | – | – | – | 4581.8 ± 1484.7 | 1001472 |" in (
+        capsys.readouterr().out
+    )
