@@ -69,11 +69,16 @@ def test_the_replanning_readings_regenerate_the_readme_numbers(capsys) -> None:
     )
 
 
+def _report(store: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``mbtrpo report data/STORE`` into a fresh folder; returns the folder."""
+    out = tmp_path_factory.mktemp(f"{store}-report")
+    assert main(["report", str(DATA / store), "--out", str(out)]) == 0
+    return out
+
+
 @pytest.fixture(scope="module")
 def readings_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("readings-report")
-    assert main(["report", str(DATA / "readings"), "--out", str(out)]) == 0
-    return out
+    return _report("readings", tmp_path_factory)
 
 
 def test_the_shipped_runs_regenerate_the_readme_table1(readings_report: Path) -> None:
@@ -112,9 +117,7 @@ def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
 
 @pytest.fixture(scope="module")
 def table1_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("table1-report")
-    assert main(["report", str(DATA / "table1"), "--out", str(out)]) == 0
-    return out
+    return _report("table1", tmp_path_factory)
 
 
 def test_the_shipped_table1_sweep_regenerates_the_readme_checklist(table1_report: Path) -> None:
