@@ -172,6 +172,13 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     _assert_complete(out, 4)
 
 
+def _long_planner_sweep(path: Path, epochs: int) -> Path:
+    """Both tiny planners, seed 0, ``epochs`` epochs of 128 steps: trials long enough for a
+    kill to land inside a run."""
+    settings = {"teacher.epochs": epochs, "teacher.steps_per_epoch": 128}
+    return write_sweep(path, [{**PLANNERS, "seeds": [0], "set": settings}])
+
+
 @pytest.fixture
 def two_nodes() -> Iterator[LoopbackCluster]:
     """A head and a second node, one CPU each, on 127.0.0.1; killed after the test."""
@@ -225,16 +232,7 @@ def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
 ) -> None:
     head, second = two_nodes.nodes
     epochs = 30  # about 10 s a trial here: the kill lands inside a run
-    path = write_sweep(
-        tmp_path / "node-kill.yaml",
-        [
-            {
-                **PLANNERS,
-                "seeds": [0],
-                "set": {"teacher.epochs": epochs, "teacher.steps_per_epoch": 128},
-            }
-        ],
-    )
+    path = _long_planner_sweep(tmp_path / "node-kill.yaml", epochs)
     out = tmp_path / "out"
     job = two_nodes.submit(
         REPO, PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--shared-storage"
@@ -288,16 +286,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     # Long enough (about 13 s a trial here) that the kill lands well inside a run: the tiny
     # planner runs one epoch in a third of a second.
     base_epochs = 40
-    path = write_sweep(
-        tmp_path / "kill.yaml",
-        [
-            {
-                **PLANNERS,
-                "seeds": [0],
-                "set": {"teacher.epochs": base_epochs, "teacher.steps_per_epoch": 128},
-            }
-        ],
-    )
+    path = _long_planner_sweep(tmp_path / "kill.yaml", base_epochs)
     out = tmp_path / "out"
     driver = subprocess.Popen(
         [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
