@@ -27,7 +27,6 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.devices import resolve_device
 from mbtrpo.dynamics import DeltaDynamicsModel as DynamicsModel
 from mbtrpo.learner import (
-    Evaluation,
     LearnerResult,
     build_trpo,
     discounted_returns,
@@ -44,6 +43,7 @@ from mbtrpo.planning_model import (
     choose_precision,
     time_hidden_layers,
 )
+from mbtrpo.progress import Progress as Progress  # re-exported: its old home
 from mbtrpo.records import CurveRow, EpisodeRow, Stage
 from mbtrpo.tasks.base import Task, make_task
 from mbtrpo.teacher import EpochMetrics, PlannerFactory, TeacherResult, TeacherSeeds, run_teacher
@@ -94,18 +94,6 @@ class Seeds:
         return TeacherSeeds(
             self.random_data, self.model_init, self.model_training, self.teacher_environment
         )
-
-
-@dataclass
-class Progress:
-    """Optional callbacks for long runs (the CLI's progress bar, a sweep's reports)."""
-
-    on_epoch: Callable[[EpochMetrics], None] | None = None
-    on_evaluation: Callable[[Evaluation], None] | None = None
-    tensorboard_dir: str | None = None
-    """Where sb3 writes the learner's TensorBoard logs (None: nowhere)."""
-    on_pretrain_epoch: Callable[[int, float], None] | None = None
-    """Called with (pass, loss) after each pass of the dynamics model's pretraining."""
 
 
 @dataclass

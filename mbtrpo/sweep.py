@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mbtrpo.config import ExperimentConfig
-from mbtrpo.methods import Progress
+from mbtrpo.progress import Progress
 from mbtrpo.records import Stage
 from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.storage import Location, is_remote
@@ -372,8 +372,6 @@ def _fit(
     negligible."""
     from ray import tune
 
-    from mbtrpo.pipeline import record_failure
-
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
     tune_state = store.root / "_tune"
     # Tune's state beside the results: on object storage through the same filesystem (so that
@@ -419,6 +417,8 @@ def _fit(
         assert result.config is not None
         config = ExperimentConfig.model_validate_json(result.config["config"])
         if not store.is_finished(config.task, config.method, config.run_id()):
+            from mbtrpo.pipeline import record_failure  # torch: the driver imports it only here
+
             message = str(result.error).strip().splitlines()[-1][:500]
             record_failure(config, store, f"trial failed for good: {message}")
 

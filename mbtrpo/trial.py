@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mbtrpo.config import ExperimentConfig
-from mbtrpo.methods import Progress
+from mbtrpo.progress import Progress
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep_file import import_task_modules
 

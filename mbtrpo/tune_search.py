@@ -39,7 +39,7 @@ from pydantic import Field, ValidationError
 
 from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_base
 from mbtrpo.method_table import MethodName
-from mbtrpo.methods import Progress
+from mbtrpo.progress import Progress
 from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
 from mbtrpo.storage import Location
 from mbtrpo.store_check import verify_store

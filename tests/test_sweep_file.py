@@ -159,6 +159,26 @@ def test_workers_are_reused_only_where_every_trial_runs_on_this_machine(monkeypa
     assert not _one_node("127.0.0.1:6379")  # a second node joined
 
 
+def test_the_sweep_driver_does_not_import_the_training_stack() -> None:
+    # The driver only schedules trials and validates configurations (Pothole layouts and all);
+    # torch and sb3 would add about 1.5 s to every sweep's start-up (benchmarks/sweep_scaling.py's
+    # startup_s). A fresh interpreter: this one has them imported.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mbtrpo.cli, mbtrpo.sweep, mbtrpo.tune_search; "
+        "from mbtrpo.sweep_file import load_sweep; "
+        "load_sweep('sweeps/readings.yaml'); load_sweep('sweeps/fig9_multiseed_seed0.yaml'); "
+        "print(sorted(m for m in ('torch', 'sb3_contrib', 'stable_baselines3') "
+        "if m in sys.modules))"
+    )
+    imported = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO
+    ).stdout.strip()
+    assert imported == "[]"
+
+
 def test_a_trial_size_no_node_holds_is_refused(monkeypatch) -> None:
     import ray
 

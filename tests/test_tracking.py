@@ -30,7 +30,10 @@ def test_a_sweep_with_mlflow_leaves_one_mlflow_run_per_trial(tmp_path: Path) -> 
     grid = {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0, 1]}
     uri = (tmp_path / "mlruns").as_uri()
     path = write_sweep(
-        tmp_path / "tracked.yaml", [grid], tracking=["mlflow"], mlflow_tracking_uri=uri
+        tmp_path / "tracked.yaml",
+        [grid],
+        tracking=["mlflow", "tensorboard"],
+        mlflow_tracking_uri=uri,
     )
     env = {**os.environ, "MLFLOW_ALLOW_FILE_STORE": "true"}
     finished = subprocess.run(
@@ -55,3 +58,6 @@ def test_a_sweep_with_mlflow_leaves_one_mlflow_run_per_trial(tmp_path: Path) -> 
     assert names[0].startswith("pothole/rs-planner/seed0/")
     assert names[1].startswith("pothole/rs-planner/seed1/")
     assert all("goals" in run.data.metrics for run in runs)
+    # tensorboard: Tune's own TensorBoard logger, one event file per trial (Tune's default
+    # loggers are off, so these come from the tracker alone)
+    assert len(list((tmp_path / "out" / "_tune").rglob("events.out.tfevents.*"))) == 2

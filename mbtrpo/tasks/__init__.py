@@ -1,6 +1,14 @@
-"""Tasks: gymnasium environments with batched rewards for planning. See :mod:`mbtrpo.tasks.base`."""
+"""Tasks: gymnasium environments with batched rewards for planning. See :mod:`mbtrpo.tasks.base`.
 
-from mbtrpo.environments import register_environments
+Importing this package imports no torch: validating a configuration (a sweep's driver, every
+CLI error path) needs the registry and the options models only. The Pothole rules, batched in
+torch, are imported when a Pothole task is first built, or named (``PotholeRules``,
+``pothole_task``).
+"""
+
+from typing import Any
+
+from mbtrpo.environments import POTHOLE_ENV_ID, register_environments
 from mbtrpo.tasks.base import (
     BatchedPredicate,
     BatchedReward,
@@ -13,14 +21,28 @@ from mbtrpo.tasks.base import (
 )
 from mbtrpo.tasks.halfcheetah import ENV_ID as HALFCHEETAH_ENV_ID
 from mbtrpo.tasks.halfcheetah import halfcheetah_task
-from mbtrpo.tasks.pothole import ENV_ID as POTHOLE_ENV_ID
-from mbtrpo.tasks.pothole import PotholeRules, pothole_task
 from mbtrpo.tasks.pothole_env import PotholeEnv, PotholeLayout
 from mbtrpo.tasks.pothole_options import LAYOUTS, PotholeOptions
 
 register_environments()
 
-register_task("pothole", pothole_task, PotholeOptions)
+
+def _pothole_task(options: PotholeOptions) -> Task:
+    from mbtrpo.tasks.pothole import pothole_task
+
+    return pothole_task(options)
+
+
+def __getattr__(name: str) -> Any:
+    """``PotholeRules`` and ``pothole_task``, imported (with torch) when first named."""
+    if name in ("PotholeRules", "pothole_task"):
+        from mbtrpo.tasks import pothole
+
+        return getattr(pothole, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+register_task("pothole", _pothole_task, PotholeOptions)
 register_task("halfcheetah", halfcheetah_task)
 
 __all__ = [

@@ -13,18 +13,20 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 from pydantic import BaseModel, ValidationError
-from torch import Tensor
 
 from mbtrpo.strict_yaml import describe
 
-BatchedReward = Callable[[Tensor, Tensor, Tensor], Tensor]
+if TYPE_CHECKING:  # torch only where a task is built: validating a config needs none of it
+    from torch import Tensor
+
+BatchedReward = Callable[["Tensor", "Tensor", "Tensor"], "Tensor"]
 """``reward(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (float)."""
 
-BatchedPredicate = Callable[[Tensor, Tensor, Tensor], Tensor]
+BatchedPredicate = Callable[["Tensor", "Tensor", "Tensor"], "Tensor"]
 """``predicate(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (bool)."""
 
 

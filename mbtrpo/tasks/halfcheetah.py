@@ -13,15 +13,17 @@ and agrees with the environment's to float32 precision (``tests/test_halfcheetah
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
-from torch import Tensor
 
 from mbtrpo.environments import HALFCHEETAH_ENV_ID
 from mbtrpo.tasks.base import Task
+
+if TYPE_CHECKING:
+    from torch import Tensor
 
 ENV_ID = HALFCHEETAH_ENV_ID
 CONTROL_COST_WEIGHT = 0.1
