@@ -340,6 +340,12 @@ def run_sweep(
     if todo:
         store.initialise()  # before Tune writes its state under out/_tune
         _fit(sweep, todo, store, out, reuse_workers=_one_node(where))
+        if where == "local":
+            import ray
+
+            # Now rather than at exit: Ray's exit hook first sleeps 0.5 s for log lines that
+            # this driver does not print (log_to_driver=False).
+            ray.shutdown()
     runs = store.read("runs")
     ids = {config.run_id() for config in sweep.configs}
     mine = runs[runs["run_id"].isin(ids)]
