@@ -65,3 +65,20 @@ def expand_learner_preset(values: dict[str, Any]) -> None:
         raise ValueError(f"learner.preset: unknown preset {name!r}; known presets: {known}")
     for key, value in LEARNER_PRESETS[name].items():
         learner.setdefault(key, copy.deepcopy(value))  # a preset is never shared or changed
+
+
+def preset_of(learner: dict[str, Any]) -> str | None:
+    """The preset whose values ``learner`` (a learner section, every value explicit) holds, the
+    number of steps aside (a preset's runs may be shorter or longer), or None."""
+    for name, preset in LEARNER_PRESETS.items():
+        if all(
+            _same(learner.get(key), value) for key, value in preset.items() if key != "timesteps"
+        ):
+            return name
+    return None
+
+
+def _same(held: Any, value: Any) -> bool:
+    if isinstance(value, list):  # a tuple in a validated configuration
+        return isinstance(held, (list, tuple)) and list(held) == value
+    return bool(held == value)

@@ -5,11 +5,13 @@ One definition for the summary table, the report's selections and the analysis s
 - ``teacher.aggregation`` off (methods with a teacher): the paper's ablation;
 - ``learner.critic_pretraining`` on (methods that transfer into a learner);
 - ``learner.log_std_init`` away from its default (TRPO from scratch): its initial exploration;
+- a learner preset's values (TRPO from scratch, :mod:`mbtrpo.presets`): its name in place of
+  the log std, which the preset sets;
 - ``effective_action.replanning`` (effective-action teachers): the reading of Algorithm 1;
 - ``task_options`` away from the task's defaults (a layout, a reward reading, ...).
 
 A variant's label is the method's name with each switch away from its default in brackets, for
-example ``eff-planner (no aggregation)`` or ``trpo (log std 0)``.
+example ``eff-planner (no aggregation)``, ``trpo (log std 0)`` or ``trpo (zoo-halfcheetah)``.
 
 A *setting* is finer: the whole configuration without the seed, the experiment name, the thread
 count, the artefact switch and the sections the method never reads. Runs of one setting differ
@@ -25,6 +27,7 @@ from typing import Any
 
 from mbtrpo.config import EffectiveActionConfig, ExperimentConfig, LearnerConfig, TeacherConfig
 from mbtrpo.method_table import PlannerKind
+from mbtrpo.presets import preset_of
 
 IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
 """Configuration keys that do not make runs different settings."""
@@ -46,22 +49,25 @@ class Variant:
     replanning: str | None = None
     task_options: str | None = None
     """The task options set away from their defaults, as words (None: all at default)."""
+    learner_preset: str | None = None
+    """The learner preset whose values the run's learner holds (None: none)."""
 
     @staticmethod
     def of(config: ExperimentConfig) -> Variant:
         """The variant of a run's configuration."""
         method = config.method_record
+        from_scratch = method.learner and not method.transfers
+        preset = preset_of(config.learner.model_dump()) if from_scratch else None
         return Variant(
             method=method.name,
             aggregation=config.teacher.aggregation if method.planner is not None else None,
             critic_pretraining=config.learner.critic_pretraining if method.transfers else None,
-            log_std_init=config.learner.log_std_init
-            if method.learner and not method.transfers
-            else None,
+            log_std_init=config.learner.log_std_init if from_scratch and not preset else None,
             replanning=config.effective_action.replanning
             if method.planner is PlannerKind.EFFECTIVE_ACTION
             else None,
             task_options=options_in_words(config.task_options) or None,
+            learner_preset=preset,
         )
 
     @staticmethod
@@ -82,6 +88,8 @@ class Variant:
             marks.append(
                 "critic pre-training" if self.critic_pretraining else "no critic pre-training"
             )
+        if self.learner_preset is not None:
+            marks.append(self.learner_preset)
         if self.log_std_init is not None and self.log_std_init != _DEFAULT_LOG_STD:
             marks.append(f"log std {self.log_std_init:g}")
         if self.replanning is not None and self.replanning != _DEFAULT_REPLANNING:

@@ -129,3 +129,17 @@ def test_the_learner_is_built_with_the_zoo_values() -> None:
     assert isinstance(env, VecNormalize) and env.norm_obs and not env.norm_reward
     assert model.cg_damping == 0.1
     env.close()
+
+
+def test_a_run_with_the_preset_values_is_labelled_by_the_preset() -> None:
+    from mbtrpo.variants import Variant
+
+    def label(config: dict) -> str:
+        return Variant.of(build_config(config)).label
+
+    assert label(ZOO_TRPO) == "trpo (zoo-halfcheetah)"  # not "trpo (log std 0)"
+    written_out = {"task": "halfcheetah", "method": "trpo", "learner": {**ZOO, "timesteps": 5000}}
+    assert label(written_out) == "trpo (zoo-halfcheetah)"  # the values, at any length
+    one_off = {**ZOO_TRPO, "learner": {"preset": "zoo-halfcheetah", "target_kl": 0.01}}
+    assert label(one_off) == "trpo (log std 0)"  # no longer the zoo's values
+    assert label({"task": "halfcheetah", "method": "trpo"}) == "trpo"
