@@ -21,9 +21,11 @@ and a token generated into the cluster's temp dir (``RAY_AUTH_TOKEN_PATH``), nev
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -43,6 +45,18 @@ def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return int(probe.getsockname()[1])
+
+
+def finish(job: subprocess.Popen[str], timeout: float) -> tuple[int, str]:
+    """Wait for a submitted job's client: its exit code and output. A client still alive at
+    ``timeout`` (or when the wait is interrupted) is killed with its process group; the job
+    itself dies with the cluster."""
+    try:
+        output, _ = job.communicate(timeout=timeout)
+    finally:
+        if job.poll() is None:
+            os.killpg(job.pid, signal.SIGKILL)
+    return job.returncode, output
 
 
 class RayNode:
@@ -198,9 +212,13 @@ class LoopbackCluster:
             "--disable-usage-stats",
         ]
 
-    def submit(self, repo: Path, *entrypoint: str) -> subprocess.Popen[str]:
+    def submit(
+        self, repo: Path, *entrypoint: str, env_vars: dict[str, str] | None = None
+    ) -> subprocess.Popen[str]:
         """`ray job submit` of ``entrypoint`` with ``repo`` as the working dir (uploaded to the
-        cluster, as a user's checkout is); the caller waits. Its output: stdout, stderr merged."""
+        cluster, as a user's checkout is) and ``env_vars`` in the job's environment (its driver
+        and every worker); the caller waits (:func:`finish`). Its output: stdout, stderr merged."""
+        runtime_env = ["--runtime-env-json", json.dumps({"env_vars": env_vars})] if env_vars else []
         return subprocess.Popen(
             [
                 RAY,
@@ -210,6 +228,7 @@ class LoopbackCluster:
                 self.dashboard,
                 "--working-dir",
                 str(repo),
+                *runtime_env,
                 "--",
                 *entrypoint,
             ],

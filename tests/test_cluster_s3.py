@@ -1,10 +1,6 @@
 """A sweep submitted to a two-node cluster on 127.0.0.1 writes its results to S3 (moto on
 loopback): issue 13's end-to-end check. Slow (two Ray nodes, six trials): `make test-slow`."""
 
-import json
-import os
-import signal
-import subprocess
 import sys
 import uuid
 
@@ -13,7 +9,7 @@ import pyarrow.fs as pafs
 import pytest
 from moto.server import ThreadedMotoServer
 
-from tests.ray_cluster import RAY, LoopbackCluster, free_port
+from tests.ray_cluster import LoopbackCluster, finish, free_port
 from tests.sweep_helpers import REPO
 
 pytestmark = pytest.mark.slow
@@ -47,20 +43,10 @@ def test_a_job_on_two_nodes_writes_its_sweep_to_s3() -> None:
         head, second = (node.node_id() for node in cluster.nodes)
         # The credentials reach the job's driver and every trial worker as environment
         # variables of the job (fake ones: moto's), never through the sweep's parameters.
-        job = subprocess.Popen(
-            [RAY, "job", "submit", "--address", cluster.dashboard, "--working-dir", str(REPO),
-             "--runtime-env-json", json.dumps({"env_vars": aws}), "--",
-             sys.executable, "-m", "mbtrpo", "sweep", "sweeps/smoke.yaml",
-             "--out", f"s3://{bucket}/smoke", "--shared-storage"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO,
-            env=cluster.env(), start_new_session=True,
-        )  # fmt: skip
-        try:
-            output, _ = job.communicate(timeout=900)
-        finally:
-            if job.poll() is None:
-                os.killpg(job.pid, signal.SIGKILL)
-        assert job.returncode == 0, output[-3000:]
+        sweep = ["sweeps/smoke.yaml", "--out", f"s3://{bucket}/smoke", "--shared-storage"]
+        job = cluster.submit(REPO, sys.executable, "-m", "mbtrpo", "sweep", *sweep, env_vars=aws)
+        code, output = finish(job, timeout=900)
+        assert code == 0, output[-3000:]
         assert "6 ok, 0 failed" in output
         runs = pads.dataset(f"{bucket}/smoke/runs", filesystem=s3, partitioning="hive").to_table()
         assert runs.num_rows == 6

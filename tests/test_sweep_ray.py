@@ -24,7 +24,7 @@ import pytest
 from mbtrpo.pipeline import run_experiment
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep_file import load_sweep
-from tests.ray_cluster import LoopbackCluster
+from tests.ray_cluster import LoopbackCluster, finish
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 
 PYTHON = sys.executable
@@ -195,13 +195,7 @@ def two_nodes() -> Iterator[LoopbackCluster]:
 
 def _job(cluster: LoopbackCluster, *sweep_args: str, timeout: float = 600) -> tuple[int, str]:
     """`ray job submit -- python -m mbtrpo sweep ...`: its exit code and output."""
-    job = cluster.submit(REPO, PYTHON, "-m", "mbtrpo", "sweep", *sweep_args)
-    try:
-        output, _ = job.communicate(timeout=timeout)
-    finally:
-        if job.poll() is None:
-            os.killpg(job.pid, signal.SIGKILL)  # the client; the job dies with the cluster
-    return job.returncode, output
+    return finish(cluster.submit(REPO, PYTHON, "-m", "mbtrpo", "sweep", *sweep_args), timeout)
 
 
 def test_job_submit_to_two_nodes_runs_trials_on_both(
