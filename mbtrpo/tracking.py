@@ -66,14 +66,16 @@ class RunBoard:
 def tune_callbacks(trackers: list[str], out: Path, name: str, uri: str | None) -> list[Any]:
     """Ray Tune's own logger callbacks for ``trackers`` (experiment ``name``).
 
-    Also turns off the CSV, JSON and TensorBoard result files Tune writes for every trial by
-    default (``TUNE_DISABLE_AUTO_CALLBACK_LOGGERS``, read when the Tuner runs): nothing reads
-    them (the result store holds every number, ``tracking: [tensorboard]`` adds its logger
-    explicitly), and the TensorBoard one imports torch into the sweep's driver (about 1.3 s of
-    every sweep's start-up).
+    In place of Tune's default loggers (CSV, JSON and TensorBoard files for every trial;
+    ``TUNE_DISABLE_AUTO_CALLBACK_LOGGERS``, read when the Tuner runs) only the JSON one, which
+    Tune's own result grid reads back (without it, a warning per trial at the end). The
+    TensorBoard logger comes only with ``tracking: [tensorboard]``: by default it imported torch
+    into the sweep's driver, about 1.3 s of every sweep's start-up, for files nothing reads.
     """
+    from ray.tune.logger import JsonLoggerCallback
+
     os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
-    callbacks: list[Any] = []
+    callbacks: list[Any] = [JsonLoggerCallback()]  # type: ignore[no-untyped-call]
     if "tensorboard" in trackers:
         from ray.tune.logger import TBXLoggerCallback
 

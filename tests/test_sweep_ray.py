@@ -155,7 +155,9 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     assert runs["node_id"].notna().all()  # the Ray node that ran each trial
     assert (runs["artifacts"].notna()).all()
     tune_files = {file.name.split(".")[0] for file in (out / "_tune").rglob("*") if file.is_file()}
-    assert not tune_files & {"progress", "result", "events"}  # Tune's default loggers are off
+    assert "result" in tune_files  # Tune's JSON logger, which its result grid reads back
+    assert not tune_files & {"progress", "events"}  # its CSV and TensorBoard ones are off
+    assert "WARNING" not in output, output[-3000:]  # e.g. Tune's "Failed to fetch metrics"
 
     # 4 trials on 2 CPUs: two of them ran in a worker process that had run another trial
     # (reuse_actors). Each run is still what it is alone: the same rows as one by one here.
