@@ -74,6 +74,12 @@ class LearningCurve:
         widths = np.diff(self.learner_samples)
         return float((widths * (self.returns[1:] + self.returns[:-1]) / 2).sum())
 
+    def return_at(self, real_samples: float) -> float:
+        """The return of the last evaluation at or before ``real_samples`` (every real step,
+        teacher included); NaN if the curve starts after it."""
+        before = np.flatnonzero(self.real_samples <= real_samples)
+        return float(self.returns[before[-1]]) if len(before) else math.nan
+
     def time_to(self, threshold: float, honest: bool) -> float:
         """First sample count at which the return reaches ``threshold``; NaN if never."""
         reached = np.flatnonzero(self.returns >= threshold)

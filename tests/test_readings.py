@@ -99,7 +99,8 @@ def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None
     assert "The claims under each reading of the paper's open choices" in report
     checklist = pd.read_csv(out / "claims.csv")
     stochastic = checklist[checklist["where"] == "Fig. 8, stochastic evaluation"]
-    assert len(stochastic) == 6  # jumpstart, threshold, asymptote against TRPO and MB-MF
+    # jumpstart, threshold, asymptote (last evaluations and at equal samples), against TRPO, MB-MF
+    assert len(stochastic) == 8
 
 
 def test_a_reading_that_judges_nothing_is_left_out(tmp_path: Path) -> None:

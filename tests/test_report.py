@@ -179,6 +179,18 @@ def test_claims_have_verdicts(report: Path) -> None:
     assert sooner["verdict"] == "not supported by our data"
     assert sooner["why"].startswith("runs that never reached the threshold leave it open")
     assert verdict["MB-TRPO reaches the threshold sooner than MB-MF (pothole)"] == "supported"
+    # At equal real samples: TRPO's runs end (3000) before MB-TRPO's teacher does (5048); MB-MF
+    # and MB-TRPO both end at 8048, where MB-TRPO leads by 56 - 40 in every seed.
+    equal = "MB-TRPO has better asymptotic performance than {}, at equal real samples (pothole)"
+    against_trpo = claims.loc[equal.format("TRPO")]
+    assert against_trpo["verdict"] == "no data"
+    assert against_trpo["why"] == "no MB-TRPO evaluation by 3,000 real samples, where a run ends"
+    against_mbmf = claims.loc[equal.format("MB-MF")]
+    assert against_mbmf["verdict"] == "supported"
+    assert against_mbmf["effect [95% CI]"].startswith("16.0 [")
+    assert against_mbmf["why"].endswith(
+        "at 8,048 real samples (the last evaluation at or before it)"
+    )
 
 
 def test_missing_figures_get_a_note(report: Path) -> None:

@@ -128,6 +128,9 @@ def test_transfer_metrics_on_hand_made_curves() -> None:
     assert metrics.time_to_threshold_target == 2500
     assert metrics.time_to_threshold_target_learner == 2000
     assert metrics.time_to_threshold_baseline == 4000
+    # The return at a real-sample count: the last evaluation at or before it.
+    assert target.return_at(2499) == 20.0 and target.return_at(2500) == 30.0
+    assert math.isnan(target.return_at(499))  # before the target's first evaluation
     never = transfer_metrics(target, baseline, threshold=99.0)
     assert math.isnan(never.time_to_threshold_target)
     with pytest.raises(ValueError, match="no learner curve"):

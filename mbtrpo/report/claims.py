@@ -231,12 +231,14 @@ def _pair_claims(
     threshold: float,
 ) -> list[tuple[str, str, Interval | None, bool, str, Bound]]:
     """(claim, measure, effect, higher is claimed, note, bound) of MB-TRPO against ``name``."""
-    start = final = time = None
+    start = final = time = equal = None
     note: str = ""
+    equal_note: str = ""
     bound: Bound = "exact"
     if target is not None and baseline is not None:
         start = _difference(target.start, baseline.start)
         final = _difference(target.final, baseline.final)
+        equal, equal_note = _at_equal_samples(target, baseline)
         reached = (int(target.reached.sum()), int(baseline.reached.sum()))
         note = (
             f"threshold {threshold:g}; reached by {reached[0]}/{len(target.reached)} MB-TRPO "
@@ -254,7 +256,30 @@ def _pair_claims(
          time, False, note, bound),
         (f"MB-TRPO has better asymptotic performance than {name} {where}",
          f"mean of the last 3 evaluation returns, MB-TRPO − {name}", final, True, "", "exact"),
+        (f"MB-TRPO has better asymptotic performance than {name}, at equal real samples {where}",
+         f"evaluation return at the real-sample count both reach, MB-TRPO − {name}",
+         equal, True, equal_note, "exact"),
     ]  # fmt: skip
+
+
+def _at_equal_samples(target: RunMeasures, baseline: RunMeasures) -> tuple[Interval | None, str]:
+    """Both methods' returns at the largest real-sample count (teacher's included) that every
+    run of both reaches: the last 3 evaluations of a run that also counts a teacher's samples
+    lie further along the axis than a baseline of as many learner steps."""
+    curves = [*target.curves.values(), *baseline.curves.values()]
+    if not curves:
+        return None, ""
+    samples = min(float(curve.real_samples[-1]) for curve in curves)
+    values = [
+        np.array([curve.return_at(samples) for curve in m.curves.values()], dtype=float)
+        for m in (target, baseline)
+    ]
+    kept = [v[np.isfinite(v)] for v in values]  # a run that starts after it has no value
+    if not len(kept[0]) or not len(kept[1]):
+        late = "MB-TRPO" if not len(kept[0]) else "baseline"
+        return None, f"no {late} evaluation by {samples:,.0f} real samples, where a run ends"
+    note = f"at {samples:,.0f} real samples (the last evaluation at or before it)"
+    return _difference(kept[0], kept[1]), note
 
 
 def learner_claims(
