@@ -58,6 +58,8 @@ class SweepTimes:
     last_end: float
     exit: float
     cpu: TreeCpu
+    trials: dict[str, list[float]]
+    """Each trial's label -> [start, end] seconds from launch (its progress lines)."""
 
 
 class TreeCpu(threading.Thread):
@@ -126,12 +128,16 @@ def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
         assert process.stdout is not None
         cpu = TreeCpu(process.pid)
         cpu.start()
+        trials: dict[str, list[float]] = {}
         for line in process.stdout:
             now = time.perf_counter() - started
-            if line.rstrip().endswith(": started") and first_start is None:
-                first_start = now
+            label = line.split("] ", 1)[-1].rsplit(": ", 1)[0]
+            if line.rstrip().endswith(": started"):
+                first_start = now if first_start is None else first_start
+                trials[label] = [now, float("nan")]
             if line.rstrip().endswith((": ok", ": failed")) or ": failed (" in line:
                 last_end = now
+                trials.setdefault(label, [float("nan"), now])[1] = now
         process.wait()
         end = time.perf_counter() - started
         cpu.done.set()
@@ -139,7 +145,7 @@ def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
         if process.returncode != 0 or first_start is None or last_end is None:
             errors.seek(0)
             raise SystemExit(f"sweep failed: {errors.read()[-2000:]}")
-    return SweepTimes(first_start, last_end, end, cpu)
+    return SweepTimes(first_start, last_end, end, cpu, trials)
 
 
 def free_port() -> int:
@@ -235,6 +241,8 @@ def main() -> None:
         parallel = times.exit
         where = "a head started beforehand" if args.warm_head else "local Ray"
         print(f"parallel (mbtrpo sweep, {where}, {CPUS} CPUs): {parallel:.1f} s")
+        for label, (start, end) in times.trials.items():  # do trials overlap as they should?
+            print(f"  trial {label}: {start:6.1f} s -> {end:6.1f} s ({end - start:.1f} s)")
         if not args.warm_head:
             for kind, count, seconds in times.cpu.by_kind():
                 print(f"  CPU {seconds:6.1f} s in {count} process(es): {kind}")
