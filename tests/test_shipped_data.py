@@ -13,6 +13,7 @@ from mbtrpo.sweep_file import load_sweep
 
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "data"
+SWEEPS = REPO / "sweeps"
 
 README_READINGS = [
     # (claim, reading, cell of readings.md) as quoted in the README
@@ -188,4 +189,48 @@ def test_the_shipped_zoo_preset_runs_regenerate_the_readme_comparison(capsys) ->
     assert main(["summary", str(DATA / "cheetah-trpo-zoo")]) == 0
     assert "| 3 | 0 | 0.0 ± 0.0 | 0 | – | – | – | 4581.8 ± 1484.7 | 1001472 |" in (
         capsys.readouterr().out
+    )
+
+
+def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
+    tmp_path_factory: pytest.TempPathFactory, capsys
+) -> None:
+    # README "Figure 9 on HalfCheetah": 3 seeds of each method, the figure, the claims' cells.
+    ids = {
+        c.run_id()
+        for n in range(3)
+        for c in load_sweep(SWEEPS / f"fig9_multiseed_seed{n}.yaml").configs
+    }
+    runs = ResultStore(DATA / "cheetah-fig9").read("runs")
+    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
+    assert main(["summary", str(DATA / "cheetah-fig9")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    final = {
+        line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
+    }
+    assert final == {"mbmf": "5275.1 ± 527.2", "mbtrpo": "5451.1 ± 414.3", "trpo": "4959.3 ± 374.1"}
+    out = _report("cheetah-fig9", tmp_path_factory)
+    assert (out / "fig9.png").stat().st_size > 0
+    claims = pd.read_csv(out / "claims.csv")
+    cells = {
+        (row["where"], row["claim (paper)"]): f"{row['effect [95% CI]']} {row['verdict']}"
+        for _, row in claims.iterrows()
+    }
+    where, stochastic = "Fig. 9", "Fig. 9, stochastic evaluation"
+    trpo, mbmf = "TRPO (halfcheetah)", "MB-MF (halfcheetah)"
+    assert cells[where, f"MB-TRPO has a jumpstart over {trpo}"] == (
+        "-18.9 [-26.1, -10.0] not supported by our data"
+    )
+    assert cells[where, f"MB-TRPO reaches the threshold sooner than {trpo}"].startswith(
+        "61200.0 [47866.7, 74533.3] "
+    )
+    assert cells[where, f"MB-TRPO has better asymptotic performance than {trpo}"].startswith(
+        "444.4 [-63.1, 951.9] "
+    )
+    equal = "MB-TRPO has better asymptotic performance than {}, at equal real samples (halfcheetah)"
+    assert cells[where, equal.format("TRPO")].startswith("-350.0 [-819.5, 119.4] ")
+    assert cells[where, equal.format("MB-MF")].startswith("176.0 [-440.1, 792.2] ")
+    assert cells[where, f"MB-TRPO has a jumpstart over {mbmf}"].startswith("-10.2 [-17.1, -2.0] ")
+    assert cells[stochastic, f"MB-TRPO has a jumpstart over {trpo}"] == (
+        "168.7 [141.1, 218.4] supported"
     )
