@@ -216,8 +216,9 @@ def _progress_total(config: ExperimentConfig) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mbtrpo.methods import Progress, device_of
+    from mbtrpo.methods import device_of
     from mbtrpo.pipeline import run_experiment
+    from mbtrpo.progress import Progress
     from mbtrpo.results import ResultsError, ResultStore
     from mbtrpo.store_check import verify_store
 

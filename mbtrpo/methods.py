@@ -43,7 +43,7 @@ from mbtrpo.planning_model import (
     choose_precision,
     time_hidden_layers,
 )
-from mbtrpo.progress import Progress as Progress  # re-exported: its old home
+from mbtrpo.progress import Progress
 from mbtrpo.records import CurveRow, EpisodeRow, Stage
 from mbtrpo.tasks.base import Task, make_task
 from mbtrpo.teacher import EpochMetrics, PlannerFactory, TeacherResult, TeacherSeeds, run_teacher

@@ -29,13 +29,13 @@ from mbtrpo.artifacts import write_artifacts
 from mbtrpo.config import ConfigError, ExperimentConfig
 from mbtrpo.devices import device_label
 from mbtrpo.methods import (
-    Progress,
     device_of,
     planning_precision_of,
     run_method,
     task_of,
     with_precision,
 )
+from mbtrpo.progress import Progress
 from mbtrpo.records import Stage
 from mbtrpo.results import SCHEMA_VERSION, ResultStore
 
