@@ -1,8 +1,9 @@
 """Parallel speed-up of `mbtrpo sweep` on two CPUs over the same runs one after another.
 
-Runs N independent Pothole planner experiments (different seeds) twice, in one invocation:
-through `mbtrpo sweep` on Ray with 2 CPUs (start-up included, as a user pays it), and one after
-another in this process with `run_experiment`. The sweep's wall time splits exactly into
+Runs N independent Pothole planner experiments (different seeds) three ways in one invocation:
+through `mbtrpo sweep` on Ray with 2 CPUs (start-up included, as a user pays it), one after
+another in this process with `run_experiment`, and split over 2 plain processes (below).
+The sweep's wall time splits exactly into
 
     parallel_s = startup_s + sequential_s / cpus + per_trial_overhead_s * runs / cpus + teardown_s
 
@@ -13,12 +14,21 @@ another in this process with `run_experiment`. The sweep's wall time splits exac
   from the span between the first trial's start and the last one's end;
 - ``teardown_s``: from the last trial's end to the sweep's exit (summary, Ray shutdown).
 
-It also prints the CPU seconds of each kind of process of the sweep (sampled with psutil). The
-last line is a JSON object with these and ``ratio_parallel_over_sequential`` (target <= 0.55
-on 2 cores). ``--warm-head`` runs the sweep against a Ray head this script starts beforehand (on
-127.0.0.1, in its own session, killed at the end), as a user who keeps a head up between sweeps.
+It also prints the CPU seconds of each kind of process of the sweep (sampled with psutil).
+
+A third measurement, ``bare_parallel_s``, is the floor any process-parallel sweep has on this
+machine: the same runs split over 2 plain Python processes started together (each imports
+the pipeline and runs its share one after another; no Ray, no Tune). Its ratio to the
+sequential time is what the hardware allows (two runs sharing caches and the memory bus, each
+process's imports); ``ray_overhead_s`` = ``parallel_s`` - ``bare_parallel_s`` is what Ray and
+Tune add on top. The last line is a JSON object with these and
+``ratio_parallel_over_sequential`` (target <= 0.55 on 2 cores). ``--warm-head`` runs the
+sweep against a Ray head this script starts beforehand (on 127.0.0.1, in its own session,
+killed at the end), as a user who keeps a head up between sweeps.
 
     python benchmarks/sweep_scaling.py [--runs 4] [--epochs 4] [--warm-head]
+
+(``--bare-worker SEEDS --out DIR`` is the bare floor's worker process, started by the script.)
 """
 
 from __future__ import annotations
@@ -206,6 +216,43 @@ def stop_head(head: subprocess.Popen[bytes]) -> None:
     head.wait(timeout=30)
 
 
+def run_seeds(seeds: list[int], epochs: int, out: Path) -> None:
+    """The benchmark's runs of ``seeds``, one after another in this process, into ``out``."""
+    store = ResultStore.open(out)
+    for seed in seeds:
+        config = build_config(
+            {"teacher": {"epochs": epochs}},
+            {"experiment": "scaling", "method": "eff-planner", "seed": seed},
+        )
+        run_experiment(config, store)
+
+
+def bare_parallel(seeds: list[int], epochs: int, scratch: Path) -> float:
+    """Seconds for ``seeds`` split round-robin over ``CPUS`` fresh Python processes started
+    together (as Tune deals trials to its workers), from launch to the last exit."""
+    started = time.perf_counter()
+    workers = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                str(Path(__file__).resolve()),
+                "--bare-worker",
+                ",".join(str(seed) for seed in seeds[index::CPUS]),
+                "--epochs",
+                str(epochs),
+                "--out",
+                str(scratch / f"bare-{index}"),
+            ],
+            cwd=REPO,
+        )
+        for index in range(CPUS)
+    ]
+    codes = [worker.wait() for worker in workers]
+    if any(codes):
+        raise SystemExit(f"a bare worker failed: exit codes {codes}")
+    return time.perf_counter() - started
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=4)
@@ -215,7 +262,12 @@ def main() -> None:
         action="store_true",
         help="run the sweep against a Ray head started beforehand (not timed)",
     )
+    parser.add_argument("--bare-worker", help=argparse.SUPPRESS)  # SEEDS: the floor's worker
+    parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.bare_worker is not None:
+        run_seeds([int(seed) for seed in args.bare_worker.split(",")], args.epochs, args.out)
+        return
     seeds = list(range(args.runs))
     base = {"teacher": {"epochs": args.epochs}}
     with tempfile.TemporaryDirectory(prefix="sweep-scaling-", dir="/tmp") as scratch:
@@ -247,15 +299,12 @@ def main() -> None:
             for kind, count, seconds in times.cpu.by_kind():
                 print(f"  CPU {seconds:6.1f} s in {count} process(es): {kind}")
 
-        store = ResultStore.open(Path(scratch) / "sequential")
         started, cpu_before = time.perf_counter(), own_cpu()
-        for seed in seeds:
-            config = build_config(
-                base, {"experiment": "scaling", "method": "eff-planner", "seed": seed}
-            )
-            run_experiment(config, store)
+        run_seeds(seeds, args.epochs, Path(scratch) / "sequential")
         sequential, sequential_cpu = time.perf_counter() - started, own_cpu() - cpu_before
         print(f"sequential (one process): {sequential:.1f} s")
+        bare = bare_parallel(seeds, args.epochs, Path(scratch))
+        print(f"bare parallel ({CPUS} plain processes, no Ray): {bare:.1f} s")
     trials_s = times.last_end - times.first_start
     print(
         json.dumps(
@@ -269,6 +318,9 @@ def main() -> None:
                 "per_trial_overhead_s": round((trials_s - sequential / CPUS) * CPUS / args.runs, 2),
                 "teardown_s": round(times.exit - times.last_end, 2),
                 "ratio_parallel_over_sequential": round(parallel / sequential, 3),
+                "bare_parallel_s": round(bare, 2),
+                "ratio_bare_parallel_over_sequential": round(bare / sequential, 3),
+                "ray_overhead_s": round(parallel - bare, 2),
                 # CPU seconds: what the sweep costs beyond the runs, whatever else loads the
                 # machine (wall times stretch with other work; these barely do).
                 # (Not with --warm-head: the head's workers are not the sweep's children.)
