@@ -4,7 +4,7 @@
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
                [--import MODULE_OR_FILE.py ...] [--tensorboard DIR]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
-    mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume]
+    mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo summary RESULTS_DIR
     mbtrpo check RESULTS_DIR [--repair]
     mbtrpo evaluate RESULTS_DIR RUN_ID [--episodes N] [--teacher] [--stochastic] [--seed N]
@@ -124,9 +124,16 @@ def _parser() -> argparse.ArgumentParser:
 
     tune = commands.add_parser("tune", help="search constants with Ray Tune + Optuna (TPE)")
     tune.add_argument("file", metavar="FILE.yaml", help="a tune file (see sweeps/tune_*.yaml)")
-    tune.add_argument("--out", help="output directory (default: results/<search name>)")
+    tune.add_argument(
+        "--out", help="results directory or s3:// URI (default: results/<search name>)"
+    )
     tune.add_argument("--address", help="Ray cluster to join (default: RAY_ADDRESS, else local)")
     tune.add_argument("--resume", action="store_true", help="continue an interrupted search")
+    tune.add_argument(
+        "--shared-storage",
+        action="store_true",
+        help="--out is a mount that every cluster node reaches",
+    )
 
     from mbtrpo.report import add_arguments as add_report_arguments
 
@@ -425,7 +432,7 @@ def _tune(args: argparse.Namespace) -> int:
     from mbtrpo.tune_search import run_tune
 
     try:
-        root = run_tune(args.file, args.out, args.address, args.resume)
+        root = run_tune(args.file, args.out, args.address, args.resume, args.shared_storage)
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
     best = root / "best_config.yaml"

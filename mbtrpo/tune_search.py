@@ -22,7 +22,9 @@ reports. The Optuna study lives in ``OUT/optuna.journal`` (``optuna.storages.Jou
 open it with ``optuna-dashboard OUT/optuna.journal``); a search started again with ``--resume``
 continues it. At the end ``OUT/best_config.yaml`` (ready for ``mbtrpo run --config``) and
 ``OUT/trials.parquet`` (every trial: parameters, objective, state) are written. Finished trials
-also write their runs to the result store in ``OUT``.
+also write their runs to the result store in ``OUT``. ``OUT`` may be an object-storage URI
+(``s3://bucket/prefix``): the results and Tune's state go there, the journal's working copy
+stays on the driver's disk and is mirrored into ``OUT`` (:mod:`mbtrpo.tune_journal`).
 """
 
 from __future__ import annotations
@@ -40,11 +42,11 @@ from pydantic import Field, ValidationError
 from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_base
 from mbtrpo.method_table import MethodName
 from mbtrpo.progress import Progress
-from mbtrpo.results import ResultsError, ResultStore, atomic_write_table
+from mbtrpo.results import ResultsError, ResultStore, write_table
 from mbtrpo.storage import Location
 from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
-from mbtrpo.sweep import SweepError, check_resources, connect
+from mbtrpo.sweep import SweepError, check_resources, check_storage, connect
 from mbtrpo.sweep_file import (
     SAFE_NAME,
     SweepFileError,
@@ -54,6 +56,7 @@ from mbtrpo.sweep_file import (
 )
 from mbtrpo.tracking import Tracker, check_available, tune_callbacks
 from mbtrpo.trial import run_trial
+from mbtrpo.tune_journal import MirrorJournal, fetch_journal, mirror_journal
 
 if TYPE_CHECKING:
     from mbtrpo.learner import Evaluation
@@ -216,8 +219,15 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
     report(last.get("objective", math.nan))
 
 
-def run_tune(path: str | Path, out: str | None, address: str | None, resume: bool) -> Path:
-    """Run (or, with ``resume``, continue) the search of a tune file; returns the output dir."""
+def run_tune(
+    path: str | Path,
+    out: str | None,
+    address: str | None,
+    resume: bool,
+    shared_storage: bool = False,
+) -> Location:
+    """Run (or, with ``resume``, continue) the search of a tune file; returns where its
+    results are (a local folder or an object-storage prefix)."""
     import optuna
     from optuna.storages.journal import JournalFileBackend
     from ray import tune
@@ -228,28 +238,26 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
     spec, space = load_tune_file(path)
     try:
         location = Location.of(out or f"results/{spec.name}")
-    except ResultsError as error:
-        raise SweepError(str(error)) from None
-    if location.remote:
-        # Optuna's journal (the study, for --resume) is a file appended to under a lock: object
-        # storage has neither. Sweeps (mbtrpo sweep) do write to object storage.
-        raise SweepError(
-            f"--out {location}: a search needs a local or shared-mount directory (Optuna's "
-            "journal file cannot live on object storage); mbtrpo sweep can write there"
-        )
-    root = location.path.resolve()
-    try:
-        store = ResultStore.open(root)
+        store = ResultStore.open(location if location.remote else location.path.resolve())
         verify_store(store.root)
     except ResultsError as error:
         raise SweepError(str(error)) from None
+    root = store.root
+    mlflow_uri = spec.mlflow_tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
+    if root.remote and "mlflow" in spec.tracking and not mlflow_uri:
+        raise SweepError(
+            f"tracking: mlflow's default store is a folder under --out, which {root} is not; "
+            "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
+        )
     experiment_dir = root / "_tune" / spec.name
-    if experiment_dir.exists() and not resume:
+    if experiment_dir.is_dir() and not resume:
         raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
     where = connect(address)
+    check_storage(str(root), local=where == "local" or shared_storage)
     check_resources(spec.cpus_per_trial, spec.gpus_per_trial, local=where == "local")
     store.initialise()
-    storage = optuna.storages.JournalStorage(JournalFileBackend(str(root / "optuna.journal")))
+    journal = fetch_journal(root)
+    storage = optuna.storages.JournalStorage(JournalFileBackend(str(journal)))
     searcher = ConcurrencyLimiter(
         OptunaSearch(
             space,
@@ -288,9 +296,20 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
         ),
         {"cpu": spec.cpus_per_trial, "gpu": spec.gpus_per_trial},
     )
-    if resume and experiment_dir.exists():
-        tuner = tune.Tuner.restore(str(experiment_dir), trainable, resume_errored=True)
+    # Tune's state beside the results: on object storage through the same filesystem (every
+    # node reaches it), locally the folder.
+    filesystem = root.filesystem if root.remote else None
+    tune_state = (root / "_tune").key if root.remote else str(root / "_tune")
+    if resume and experiment_dir.is_dir():
+        tuner = tune.Tuner.restore(
+            experiment_dir.key if root.remote else str(experiment_dir),
+            trainable,
+            resume_errored=True,
+            storage_filesystem=filesystem,
+        )
     else:
+        # mlflow's default file store under OUT/mlruns exists only for a local out (above).
+        local_out = Path.cwd() if root.remote else root.path
         tuner = tune.Tuner(
             trainable,
             tune_config=tune.TuneConfig(
@@ -302,19 +321,24 @@ def run_tune(path: str | Path, out: str | None, address: str | None, resume: boo
             ),
             run_config=tune.RunConfig(
                 name=spec.name,
-                storage_path=str(root / "_tune"),
+                storage_path=tune_state,
+                storage_filesystem=filesystem,
                 verbose=1,
-                callbacks=tune_callbacks(
-                    list(spec.tracking), root, spec.name, spec.mlflow_tracking_uri
-                ),
+                callbacks=[
+                    *tune_callbacks(
+                        list(spec.tracking), local_out, spec.name, spec.mlflow_tracking_uri
+                    ),
+                    *([MirrorJournal(root)] if root.remote else []),
+                ],
             ),
         )
     grid = tuner.fit()
+    mirror_journal(root)
     _write_outcome(root, spec, grid)
     return root
 
 
-def _write_outcome(root: Path, spec: TuneSpec, grid: Any) -> None:
+def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     import pyarrow as pa
 
     frame = grid.get_dataframe()
@@ -327,7 +351,7 @@ def _write_outcome(root: Path, spec: TuneSpec, grid: Any) -> None:
     trials = frame[keep].rename(columns=lambda c: c.removeprefix("config/"))
     trials["state"] = ["ERROR" if grid[i].error else "TERMINATED" for i in range(len(grid))]
     trials = trials.astype({c: "string" for c in trials.columns if trials[c].dtype == object})
-    atomic_write_table(pa.Table.from_pandas(trials, preserve_index=False), root / "trials.parquet")
+    write_table(pa.Table.from_pandas(trials, preserve_index=False), root / "trials.parquet")
     finite = trials[pd.to_numeric(trials["objective"], errors="coerce").notna()]
     if finite.empty:
         return
@@ -340,6 +364,4 @@ def _write_outcome(root: Path, spec: TuneSpec, grid: Any) -> None:
         f"{best_row['objective']} ({spec.objective.mode})\n"
         + yaml.safe_dump(json.loads(config.canonical_json()), sort_keys=True)
     )
-    temporary = root / ".best_config.yaml.tmp"
-    temporary.write_text(text)
-    os.replace(temporary, root / "best_config.yaml")
+    (root / "best_config.yaml").write_bytes(text.encode())  # whole: renamed into place, or one PUT

@@ -14,16 +14,21 @@ import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
+import optuna
 import pandas as pd
 import pyarrow.dataset as pads
 import pyarrow.fs as pafs
 import pytest
+import yaml
 from moto.server import ThreadedMotoServer
 
 from mbtrpo.artifacts import load_run
 from mbtrpo.cli import main
+from mbtrpo.storage import Location
+from mbtrpo.tune_journal import journal_path
 from tests.conftest import TINY_CLI_FLAGS
 from tests.sweep_helpers import REPO, write_sweep
+from tests.test_tune import SEARCH
 
 RUN = ["run", "--epochs", "1", "--quiet", *TINY_CLI_FLAGS]
 
@@ -206,9 +211,10 @@ def test_a_half_uploaded_artefact_folder_is_a_leftover(endpoint: str, bucket: st
     assert main(["summary", uri]) == 0
 
 
-def _sweep(*args: str) -> subprocess.CompletedProcess[str]:
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``mbtrpo ARGS`` in a subprocess (Ray's workers inherit the AWS variables)."""
     return subprocess.run(
-        [sys.executable, "-m", "mbtrpo", "sweep", *args],
+        [sys.executable, "-m", "mbtrpo", *args],
         capture_output=True,
         text=True,
         timeout=600,
@@ -224,7 +230,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
         [{"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"], "seeds": [0]}],
     )
     uri = f"s3://{bucket}/sweep"
-    first = _sweep(str(path), "--out", uri)
+    first = _cli("sweep", str(path), "--out", uri)
     assert first.returncode == 0, first.stdout + first.stderr
     assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
     runs = _frame(endpoint, uri, "runs")
@@ -233,7 +239,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
     keys = _keys(endpoint, f"{bucket}/sweep")
     assert any(k.startswith(f"{bucket}/sweep/_tune/") for k in keys)  # Tune's state beside
 
-    again = _sweep(str(path), "--out", uri, "--resume")
+    again = _cli("sweep", str(path), "--out", uri, "--resume")
     assert again.returncode == 0, again.stdout + again.stderr
     assert "2 already finished, 0 to run on Ray (not started: nothing to run)" in again.stdout
     assert len(_frame(endpoint, uri, "runs")) == 2
@@ -301,9 +307,41 @@ def test_unreachable_endpoint_and_missing_credentials(
     assert _keys(endpoint, bucket) == []  # nothing written by either
 
 
-def test_a_search_refuses_object_storage(endpoint: str, bucket: str, capsys) -> None:
-    with pytest.raises(SystemExit) as exit_info:
-        main(["tune", str(REPO / "sweeps" / "tune_planner.yaml"), "--out", f"s3://{bucket}/t"])
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Optuna's journal" in err[0]
+def test_a_search_writes_to_s3_and_resumes_from_the_mirrored_journal(
+    endpoint: str, bucket: str, tmp_path: Path
+) -> None:
+    search = {**SEARCH, "budget": {"trials": 2, "max_concurrent": 2}}
+    path = tmp_path / "search.yaml"
+    path.write_text(yaml.safe_dump(search))
+    uri = f"s3://{bucket}/search"
+    first = _cli("tune", str(path), "--out", uri)
+    assert first.returncode == 0, first.stdout[-2000:] + first.stderr[-2000:]
+    assert f"best configuration in {uri}/best_config.yaml" in first.stdout
+    keys = _keys(endpoint, f"{bucket}/search")
+    for name in ("optuna.journal", "trials.parquet", "best_config.yaml", "_mbtrpo.json"):
+        assert f"{bucket}/search/{name}" in keys, keys
+    assert any(k.startswith(f"{bucket}/search/_tune/tiny_search/") for k in keys)  # Tune's state
+    assert len(_frame(endpoint, uri, "trials.parquet")) == 2
+    assert len(_frame(endpoint, uri, "runs")) >= 1  # finished trials are runs in the store
+
+    def study_trials() -> int:
+        copy = tmp_path / "journal-copy"
+        with _s3(endpoint).open_input_stream(f"{bucket}/search/optuna.journal") as stream:
+            copy.write_bytes(stream.read())
+        storage = optuna.storages.JournalStorage(
+            optuna.storages.journal.JournalFileBackend(str(copy))
+        )
+        return len(optuna.load_study(study_name="tiny_search", storage=storage).trials)
+
+    assert study_trials() == 2
+    again = _cli("tune", str(path), "--out", uri)
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+    # Another driver machine: no working copy of the journal here, only the store's mirror.
+    working_copy = journal_path(Location.of(uri))
+    assert working_copy.is_file()
+    working_copy.unlink()
+    resumed = _cli("tune", str(path), "--out", uri, "--resume")
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    assert study_trials() == 2  # the study went on from the mirror; nothing was lost or re-asked
+    assert len(_frame(endpoint, uri, "trials.parquet")) == 2
+    working_copy.unlink()
