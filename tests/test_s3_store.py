@@ -345,3 +345,17 @@ def test_a_search_writes_to_s3_and_resumes_from_the_mirrored_journal(
     assert study_trials() == 2  # the study went on from the mirror; nothing was lost or re-asked
     assert len(_frame(endpoint, uri, "trials.parquet")) == 2
     working_copy.unlink()
+
+
+def test_a_search_tracked_by_mlflow_on_s3_needs_a_tracking_uri(
+    endpoint: str, bucket: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    path = tmp_path / "search.yaml"
+    path.write_text(yaml.safe_dump({**SEARCH, "tracking": ["mlflow"]}))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["tune", str(path), "--out", f"s3://{bucket}/t"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mlflow_tracking_uri" in err[0], err
+    assert _keys(endpoint, bucket) == []  # nothing written
