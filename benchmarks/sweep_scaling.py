@@ -246,6 +246,7 @@ def bare_parallel(seeds: list[int], epochs: int, scratch: Path) -> float:
             cwd=REPO,
         )
         for index in range(CPUS)
+        if seeds[index::CPUS]  # fewer runs than CPUs: no worker without a share
     ]
     codes = [worker.wait() for worker in workers]
     if any(codes):

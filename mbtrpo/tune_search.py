@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import pandas as pd
+import pyarrow as pa
 import yaml
 from pydantic import Field, ValidationError
 
@@ -43,7 +44,7 @@ from mbtrpo.config import SEED_LIMIT, ConfigError, ExperimentConfig, build_from_
 from mbtrpo.method_table import MethodName
 from mbtrpo.progress import Progress
 from mbtrpo.results import ResultsError, ResultStore, write_table
-from mbtrpo.storage import Location
+from mbtrpo.storage import Location, first_line
 from mbtrpo.store_check import verify_store
 from mbtrpo.strict_yaml import Int, StrictModel, describe
 from mbtrpo.sweep import SweepError, check_resources, check_storage, connect
@@ -56,7 +57,7 @@ from mbtrpo.sweep_file import (
 )
 from mbtrpo.tracking import Tracker, check_available, tune_callbacks
 from mbtrpo.trial import run_trial
-from mbtrpo.tune_journal import MirrorJournal, fetch_journal, mirror_journal
+from mbtrpo.tune_journal import MirrorJournal, fetch_journal, journal_backend, mirror_journal
 
 if TYPE_CHECKING:
     from mbtrpo.learner import Evaluation
@@ -229,7 +230,6 @@ def run_tune(
     """Run (or, with ``resume``, continue) the search of a tune file; returns where its
     results are (a local folder or an object-storage prefix)."""
     import optuna
-    from optuna.storages.journal import JournalFileBackend
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler, MedianStoppingRule
     from ray.tune.search import ConcurrencyLimiter
@@ -250,14 +250,18 @@ def run_tune(
             "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
         )
     experiment_dir = root / "_tune" / spec.name
-    if experiment_dir.is_dir() and not resume:
-        raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
+    try:
+        started = experiment_dir.is_dir()
+        if started and not resume:
+            raise SweepError(f"{root} already holds the search {spec.name}; pass --resume to go on")
+        fetch_journal(root)
+    except (OSError, pa.ArrowException, ResultsError) as error:
+        raise SweepError(f"--out {root}: {first_line(error)}") from None
     where = connect(address)
     check_storage(str(root), local=where == "local" or shared_storage)
     check_resources(spec.cpus_per_trial, spec.gpus_per_trial, local=where == "local")
     store.initialise()
-    journal = fetch_journal(root)
-    storage = optuna.storages.JournalStorage(JournalFileBackend(str(journal)))
+    storage = optuna.storages.JournalStorage(journal_backend(root))
     searcher = ConcurrencyLimiter(
         OptunaSearch(
             space,
@@ -269,6 +273,10 @@ def run_tune(
         ),
         max_concurrent=spec.budget.max_concurrent,
     )
+    try:
+        mirror_journal(root)  # the study as opened, before Tune saves any state that names it
+    except (OSError, pa.ArrowException) as error:
+        raise SweepError(f"--out {root}: {first_line(error)}") from None
     base = _config(spec, {})
     reports = (
         base.teacher.epochs
@@ -300,7 +308,7 @@ def run_tune(
     # node reaches it), locally the folder.
     filesystem = root.filesystem if root.remote else None
     tune_state = (root / "_tune").key if root.remote else str(root / "_tune")
-    if resume and experiment_dir.is_dir():
+    if resume and started:
         tuner = tune.Tuner.restore(
             experiment_dir.key if root.remote else str(experiment_dir),
             trainable,
@@ -332,15 +340,15 @@ def run_tune(
                 ],
             ),
         )
-    grid = tuner.fit()
-    mirror_journal(root)
+    try:
+        grid = tuner.fit()
+    finally:
+        mirror_journal(root)
     _write_outcome(root, spec, grid)
     return root
 
 
 def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
-    import pyarrow as pa
-
     frame = grid.get_dataframe()
     keep = [
         c

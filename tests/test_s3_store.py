@@ -7,9 +7,11 @@ and Ray workers inherit them. Nothing here contacts AWS or EC2's metadata servic
 (``AWS_EC2_METADATA_DISABLED``).
 """
 
+import pickle
 import socket
 import subprocess
 import sys
+import tempfile
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,7 +27,7 @@ from moto.server import ThreadedMotoServer
 from mbtrpo.artifacts import load_run
 from mbtrpo.cli import main
 from mbtrpo.storage import Location
-from mbtrpo.tune_journal import journal_path
+from mbtrpo.tune_journal import MirrorJournal, fetch_journal, journal_backend, journal_path
 from tests.conftest import TINY_CLI_FLAGS
 from tests.sweep_helpers import REPO, write_sweep
 from tests.test_tune import SEARCH
@@ -359,3 +361,30 @@ def test_a_search_tracked_by_mlflow_on_s3_needs_a_tracking_uri(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "mlflow_tracking_uri" in err[0], err
     assert _keys(endpoint, bucket) == []  # nothing written
+
+
+def test_the_journal_working_copy_follows_the_mirror_unless_it_extends_it(
+    endpoint: str, bucket: str, tmp_path: Path, monkeypatch
+) -> None:
+    for name in ("here", "elsewhere"):  # gettempdir() takes TMPDIR only if it exists
+        (tmp_path / name).mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "here"))
+    monkeypatch.setattr(tempfile, "tempdir", None)  # gettempdir() reads TMPDIR again
+    root = Location.of(f"s3://{bucket}/journal")
+    local = fetch_journal(root)  # no mirror yet: an empty working copy
+    assert local.is_relative_to(tmp_path / "here") and local.read_bytes() == b""
+    local.write_bytes(b"ask 0\n")
+    MirrorJournal(root).get_state()  # as when Tune saves the search's state
+    assert (root / "optuna.journal").read_bytes() == b"ask 0\n"
+    local.write_bytes(b"ask 0\ntell 0\n")  # taken further here, not yet mirrored
+    assert fetch_journal(root).read_bytes() == b"ask 0\ntell 0\n"
+    local.write_bytes(b"something else\n")  # not this study: the mirror wins
+    assert fetch_journal(root).read_bytes() == b"ask 0\n"
+
+    # Tune's saved searcher names the working copy by the store's URI, not by this path.
+    backend = pickle.loads(pickle.dumps(journal_backend(root)))
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "elsewhere"))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    moved = pickle.loads(pickle.dumps(backend))
+    assert Path(moved._file_path).is_relative_to(tmp_path / "elsewhere")
+    assert Path(moved._file_path) == journal_path(root)
