@@ -234,3 +234,47 @@ def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
     assert cells[stochastic, f"MB-TRPO has a jumpstart over {trpo}"] == (
         "168.7 [141.1, 218.4] supported"
     )
+
+
+def test_the_shipped_fig5_runs_regenerate_the_readme_figure5(
+    tmp_path_factory: pytest.TempPathFactory, capsys
+) -> None:
+    # README "Figure 5 on HalfCheetah": the three pieces' runs, the summary, figure, claims.
+    ids = {
+        c.run_id()
+        for n in range(3)
+        for c in load_sweep(SWEEPS / f"fig5_multiseed_seed{n}.yaml").configs
+    }
+    runs = ResultStore(DATA / "cheetah-fig5").read("runs")
+    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
+    assert main(["summary", str(DATA / "cheetah-fig5")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    reward = {
+        line.split(" | ")[2]: line.split(" | ")[9] for line in lines if "halfcheetah |" in line
+    }
+    assert reward == {
+        "eff-planner": "135.8 ± 20.8",
+        "eff-planner (fresh re-planning)": "120.5 ± 10.9",
+        "rs-planner": "169.3 ± 34.7",
+        "trpo": "–",
+    }
+    out = _report("cheetah-fig5", tmp_path_factory)
+    assert (out / "fig5.png").stat().st_size > 0
+    claims = pd.read_csv(out / "claims.csv")
+    cells = {
+        row["claim (paper)"]: f"{row['effect [95% CI]']} {row['verdict']}"
+        for _, row in claims.iterrows()
+        if row["where"] == "Fig. 5"
+    }
+    where = "(halfcheetah)"
+    assert cells[f"Our planner starts better than random shooting {where}"].startswith(
+        "-31.3 [-101.5, 41.3] "
+    )
+    assert cells[f"Our planner starts better than TRPO {where}"] == "147.4 [103.1, 200.2] supported"
+    assert cells[f"Our planner learns faster than random shooting {where}"].startswith(
+        "-33.5 [-71.7, 2.1] "
+    )
+    assert cells[f"Our planner learns faster than TRPO {where}"].startswith("-7.1 [-62.4, 38.5] ")
+    readings = (out / "readings.md").read_text()
+    fresh = [line for line in readings.splitlines() if "than random shooting (halfcheetah)" in line]
+    assert any("-48.9 [-87.0, -19.0] opposite" in line for line in fresh), fresh
