@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from mbtrpo.cli import main
+from mbtrpo.config import build_config, read_config_file
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep_file import load_sweep
 
@@ -278,3 +279,22 @@ def test_the_shipped_fig5_runs_regenerate_the_readme_figure5(
     readings = (out / "readings.md").read_text()
     fresh = [line for line in readings.splitlines() if "than random shooting (halfcheetah)" in line]
     assert any("-48.9 [-87.0, -19.0] opposite" in line for line in fresh), fresh
+
+
+def test_the_shipped_search_gives_the_readme_best_constants() -> None:
+    # README "Searching constants": 12 trials; the best two tie at 33 goals, both with H = 4;
+    # every trial with H >= 18 was stopped early (fewer reports than the 6 epochs + 1).
+    trials = pd.read_parquet(DATA / "tune-planner" / "trials.parquet")
+    assert len(trials) == 12 and (trials["state"] == "TERMINATED").all()
+    keys = ["initial_sequences", "added_sequences", "max_replans", "horizon"]
+    columns = [f"effective_action.{key}" for key in keys]
+    best = trials[trials["objective"] == trials["objective"].max()]
+    assert best["objective"].tolist() == [33.0, 33.0]
+    assert sorted(map(tuple, best[columns].to_numpy().tolist())) == [
+        (58, 4, 42, 4),
+        (109, 36, 4, 4),
+    ]
+    long_horizon = trials[trials["effective_action.horizon"] >= 18]
+    assert len(long_horizon) == 3 and (long_horizon["training_iteration"] < 7).all()
+    config = build_config(read_config_file(DATA / "tune-planner" / "best_config.yaml"))
+    assert config.effective_action.horizon == 4
