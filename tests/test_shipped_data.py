@@ -186,11 +186,17 @@ def test_the_shipped_halfcheetah_runs_regenerate_the_readme_returns(capsys) -> N
 
 
 def test_the_shipped_zoo_preset_runs_regenerate_the_readme_comparison(capsys) -> None:
-    # README "The TRPO baseline against rl-baselines3-zoo": 3 seeds x 1M steps, zoo preset.
+    # README "The TRPO baseline against rl-baselines3-zoo": 3 seeds x 1M steps, zoo preset
+    # and our defaults.
+    runs = ResultStore(DATA / "cheetah-trpo-zoo").read("runs")
+    ids = {c.run_id() for c in load_sweep(SWEEPS / "cheetah_trpo_zoo.yaml").configs}
+    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
     assert main(["summary", str(DATA / "cheetah-trpo-zoo")]) == 0
-    assert "| 3 | 0 | 0.0 ± 0.0 | 0 | – | – | – | 4581.8 ± 1484.7 | 1001472 |" in (
-        capsys.readouterr().out
-    )
+    lines = capsys.readouterr().out.splitlines()
+    final = {
+        line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
+    }
+    assert final == {"trpo": "7017.2 ± 562.1", "trpo (zoo-halfcheetah)": "4581.8 ± 1484.7"}
 
 
 def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
