@@ -450,6 +450,8 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise ConfigError(f"--set {text!r}: expected key=value")
+    if not key.isprintable():  # a newline in a key would split the one-line error it gets
+        raise ConfigError(f"--set {text!r}: a key has no control characters")
     try:
         value = yaml_value(raw) if raw.strip() else ""
     except InputError as error:

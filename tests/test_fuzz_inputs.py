@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import mbtrpo.pipeline
@@ -109,6 +109,7 @@ def _run(argv: list[str], out: Path) -> tuple[int, str]:
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(flags=FLAGS)
+@example(flags=["--set", "0\n0=0"])  # found by Hypothesis: a newline in the key, two lines
 def test_set_and_flags_never_crash(flags: list[str], stubbed_run: None) -> None:
     with tempfile.TemporaryDirectory() as directory:
         out = Path(directory) / "r"
