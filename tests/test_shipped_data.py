@@ -185,37 +185,42 @@ def test_the_shipped_halfcheetah_runs_regenerate_the_readme_returns(capsys) -> N
     assert final == {"mbtrpo": "1058.9", "trpo": "1934.7", "trpo (log std 0)": "-171.0"}
 
 
+def _assert_holds_exactly(store: str, sweep_files: list[str]) -> None:
+    """The shipped store holds exactly the sweep files' runs, every one finished."""
+    ids = {c.run_id() for name in sweep_files for c in load_sweep(SWEEPS / name).configs}
+    runs = ResultStore(DATA / store).read("runs")
+    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
+
+
+def _summary_column(store: str, column: int, capsys: pytest.CaptureFixture[str]) -> dict[str, str]:
+    """``mbtrpo summary`` of a shipped HalfCheetah store: variant -> the cell of ``column``."""
+    assert main(["summary", str(DATA / store)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    return {
+        line.split(" | ")[2]: line.split(" | ")[column] for line in lines if "halfcheetah |" in line
+    }
+
+
 def test_the_shipped_zoo_preset_runs_regenerate_the_readme_comparison(capsys) -> None:
     # README "The TRPO baseline against rl-baselines3-zoo": 3 seeds x 1M steps, zoo preset
     # and our defaults.
-    runs = ResultStore(DATA / "cheetah-trpo-zoo").read("runs")
-    ids = {c.run_id() for c in load_sweep(SWEEPS / "cheetah_trpo_zoo.yaml").configs}
-    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
-    assert main(["summary", str(DATA / "cheetah-trpo-zoo")]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    final = {
-        line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
+    _assert_holds_exactly("cheetah-trpo-zoo", ["cheetah_trpo_zoo.yaml"])
+    assert _summary_column("cheetah-trpo-zoo", 10, capsys) == {
+        "trpo": "7017.2 ± 562.1",
+        "trpo (zoo-halfcheetah)": "4581.8 ± 1484.7",
     }
-    assert final == {"trpo": "7017.2 ± 562.1", "trpo (zoo-halfcheetah)": "4581.8 ± 1484.7"}
 
 
 def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
     tmp_path_factory: pytest.TempPathFactory, capsys
 ) -> None:
     # README "Figure 9 on HalfCheetah": 3 seeds of each method, the figure, the claims' cells.
-    ids = {
-        c.run_id()
-        for n in range(3)
-        for c in load_sweep(SWEEPS / f"fig9_multiseed_seed{n}.yaml").configs
+    _assert_holds_exactly("cheetah-fig9", [f"fig9_multiseed_seed{n}.yaml" for n in range(3)])
+    assert _summary_column("cheetah-fig9", 10, capsys) == {
+        "mbmf": "5275.1 ± 527.2",
+        "mbtrpo": "5451.1 ± 414.3",
+        "trpo": "4959.3 ± 374.1",
     }
-    runs = ResultStore(DATA / "cheetah-fig9").read("runs")
-    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
-    assert main(["summary", str(DATA / "cheetah-fig9")]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    final = {
-        line.split(" | ")[2]: line.split(" | ")[10] for line in lines if "halfcheetah |" in line
-    }
-    assert final == {"mbmf": "5275.1 ± 527.2", "mbtrpo": "5451.1 ± 414.3", "trpo": "4959.3 ± 374.1"}
     out = _report("cheetah-fig9", tmp_path_factory)
     assert (out / "fig9.png").stat().st_size > 0
     claims = pd.read_csv(out / "claims.csv")
@@ -247,19 +252,8 @@ def test_the_shipped_fig5_runs_regenerate_the_readme_figure5(
     tmp_path_factory: pytest.TempPathFactory, capsys
 ) -> None:
     # README "Figure 5 on HalfCheetah": the three pieces' runs, the summary, figure, claims.
-    ids = {
-        c.run_id()
-        for n in range(3)
-        for c in load_sweep(SWEEPS / f"fig5_multiseed_seed{n}.yaml").configs
-    }
-    runs = ResultStore(DATA / "cheetah-fig5").read("runs")
-    assert ids == set(runs["run_id"]) and (runs["status"] == "ok").all()
-    assert main(["summary", str(DATA / "cheetah-fig5")]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    reward = {
-        line.split(" | ")[2]: line.split(" | ")[9] for line in lines if "halfcheetah |" in line
-    }
-    assert reward == {
+    _assert_holds_exactly("cheetah-fig5", [f"fig5_multiseed_seed{n}.yaml" for n in range(3)])
+    assert _summary_column("cheetah-fig5", 9, capsys) == {
         "eff-planner": "135.8 ± 20.8",
         "eff-planner (fresh re-planning)": "120.5 ± 10.9",
         "rs-planner": "169.3 ± 34.7",
