@@ -39,7 +39,7 @@ from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.storage import Location, is_remote
 from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
-from mbtrpo.tracking import tune_callbacks
+from mbtrpo.tracking import mlflow_store_problem, tune_callbacks
 from mbtrpo.trial import run_trial
 
 if TYPE_CHECKING:
@@ -319,12 +319,11 @@ def run_sweep(
         verify_store(store.root)
     except ResultsError as error:
         raise SweepError(str(error)) from None
-    mlflow_uri = sweep.mlflow_tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
-    if location.remote and "mlflow" in sweep.tracking and not mlflow_uri:
-        raise SweepError(
-            f"tracking: mlflow's default store is a folder under --out, which {out} is not; "
-            "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
-        )
+    problem = mlflow_store_problem(
+        list(sweep.tracking), sweep.mlflow_tracking_uri, str(out), location.remote
+    )
+    if problem is not None:
+        raise SweepError(problem)
     todo = plan(sweep, store, resume)
     skipped = len(sweep.configs) - len(todo)
     # A resume with nothing left to run starts no Ray (20-40 s of start-up and shut-down here).

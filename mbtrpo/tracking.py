@@ -93,6 +93,19 @@ def tune_callbacks(trackers: list[str], out: Path, name: str, uri: str | None) -
     return callbacks
 
 
+def mlflow_store_problem(
+    trackers: list[str], uri: str | None, out: str, remote: bool
+) -> str | None:
+    """Why MLflow tracking cannot go where ``out`` is (its default file store is a folder
+    under a local ``--out``; an object-storage ``out`` needs ``uri`` or MLFLOW_TRACKING_URI)."""
+    if not remote or "mlflow" not in trackers or uri or os.environ.get("MLFLOW_TRACKING_URI"):
+        return None
+    return (
+        f"tracking: mlflow's default store is a folder under --out, which {out} is not; "
+        "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
+    )
+
+
 def check_available(trackers: list[str]) -> str | None:
     """Why ``trackers`` cannot be used here (a missing package), or None."""
     modules = {"tensorboard": "tensorboard", "mlflow": "mlflow"}

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -55,7 +54,7 @@ from mbtrpo.sweep_file import (
     read_spec_file,
     resolve_imports,
 )
-from mbtrpo.tracking import Tracker, check_available, tune_callbacks
+from mbtrpo.tracking import Tracker, check_available, mlflow_store_problem, tune_callbacks
 from mbtrpo.trial import run_trial
 from mbtrpo.tune_journal import MirrorJournal, fetch_journal, journal_backend, mirror_journal
 
@@ -243,12 +242,11 @@ def run_tune(
     except ResultsError as error:
         raise SweepError(str(error)) from None
     root = store.root
-    mlflow_uri = spec.mlflow_tracking_uri or os.environ.get("MLFLOW_TRACKING_URI")
-    if root.remote and "mlflow" in spec.tracking and not mlflow_uri:
-        raise SweepError(
-            f"tracking: mlflow's default store is a folder under --out, which {root} is not; "
-            "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
-        )
+    problem = mlflow_store_problem(
+        list(spec.tracking), spec.mlflow_tracking_uri, str(root), root.remote
+    )
+    if problem is not None:
+        raise SweepError(problem)
     experiment_dir = root / "_tune" / spec.name
     try:
         started = experiment_dir.is_dir()
