@@ -4,6 +4,7 @@
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
                [--import MODULE_OR_FILE.py ...] [--tensorboard DIR]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
+                 [--executor auto|ray|processes] [--dry-run]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo summary RESULTS_DIR
     mbtrpo check RESULTS_DIR [--repair]
@@ -100,7 +101,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_import(run)
 
-    sweep = commands.add_parser("sweep", help="run a sweep file's experiments as Ray Tune trials")
+    sweep = commands.add_parser(
+        "sweep", help="run a sweep file's experiments here in parallel, or on Ray"
+    )
     sweep.add_argument("file", metavar="FILE.yaml", help="a sweep file (see sweeps/)")
     sweep.add_argument(
         "--out", help="results directory or s3:// URI (default: results/<sweep name>)"
@@ -120,6 +123,14 @@ def _parser() -> argparse.ArgumentParser:
         "--shared-storage",
         action="store_true",
         help="--out is a mount that every cluster node reaches",
+    )
+    sweep.add_argument(
+        "--executor",
+        choices=["auto", "ray", "processes"],
+        default="auto",
+        help="where trials run: worker processes on this machine (no Ray), or Ray Tune; "
+        "auto (default): processes, unless the sweep needs Ray (--address or RAY_ADDRESS, "
+        "tracking, gpus_per_trial)",
     )
 
     tune = commands.add_parser("tune", help="search constants with Ray Tune + Optuna (TPE)")
@@ -366,7 +377,9 @@ def _sweep(args: argparse.Namespace) -> int:
         out = args.out or f"results/{sweep.name}"
         if args.dry_run:
             return _dry_run(sweep, out, args.resume)
-        outcome = run_sweep(sweep, out, args.address, args.resume, args.shared_storage)
+        outcome = run_sweep(
+            sweep, out, args.address, args.resume, args.shared_storage, args.executor
+        )
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
     from mbtrpo.results import ResultsError

@@ -1,19 +1,27 @@
-"""Sweeps on Ray Tune: one trial per experiment, locally on this machine's cores or on a cluster.
+"""Sweeps: one trial per experiment, in worker processes on this machine or on Ray Tune.
 
-``run_sweep`` expands a sweep file into experiment configurations and runs each as a Ray Tune
-trial (``cpus_per_trial`` CPUs each). Every trial writes its own rows through the result store,
-atomically and under a run id derived from its configuration, so that:
+``run_sweep`` expands a sweep file into experiment configurations and runs each as a trial
+(``cpus_per_trial`` CPUs each), on one of two executors (:func:`choose_executor`):
 
-- a trial whose worker process dies is retried by Tune (``max_failures``) and its rows are
+- ``processes``, the default on one machine: a pool of plain worker processes
+  (:mod:`mbtrpo.process_sweep`); no Ray is started, which saves a short sweep a quarter of
+  its time on two cores (BENCHMARKS.md);
+- ``ray``: Ray Tune trials, on a local Ray or a cluster (``--address``, or ``RAY_ADDRESS``,
+  which ``ray job submit`` sets); chosen by default when the sweep asks for a cluster, live
+  tracking or GPUs.
+
+Every trial writes its own rows through the result store, atomically and under a run id
+derived from its configuration, so that on either executor:
+
+- a trial whose worker process dies is retried (``max_failures``) and its rows are
   neither lost nor duplicated (nothing is written until a run is complete);
 - a sweep whose driver was killed is finished by running it again with ``resume=True``: runs
   already in the store are not run again;
 - a trial that fails for good is recorded in ``runs`` with status ``failed`` and its error,
   and the other trials go on.
 
-With no address (and no ``RAY_ADDRESS``, which ``ray job submit`` sets), Ray starts on this
-machine with all its cores and no dashboard, every socket of it on 127.0.0.1; the results are the
-same in content either way.
+A local Ray (``--executor ray``, no address) starts with all this machine's cores and no
+dashboard, every socket of it on 127.0.0.1; the results are the same in content either way.
 
 ``out`` may be a prefix on object storage (``s3://bucket/prefix``, :mod:`mbtrpo.storage`). Ray
 Tune's own state (``storage_path``) then lives on the same URI, under ``out/_tune``, through
@@ -30,21 +38,20 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Literal
 
 from mbtrpo.config import ExperimentConfig
-from mbtrpo.progress import Progress
-from mbtrpo.records import Stage
+from mbtrpo.process_sweep import run_in_processes
 from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.storage import Location, is_remote
 from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
+from mbtrpo.sweep_reports import SweepLines, done_report, reporting_progress
 from mbtrpo.tracking import mlflow_store_problem, tune_callbacks
 from mbtrpo.trial import run_trial
 
-if TYPE_CHECKING:
-    from mbtrpo.learner import Evaluation
-    from mbtrpo.teacher import EpochMetrics
+Executor = Literal["auto", "ray", "processes"]
+EXECUTORS: tuple[Executor, ...] = ("auto", "ray", "processes")
 
 
 class SweepError(ValueError):
@@ -176,42 +183,13 @@ def _trial(params: dict[str, Any]) -> None:
     """One Tune trial: one experiment, its rows written through the result store."""
     from ray import tune
 
-    def on_epoch(metrics: EpochMetrics) -> None:
-        tune.report(
-            {
-                "stage": str(Stage.TEACHER),
-                "epoch": metrics.epoch,
-                "reward": metrics.reward,
-                "goals": metrics.goals,
-                "collisions": metrics.collisions,
-            }
-        )
-
-    def on_evaluation(evaluation: Evaluation) -> None:
-        tune.report(
-            {
-                "stage": str(Stage.LEARNER),
-                "learner_samples": evaluation.learner_samples,
-                "eval_return": evaluation.return_mean,
-                "eval_stochastic_return": evaluation.stochastic_return_mean,
-            }
-        )
-
     summary = run_trial(
         params["imports"],
         lambda: ExperimentConfig.model_validate_json(params["config"]),
         params["out"],
-        Progress(on_epoch, on_evaluation),
+        reporting_progress(tune.report),
     )
-    tune.report(
-        {
-            "stage": "done",
-            "status": summary.status,
-            "skipped": summary.skipped,
-            "goals_total": summary.goals,
-            "error": summary.error or "",
-        }
-    )
+    tune.report(done_report(summary))
 
 
 def _trial_name(trial: Any) -> str:
@@ -220,63 +198,41 @@ def _trial_name(trial: Any) -> str:
     return f"{config.task}/{config.method}/seed{config.seed}/{config.run_id()}"
 
 
-def _label(config: ExperimentConfig) -> str:
-    return f"{config.experiment}/{config.task}/{config.method}/seed{config.seed}"
-
-
 def _progress_callback(total: int) -> Any:
     """A Tune callback printing one line per trial event (the live view): start, every teacher
     epoch and learner evaluation, retry, end."""
     from ray import tune
 
+    lines = SweepLines(total)
+
+    def config_of(trial: Any) -> ExperimentConfig:
+        return ExperimentConfig.model_validate_json(trial.config["config"])
+
     class Lines(tune.Callback):
-        def __init__(self) -> None:
-            self.finished = 0
-
-        def _say(self, trial: Any, text: str) -> None:
-            config = ExperimentConfig.model_validate_json(trial.config["config"])
-            print(f"[{self.finished}/{total}] {_label(config)}: {text}", flush=True)
-
         def on_trial_start(
             self, iteration: int, trials: list[Any], trial: Any, **info: Any
         ) -> None:
-            self._say(trial, "started")
+            lines.started(config_of(trial))
 
         def on_trial_result(
             self, iteration: int, trials: list[Any], trial: Any, result: dict[str, Any], **info: Any
         ) -> None:
-            if result.get("stage") == str(Stage.TEACHER):
-                self._say(
-                    trial,
-                    f"epoch {result['epoch']}: reward {result['reward']:.0f}, "
-                    f"goals {result['goals']}, collisions {result['collisions']}",
-                )
-            elif result.get("stage") == str(Stage.LEARNER):
-                self._say(
-                    trial,
-                    f"{result['learner_samples']} TRPO steps: eval return "
-                    f"{result['eval_return']:.1f}",
-                )
+            lines.reported(config_of(trial), result)
 
         def on_trial_recover(
             self, iteration: int, trials: list[Any], trial: Any, **info: Any
         ) -> None:
-            self._say(trial, "worker failed; retrying")
+            lines.retrying(config_of(trial))
 
         def on_trial_complete(
             self, iteration: int, trials: list[Any], trial: Any, **info: Any
         ) -> None:
-            self.finished += 1
-            result = trial.last_result or {}
-            status = result.get("status", "?")
-            detail = f" ({result.get('error')})" if status == "failed" else ""
-            self._say(trial, f"{status}{detail}")
+            lines.completed(config_of(trial), trial.last_result or {})
 
         def on_trial_error(
             self, iteration: int, trials: list[Any], trial: Any, **info: Any
         ) -> None:
-            self.finished += 1
-            self._say(trial, "failed for good (worker kept dying)")
+            lines.gave_up(config_of(trial))
 
     return Lines()
 
@@ -309,9 +265,11 @@ def run_sweep(
     address: str | None = None,
     resume: bool = False,
     shared_storage: bool = False,
+    executor: Executor = "auto",
 ) -> SweepOutcome:
-    """Run every unfinished experiment of ``sweep`` as a Ray Tune trial; rows go to ``out``
-    (a local path or an object-storage URI)."""
+    """Run every unfinished experiment of ``sweep``; rows go to ``out`` (a local path or an
+    object-storage URI). ``executor``: see :func:`choose_executor`."""
+    chosen = choose_executor(executor, sweep, address)
     try:
         location = Location.of(out)
         out = str(location if location.remote else location.path.resolve())
@@ -326,30 +284,105 @@ def run_sweep(
         raise SweepError(problem)
     todo = plan(sweep, store, resume)
     skipped = len(sweep.configs) - len(todo)
+    if chosen == "processes":
+        _run_here(sweep, todo, store, out)
+    else:
+        _run_on_ray(sweep, todo, store, out, address, shared_storage)
+    runs = store.read("runs")
+    ids = {config.run_id() for config in sweep.configs}
+    mine = runs[runs["run_id"].isin(ids)]
+    ok = int((mine["status"] == "ok").sum())
+    return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
+
+
+def choose_executor(requested: Executor, sweep: Sweep, address: str | None) -> str:
+    """``ray`` or ``processes``: where a sweep's trials run.
+
+    ``processes`` (:mod:`mbtrpo.process_sweep`): a pool of plain worker processes on this
+    machine, one run per ``cpus_per_trial`` CPUs; no Ray is started. ``ray``: Ray Tune trials,
+    on a local Ray or the cluster at ``address`` (or ``RAY_ADDRESS``, which ``ray job submit``
+    sets). ``auto`` is ``processes`` unless the sweep needs Ray: a cluster to join, live
+    ``tracking`` (Tune's callbacks) or ``gpus_per_trial`` (Ray gives each trial its GPUs).
+    Raises :class:`SweepError` for ``processes`` with any of these.
+    """
+    address = address or os.environ.get("RAY_ADDRESS")
+    needs_ray = []
+    if address:
+        needs_ray.append(f"the Ray cluster at {address} (--address or RAY_ADDRESS)")
+    if sweep.tracking:
+        needs_ray.append(f"tracking: {', '.join(sweep.tracking)} (Ray Tune's callbacks)")
+    if sweep.gpus_per_trial > 0:
+        needs_ray.append(f"gpus_per_trial {sweep.gpus_per_trial:g} (Ray assigns the GPUs)")
+    if requested == "processes" and needs_ray:
+        raise SweepError(f"--executor processes cannot run {needs_ray[0]}; use --executor ray")
+    if requested == "ray" or (requested == "auto" and needs_ray):
+        return "ray"
+    return "processes"
+
+
+def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str) -> None:
+    """Run ``todo`` in worker processes on this machine, as many at a time as a local Ray would."""
+    cores = os.cpu_count() or 1
+    if sweep.cpus_per_trial > cores:
+        raise SweepError(
+            f"cpus_per_trial {sweep.cpus_per_trial:g}: this machine has {cores} CPUs; "
+            "no run could start"
+        )
+    workers = min(len(todo), max(1, int(cores // sweep.cpus_per_trial)))
+    where = f"in {workers} worker processes here (no Ray)" if todo else "(nothing to start)"
+    print(
+        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
+        f"already finished, {len(todo)} to run {where}; results in {out}",
+        flush=True,
+    )
+    if not todo:
+        return
+    store.initialise()
+    # What a Ray trial of cpus_per_trial CPUs and no GPU gets: that many OpenMP threads (unless
+    # set), and no GPU in sight (device auto is then the CPU, as on Ray).
+    threads = str(max(1, int(sweep.cpus_per_trial)))
+    env = {"OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", threads)}
+    env["CUDA_VISIBLE_DEVICES"] = ""
+    gave_up = run_in_processes(
+        todo, sweep.imports, out, workers, sweep.max_failures, env, SweepLines(len(todo))
+    )
+    for failure in gave_up:
+        config = failure.config
+        if not store.is_finished(config.task, config.method, config.run_id()):
+            from mbtrpo.pipeline import record_failure  # torch: the driver imports it only here
+
+            record_failure(config, store, failure.why)
+
+
+def _run_on_ray(
+    sweep: Sweep,
+    todo: list[ExperimentConfig],
+    store: ResultStore,
+    out: str,
+    address: str | None,
+    shared_storage: bool,
+) -> None:
+    """Run ``todo`` as Ray Tune trials, on a local Ray or the cluster at ``address``."""
     # A resume with nothing left to run starts no Ray (20-40 s of start-up and shut-down here).
     where = connect(address) if todo else "not started: nothing to run"
     if todo:
         check_storage(out, local=where == "local" or shared_storage)
         check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
     print(
-        f"sweep {sweep.name}: {len(sweep.configs)} runs, {skipped} already finished, "
-        f"{len(todo)} to run on Ray ({where}); results in {out}",
+        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
+        f"already finished, {len(todo)} to run on Ray ({where}); results in {out}",
         flush=True,
     )
-    if todo:
-        store.initialise()  # before Tune writes its state under out/_tune
-        _fit(sweep, todo, store, out, reuse_workers=_one_node(where))
-        if where == "local":
-            import ray
+    if not todo:
+        return
+    store.initialise()  # before Tune writes its state under out/_tune
+    _fit(sweep, todo, store, out, reuse_workers=_one_node(where))
+    if where == "local":
+        import ray
 
-            # Now rather than at exit: Ray's exit hook first sleeps 0.5 s for log lines that
-            # this driver does not print (log_to_driver=False).
-            ray.shutdown()
-    runs = store.read("runs")
-    ids = {config.run_id() for config in sweep.configs}
-    mine = runs[runs["run_id"].isin(ids)]
-    ok = int((mine["status"] == "ok").sum())
-    return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
+        # Now rather than at exit: Ray's exit hook first sleeps 0.5 s for log lines that
+        # this driver does not print (log_to_driver=False).
+        ray.shutdown()
 
 
 def _one_node(where: str) -> bool:

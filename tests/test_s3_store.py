@@ -232,7 +232,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
         [{"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"], "seeds": [0]}],
     )
     uri = f"s3://{bucket}/sweep"
-    first = _cli("sweep", str(path), "--out", uri)
+    first = _cli("sweep", str(path), "--out", uri, "--executor", "ray")
     assert first.returncode == 0, first.stdout + first.stderr
     assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
     runs = _frame(endpoint, uri, "runs")
@@ -241,7 +241,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
     keys = _keys(endpoint, f"{bucket}/sweep")
     assert any(k.startswith(f"{bucket}/sweep/_tune/") for k in keys)  # Tune's state beside
 
-    again = _cli("sweep", str(path), "--out", uri, "--resume")
+    again = _cli("sweep", str(path), "--out", uri, "--resume", "--executor", "ray")
     assert again.returncode == 0, again.stdout + again.stderr
     assert "2 already finished, 0 to run on Ray (not started: nothing to run)" in again.stdout
     assert len(_frame(endpoint, uri, "runs")) == 2
@@ -256,6 +256,25 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
     assert {f"{bucket}/sweep/report/report.md", f"{bucket}/sweep/report/table1.md"} <= report
     with _s3(endpoint).open_input_stream(f"{bucket}/sweep/report/report.md") as stream:
         assert f"Results directory `{uri}`: 2 finished runs" in stream.read().decode()
+
+
+def test_a_sweep_in_worker_processes_writes_to_s3(
+    endpoint: str, bucket: str, tmp_path: Path
+) -> None:
+    # The default executor on one machine: its spawned workers reach the store through the
+    # AWS variables they inherit, and no Tune state is written.
+    path = write_sweep(
+        tmp_path / "s3local.yaml",
+        [{"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0, 1]}],
+    )
+    uri = f"s3://{bucket}/local"
+    first = _cli("sweep", str(path), "--out", uri)
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert "in 2 worker processes here (no Ray)" in first.stdout
+    assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
+    runs = _frame(endpoint, uri, "runs")
+    assert len(runs) == 2 and (runs["status"] == "ok").all() and runs["run_id"].is_unique
+    assert not any("/_tune/" in key for key in _keys(endpoint, f"{bucket}/local"))
 
 
 @pytest.mark.parametrize(

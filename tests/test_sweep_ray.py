@@ -137,7 +137,9 @@ def _sweep_sampling_sockets(
 def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> None:
     path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
     out = tmp_path / "out"
-    code, output, seen = _sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
+    code, output, seen = _sweep_sampling_sockets(
+        tmp_path, str(path), "--out", str(out), "--executor", "ray"
+    )
     assert code == 0, output[-3000:]
     commands = " ".join(seen.values())
     for server in ("gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent", "ImplicitFunc"):
@@ -168,9 +170,9 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
         swept, single = (_rows(store / table) for store in (out, alone.root))
         pd.testing.assert_frame_equal(swept, single)
 
-    again = _sweep(str(path), "--out", str(out))
+    again = _sweep(str(path), "--out", str(out), "--executor", "ray")
     assert again.returncode == 2 and "pass --resume" in again.stderr
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    resumed = _sweep(str(path), "--out", str(out), "--resume", "--executor", "ray")
     assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
     assert "Ray (not started: nothing to run)" in resumed.stdout  # a no-op resume starts no Ray
     _assert_complete(out, 4)
@@ -287,7 +289,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     path = _long_planner_sweep(tmp_path / "kill.yaml", base_epochs)
     out = tmp_path / "out"
     driver = subprocess.Popen(
-        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--executor", "ray"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -316,7 +318,7 @@ def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
     path = write_sweep(tmp_path / "driver.yaml", [{**PLANNERS, "seeds": [0, 1, 2]}])
     out = tmp_path / "out"
     driver = subprocess.Popen(
-        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--executor", "ray"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         cwd=REPO,

@@ -1,0 +1,258 @@
+"""A sweep's runs in a pool of plain worker processes on this machine: no Ray, no Tune.
+
+``mbtrpo sweep`` runs here when it runs on one machine (no ``--address``, no ``RAY_ADDRESS``;
+see :func:`mbtrpo.sweep.choose_executor`). A local Ray costs a sweep about 9 s of start-up and
+17 s of the two cores in its own processes and threads (BENCHMARKS.md); this pool costs what the
+runs cost plus each worker's Python and torch imports.
+
+It keeps the guarantees of the Ray path, because they live in the result store, not in Ray:
+
+- each worker is a fresh ``spawn`` process that runs one run at a time and then the next one
+  it is given (as Tune's ``reuse_actors``); every run seeds itself and rebuilds its state, so
+  the rows are those of the run alone;
+- a run's rows are written whole once it is finished, so a worker that dies mid-run (killed,
+  out of memory) leaves nothing, and the run is given to a new worker, up to ``max_failures``
+  times; a run whose worker keeps dying is recorded ``failed`` with why;
+- a driver that dies takes its workers with it (each one exits when its parent is gone), so
+  ``--resume`` finds only finished runs.
+
+The driver and a worker speak over one pipe each. Driver to worker: ``(index, config JSON)``,
+or ``None`` to stop. Worker to driver: ``(kind, index, payload)``, kind ``started``,
+``report`` (a :mod:`mbtrpo.sweep_reports` dict), ``done`` (its last report) or ``error`` (the
+trial could not run: an exception outside the run itself, one line).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from multiprocessing.process import BaseProcess
+from typing import Any
+
+from mbtrpo.config import ExperimentConfig
+from mbtrpo.sweep_reports import Report, SweepLines, done_report, reporting_progress
+from mbtrpo.trial import run_trial
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    conn: Connection
+    job: int | None = None
+    """The index (into the runs to do) of the run it is running, None when idle."""
+
+
+@dataclass(frozen=True)
+class GaveUp:
+    """A run the pool stopped retrying, and why (for its ``failed`` row)."""
+
+    config: ExperimentConfig
+    why: str
+
+
+def run_in_processes(
+    todo: list[ExperimentConfig],
+    imports: list[str],
+    out: str,
+    workers: int,
+    max_failures: int,
+    worker_env: dict[str, str],
+    lines: SweepLines,
+) -> list[GaveUp]:
+    """Run ``todo`` in up to ``workers`` worker processes; returns the runs given up on.
+
+    Args:
+        todo: the runs, started in this order.
+        imports: modules or files that register the sweep's tasks, imported by every worker.
+        out: the result store (a path or an object-storage URI) every worker writes to.
+        workers: how many runs at a time.
+        max_failures: how many times a run is retried after its trial failed (its worker died
+            or raised outside the run).
+        worker_env: variables set in each worker before it imports anything else (threads,
+            visible GPUs).
+        lines: the live view, a line per trial event.
+    """
+    pool = _Pool(todo, imports, out, max_failures, worker_env, lines)
+    try:
+        pool.run(workers)
+    finally:
+        pool.stop()
+    return pool.gave_up
+
+
+class _Pool:
+    def __init__(
+        self,
+        todo: list[ExperimentConfig],
+        imports: list[str],
+        out: str,
+        max_failures: int,
+        worker_env: dict[str, str],
+        lines: SweepLines,
+    ) -> None:
+        self.todo = todo
+        self.imports = imports
+        self.out = out
+        self.max_failures = max_failures
+        self.worker_env = worker_env
+        self.lines = lines
+        self.pending = deque(range(len(todo)))
+        self.failures = [0] * len(todo)
+        self.workers: list[_Worker] = []
+        self.gave_up: list[GaveUp] = []
+        # spawn, not fork: a fresh interpreter per worker, as on Ray (fork would copy the
+        # driver's threads and locks), the same on Linux and macOS.
+        self.context = multiprocessing.get_context("spawn")
+
+    def run(self, slots: int) -> None:
+        while self.pending or self.workers:
+            while self.pending and len(self.workers) < slots:
+                worker = self._start()
+                self._give(worker, self.pending.popleft())
+            ready = set(
+                wait([w.conn for w in self.workers] + [w.process.sentinel for w in self.workers])
+            )
+            for worker in list(self.workers):
+                if worker.conn in ready or worker.process.sentinel in ready:
+                    self._serve(worker)
+
+    def _start(self) -> _Worker:
+        ours, theirs = self.context.Pipe()
+        process = self.context.Process(
+            target=work,
+            args=(theirs, self.imports, self.out, self.worker_env),
+            name="mbtrpo-sweep-worker",
+        )
+        process.start()
+        theirs.close()  # the worker's end lives in the worker alone: its death ends our reads
+        worker = _Worker(process, ours)
+        self.workers.append(worker)
+        return worker
+
+    def _give(self, worker: _Worker, index: int) -> None:
+        worker.job = index
+        worker.conn.send((index, self.todo[index].model_dump_json()))
+
+    def _serve(self, worker: _Worker) -> None:
+        """Read everything ``worker`` sent; if it has exited (or closed its end), retire it."""
+        closed = False
+        while not closed and worker.conn.poll():
+            try:
+                kind, index, payload = worker.conn.recv()
+            except (EOFError, OSError):
+                closed = True
+                break
+            self._handle(worker, kind, index, payload)
+        if closed or not worker.process.is_alive():
+            worker.process.join(timeout=10)
+            if worker.process.is_alive():  # closed its end but lives on: not one of ours
+                worker.process.kill()
+                worker.process.join()
+            worker.conn.close()
+            self.workers.remove(worker)
+            if worker.job is not None:
+                self._failed(worker.job, f"worker died, exit code {worker.process.exitcode}")
+
+    def _handle(self, worker: _Worker, kind: str, index: int, payload: Any) -> None:
+        config = self.todo[index]
+        if kind == "started":
+            self.lines.started(config)
+        elif kind == "report":
+            self.lines.reported(config, payload)
+        elif kind in ("done", "error"):
+            worker.job = None
+            if kind == "done":
+                self.lines.completed(config, payload)
+            else:
+                self._failed(index, payload)
+            if self.pending:
+                self._give(worker, self.pending.popleft())
+            else:
+                worker.conn.send(None)  # nothing left: it exits, and _serve retires it
+
+    def _failed(self, index: int, why: str) -> None:
+        """The trial of run ``index`` failed, ``why`` in one line: retry it or give it up. (A
+        run that raises is not a failed trial: the run records itself ``failed``.)"""
+        config = self.todo[index]
+        self.failures[index] += 1
+        if self.failures[index] <= self.max_failures:
+            self.lines.retrying(config, why)
+            self.pending.appendleft(index)
+        else:
+            self.lines.gave_up(config, why)
+            self.gave_up.append(GaveUp(config, f"trial failed for good: {why}"))
+
+    def stop(self) -> None:
+        """End every worker still running (an interrupted sweep): their runs write nothing."""
+        for worker in self.workers:
+            if worker.process.is_alive():
+                worker.process.kill()
+        for worker in self.workers:
+            worker.process.join()
+            worker.conn.close()
+        self.workers.clear()
+
+
+def work(conn: Connection, imports: list[str], out: str, env: dict[str, str]) -> None:
+    """A worker process: run each run it is given, reporting down ``conn``, until told to stop."""
+    os.environ.update(env)  # before torch is imported (by the first run)
+    # Ctrl-C reaches the whole process group; the driver decides what happens to the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+
+    def send(message: tuple[str, int, Any]) -> None:
+        try:
+            conn.send(message)
+        except OSError:  # the driver is gone: stop now, before this run writes anything
+            os._exit(1)
+
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        index, config_json = job
+        send(("started", index, None))
+        send(_run_one(index, config_json, imports, out, send))
+
+
+def _run_one(
+    index: int,
+    config_json: str,
+    imports: list[str],
+    out: str,
+    send: Callable[[tuple[str, int, Any]], None],
+) -> tuple[str, int, Any]:
+    """Run run ``index`` in this worker, sending its reports; returns the last message."""
+
+    def report(report: Report) -> None:
+        send(("report", index, report))
+
+    try:
+        summary = run_trial(
+            imports,
+            lambda: ExperimentConfig.model_validate_json(config_json),
+            out,
+            reporting_progress(report),
+        )
+    except Exception as error:  # the run itself records its own errors; this is the rest
+        lines = f"{type(error).__name__}: {error}".strip().splitlines()
+        return ("error", index, (lines[-1] if lines else type(error).__name__)[:500])
+    return ("done", index, done_report(summary))
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    """Exit the worker, writing nothing more, once the driver that started it has died."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)

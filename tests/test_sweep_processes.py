@@ -1,0 +1,257 @@
+"""Sweeps in worker processes on this machine (the default executor): no Ray, the same rows and
+the same guarantees as on Ray (tests/test_sweep_ray.py), and the executor's choice."""
+
+import contextlib
+import os
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import psutil
+import pytest
+
+from mbtrpo.cli import main
+from mbtrpo.pipeline import run_experiment
+from mbtrpo.results import ResultStore
+from mbtrpo.sweep import SweepError, choose_executor
+from mbtrpo.sweep_file import Sweep, load_sweep
+from tests.sweep_helpers import REPO, table_counts, write_sweep
+from tests.test_sweep_ray import (
+    PLANNERS,
+    PYTHON,
+    _assert_complete,
+    _kill_tree,
+    _long_planner_sweep,
+    _rows,
+    _sweep,
+    _sweep_sampling_sockets,
+)
+
+
+def _workers(driver_pid: int) -> list[psutil.Process]:
+    """The worker processes this sweep's driver spawned (multiprocessing's spawn children)."""
+    try:
+        children = psutil.Process(driver_pid).children()
+    except psutil.NoSuchProcess:
+        return []
+    found = []
+    for child in children:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            if "spawn_main" in " ".join(child.cmdline()):
+                found.append(child)
+    return found
+
+
+class _Lines(threading.Thread):
+    """Reads a driver's stdout as it comes; ``seen(text)`` waits for a line containing it."""
+
+    def __init__(self, driver: subprocess.Popen[str]) -> None:
+        super().__init__(daemon=True)
+        self.driver = driver
+        self.lines: list[str] = []
+        self.start()
+
+    def run(self) -> None:
+        assert self.driver.stdout is not None
+        for line in self.driver.stdout:
+            self.lines.append(line)
+
+    def seen(self, text: str, timeout: float) -> bool:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if any(text in line for line in self.lines):
+                return True
+            time.sleep(0.1)
+        return False
+
+    @property
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def _start(path: Path, out: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+
+
+def test_a_local_sweep_runs_in_worker_processes_without_ray(tmp_path: Path) -> None:
+    path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
+    out = tmp_path / "out"
+    code, output, seen = _sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
+    assert code == 0, output[-3000:]
+    assert "4 to run in 2 worker processes here (no Ray)" in output
+    assert not seen, seen  # no Ray (nor anything else) listening: the workers use pipes
+    assert output.count(": started") == 4  # a line per trial
+    assert output.count(": epoch 2: reward") == 4  # a line per teacher epoch
+    assert "4 ok, 0 failed" in output
+    _assert_complete(out, 4)
+    runs = pd.read_parquet(out / "runs")
+    assert runs["node_id"].isna().all()  # no Ray node ran them
+    assert not (out / "_tune").exists()
+
+    # Two workers ran two runs each; each run is still what it is alone.
+    alone = ResultStore.open(tmp_path / "alone")
+    for config in load_sweep(path).configs:
+        run_experiment(config, alone)
+    for table in ("curves", "episodes"):
+        pd.testing.assert_frame_equal(_rows(out / table), _rows(alone.root / table))
+
+    again = _sweep(str(path), "--out", str(out))
+    assert again.returncode == 2 and "pass --resume" in again.stderr
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert "4 already finished, 0 to run (nothing to start)" in resumed.stdout
+    _assert_complete(out, 4)
+
+
+def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
+    epochs = 40  # about 13 s a run here: the kill lands well inside it
+    path = _long_planner_sweep(tmp_path / "kill.yaml", epochs)
+    out = tmp_path / "out"
+    driver = _start(path, out)
+    try:
+        lines = _Lines(driver)
+        assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
+        victims = _workers(driver.pid)
+        assert len(victims) == 2, victims  # both runs are under way, one per worker
+        victims[0].kill()
+        driver.wait(timeout=480)
+        lines.join(timeout=30)
+    finally:
+        _kill_tree(driver.pid)
+    assert driver.returncode == 0, lines.text[-3000:]
+    assert "worker failed (worker died, exit code -9); retrying" in lines.text
+    _assert_complete(out, 2, epochs=epochs)
+
+
+def test_a_run_whose_worker_keeps_dying_is_recorded_failed_and_the_others_go_on(
+    tmp_path: Path,
+) -> None:
+    path = write_sweep(
+        tmp_path / "dying.yaml",
+        [
+            {"tasks": ["dying"], "methods": ["rs-planner"], "seeds": [0]},
+            {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]},
+        ],
+        imports=[str(REPO / "tests" / "fixtures" / "dying_task.py")],
+        max_failures=1,
+    )
+    out = tmp_path / "out"
+    finished = _sweep(str(path), "--out", str(out))
+    assert finished.returncode == 1, finished.stdout + finished.stderr
+    died = "worker died, exit code -9"
+    assert finished.stdout.count(f"dying/rs-planner/seed0: worker failed ({died}); retrying") == 1
+    assert f"dying/rs-planner/seed0: failed for good ({died})" in finished.stdout
+    assert "1 ok, 1 failed" in finished.stdout
+    runs = pd.read_parquet(out / "runs").set_index("task")
+    assert runs.loc["pothole", "status"] == "ok"
+    assert runs.loc["dying", "status"] == "failed"
+    assert runs.loc["dying", "error"] == f"trial failed for good: {died}"
+    assert (table_counts(out)["runs"] == 1).all()
+
+
+def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path: Path) -> None:
+    path = write_sweep(tmp_path / "driver.yaml", [{**PLANNERS, "seeds": [0, 1, 2]}])
+    out = tmp_path / "out"
+    driver = _start(path, out)
+    workers: list[psutil.Process] = []
+    try:
+        lines = _Lines(driver)
+        assert lines.seen(": ok", timeout=240), lines.text[-2000:]
+        workers = _workers(driver.pid)
+        assert workers
+        driver.kill()  # the driver alone, as a kill -9 of it would: not its process group
+        driver.wait(timeout=30)
+        _, alive = psutil.wait_procs(workers, timeout=20)
+        assert not alive, alive  # each worker saw its parent die and exited
+    finally:
+        for worker in workers:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                worker.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(driver.pid, signal.SIGKILL)
+    done_before = len(table_counts(out)["runs"])
+    assert 1 <= done_before < 6
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    assert f"{done_before} already finished, {6 - done_before} to run in" in resumed.stdout
+    _assert_complete(out, 6)
+
+
+def test_a_worker_between_two_reports_exits_when_its_driver_dies(tmp_path: Path) -> None:
+    # A worker that reports finds a dead driver at its next report; this one is inside a run
+    # that reports nothing for ten minutes, so only its watch on its parent can end it.
+    path = write_sweep(
+        tmp_path / "stuck.yaml",
+        [{"tasks": ["stuck"], "methods": ["rs-planner"], "seeds": [0]}],
+        imports=[str(REPO / "tests" / "fixtures" / "stuck_task.py")],
+    )
+    out = tmp_path / "out"
+    driver = _start(path, out)
+    workers: list[psutil.Process] = []
+    try:
+        lines = _Lines(driver)
+        assert lines.seen("stuck/rs-planner/seed0: started", timeout=120), lines.text[-2000:]
+        workers = _workers(driver.pid)
+        assert len(workers) == 1
+        driver.kill()
+        driver.wait(timeout=30)
+        _, alive = psutil.wait_procs(workers, timeout=10)
+        assert not alive, alive
+    finally:
+        for worker in workers:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                worker.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(driver.pid, signal.SIGKILL)
+    assert not (out / "runs").exists() or not list((out / "runs").rglob("*.parquet"))
+
+
+def _tiny_sweep(tmp_path: Path, **extra: object) -> Sweep:
+    return load_sweep(write_sweep(tmp_path / "tiny.yaml", [{**PLANNERS, "seeds": [0]}], **extra))
+
+
+def test_auto_runs_here_unless_the_sweep_needs_ray(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    plain = _tiny_sweep(tmp_path)
+    assert choose_executor("auto", plain, None) == "processes"
+    assert choose_executor("ray", plain, None) == "ray"
+    assert choose_executor("auto", plain, "10.0.0.1:6379") == "ray"
+    assert choose_executor("auto", _tiny_sweep(tmp_path, tracking=["tensorboard"]), None) == "ray"
+    assert choose_executor("auto", _tiny_sweep(tmp_path, gpus_per_trial=0.5), None) == "ray"
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:6379")  # as `ray job submit` sets it
+    assert choose_executor("auto", plain, None) == "ray"
+    with pytest.raises(SweepError, match=r"cannot run the Ray cluster at 127\.0\.0\.1:6379"):
+        choose_executor("processes", plain, None)
+
+
+@pytest.mark.parametrize(
+    ("extra", "args", "message"),
+    [
+        ({}, ["--address", "127.0.0.1:1"], "--executor processes cannot run the Ray cluster"),
+        ({"tracking": ["mlflow"]}, [], "--executor processes cannot run tracking: mlflow"),
+        ({"gpus_per_trial": 1}, [], "--executor processes cannot run gpus_per_trial 1"),
+        ({"cpus_per_trial": 4096}, [], "cpus_per_trial 4096: this machine has"),
+    ],
+)
+def test_what_processes_cannot_run_is_one_line_and_exit_2_before_work(
+    tmp_path: Path, capsys, monkeypatch, extra: dict[str, object], args: list[str], message: str
+) -> None:
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    path = write_sweep(tmp_path / "bad.yaml", [{**PLANNERS, "seeds": [0]}], **extra)
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as stopped:
+        main(["sweep", str(path), "--out", str(out), "--executor", "processes", *args])
+    assert stopped.value.code == 2
+    error = capsys.readouterr().err.strip()
+    assert message in error and "\n" not in error, error
+    assert not out.exists()  # nothing written
