@@ -1,32 +1,35 @@
 """Parallel speed-up of `mbtrpo sweep` on two CPUs over the same runs one after another.
 
-Runs N independent Pothole planner experiments (different seeds) three ways in one invocation:
-through `mbtrpo sweep` on Ray with 2 CPUs (start-up included, as a user pays it), one after
-another in this process with `run_experiment`, and split over 2 plain processes (below).
-The sweep's wall time splits exactly into
+Runs N independent Pothole planner experiments (different seeds) four ways in one invocation:
+through `mbtrpo sweep` with its default executor on one machine (worker processes, no Ray),
+through `mbtrpo sweep --executor ray` (a local Ray with 2 CPUs), one after another in this
+process with `run_experiment`, and split over 2 bare processes (below). Start-up is included,
+as a user pays it. Each sweep's wall time splits exactly into
 
     parallel_s = startup_s + sequential_s / cpus + per_trial_overhead_s * runs / cpus + teardown_s
 
-- ``startup_s``: from launching `mbtrpo sweep` to its first trial starting (Python and Ray
-  start-up, Tune's set-up);
+- ``startup_s``: from launching `mbtrpo sweep` to its first trial starting (Python start-up;
+  on Ray also Ray's start-up and Tune's set-up);
 - ``per_trial_overhead_s``: what each trial costs beyond its run alone in a warm process (its
-  worker's start-up and imports, Tune's bookkeeping, two runs sharing caches and memory bus),
-  from the span between the first trial's start and the last one's end;
+  worker's start-up and imports, the executor's bookkeeping, two runs sharing caches and memory
+  bus), from the span between the first trial's start and the last one's end;
 - ``teardown_s``: from the last trial's end to the sweep's exit (summary, Ray shutdown).
 
-It also prints the CPU seconds of each kind of process of the sweep (sampled with psutil).
+The default executor's numbers are ``parallel_s``, ``startup_s``, ``per_trial_overhead_s``,
+``teardown_s`` and ``ratio_parallel_over_sequential`` (target <= 0.55 on 2 cores); Ray's the
+same names with a ``ray_`` prefix. It also prints the CPU seconds of each kind of process of
+each sweep (sampled with psutil).
 
-A third measurement, ``bare_parallel_s``, is the floor any process-parallel sweep has on this
-machine: the same runs split over 2 plain Python processes started together (each imports
-the pipeline and runs its share one after another; no Ray, no Tune). Its ratio to the
-sequential time is what the hardware allows (two runs sharing caches and the memory bus, each
-process's imports); ``ray_overhead_s`` = ``parallel_s`` - ``bare_parallel_s`` is what Ray and
-Tune add on top. The last line is a JSON object with these and
-``ratio_parallel_over_sequential`` (target <= 0.55 on 2 cores). ``--warm-head`` runs the
-sweep against a Ray head this script starts beforehand (on 127.0.0.1, in its own session,
-killed at the end), as a user who keeps a head up between sweeps.
+``bare_parallel_s`` is the floor any process-parallel sweep has on this machine: the same runs
+split over 2 plain Python processes started together (each imports the pipeline and runs its
+share one after another; no executor at all). Its ratio to the sequential time is what the
+hardware allows (two runs sharing caches and the memory bus, each process's imports);
+``ray_overhead_s`` = ``ray_parallel_s`` - ``bare_parallel_s`` is what Ray and Tune add on top.
+``--warm-head`` runs the Ray sweep against a Ray head this script starts beforehand (on
+127.0.0.1, in its own session, killed at the end), as a user who keeps a head up between
+sweeps; ``--no-ray`` leaves the Ray sweep out.
 
-    python benchmarks/sweep_scaling.py [--runs 4] [--epochs 4] [--warm-head]
+    python benchmarks/sweep_scaling.py [--runs 4] [--epochs 4] [--warm-head | --no-ray]
 
 (``--bare-worker SEEDS --out DIR`` is the bare floor's worker process, started by the script.)
 """
@@ -106,7 +109,8 @@ class TreeCpu(threading.Thread):
 
     def by_kind(self) -> list[tuple[str, int, float]]:
         """(kind of process, how many, CPU seconds), most CPU first."""
-        kinds = ["ImplicitFunc", "gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent"]
+        kinds = ["ImplicitFunc", "spawn_main", "resource_tracker", "gcs_server", "raylet"]
+        kinds += ["DashboardAgent", "RuntimeEnvAgent"]
         kinds += ["dashboard.py", "log_monitor.py", "monitor.py", "mbtrpo sweep"]
         count: dict[str, int] = {}
         seconds: dict[str, float] = {}
@@ -122,13 +126,23 @@ def own_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str]) -> SweepTimes:
-    """Run `mbtrpo sweep`, timing its progress lines as they come."""
+def timed_sweep(sweep_file: Path, out: Path, env: dict[str, str], executor: str) -> SweepTimes:
+    """Run `mbtrpo sweep --executor EXECUTOR`, timing its progress lines as they come."""
     started = time.perf_counter()
     first_start = last_end = None
     with tempfile.TemporaryFile("w+") as errors:
         process = subprocess.Popen(
-            [sys.executable, "-m", "mbtrpo", "sweep", str(sweep_file), "--out", str(out)],
+            [
+                sys.executable,
+                "-m",
+                "mbtrpo",
+                "sweep",
+                str(sweep_file),
+                "--out",
+                str(out),
+                "--executor",
+                executor,
+            ],
             stdout=subprocess.PIPE,
             stderr=errors,
             text=True,
@@ -254,15 +268,39 @@ def bare_parallel(seeds: list[int], epochs: int, scratch: Path) -> float:
     return time.perf_counter() - started
 
 
+def report_sweep(name: str, times: SweepTimes, cpu: bool) -> None:
+    """A sweep's wall time, each trial's span and (``cpu``) the CPU of each kind of process."""
+    print(f"{name}: {times.exit:.1f} s")
+    for label, (start, end) in times.trials.items():  # do trials overlap as they should?
+        print(f"  trial {label}: {start:6.1f} s -> {end:6.1f} s ({end - start:.1f} s)")
+    if cpu:
+        for kind, count, seconds in times.cpu.by_kind():
+            print(f"  CPU {seconds:6.1f} s in {count} process(es): {kind}")
+
+
+def split(times: SweepTimes, sequential: float, runs: int, prefix: str = "") -> dict[str, float]:
+    """A sweep's wall time split as the module's docstring says, and its ratio."""
+    trials_s = times.last_end - times.first_start
+    return {
+        f"{prefix}parallel_s": round(times.exit, 2),
+        f"{prefix}startup_s": round(times.first_start, 2),
+        f"{prefix}per_trial_overhead_s": round((trials_s - sequential / CPUS) * CPUS / runs, 2),
+        f"{prefix}teardown_s": round(times.exit - times.last_end, 2),
+        f"{prefix}ratio_parallel_over_sequential": round(times.exit / sequential, 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=4)
     parser.add_argument("--epochs", type=int, default=4)
-    parser.add_argument(
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument(
         "--warm-head",
         action="store_true",
-        help="run the sweep against a Ray head started beforehand (not timed)",
+        help="run the Ray sweep against a Ray head started beforehand (not timed)",
     )
+    which.add_argument("--no-ray", action="store_true", help="leave the Ray sweep out")
     parser.add_argument("--bare-worker", help=argparse.SUPPRESS)  # SEEDS: the floor's worker
     parser.add_argument("--out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -283,57 +321,50 @@ def main() -> None:
             )
         )
         env = {key: value for key, value in os.environ.items() if key != "RAY_ADDRESS"}
-        head = None
-        if args.warm_head:
-            head, env["RAY_ADDRESS"] = start_head(Path(scratch))
-        try:
-            times = timed_sweep(sweep_file, Path(scratch) / "parallel", env)
-        finally:
-            if head is not None:
-                stop_head(head)
-        parallel = times.exit
-        where = "a head started beforehand" if args.warm_head else "local Ray"
-        print(f"parallel (mbtrpo sweep, {where}, {CPUS} CPUs): {parallel:.1f} s")
-        for label, (start, end) in times.trials.items():  # do trials overlap as they should?
-            print(f"  trial {label}: {start:6.1f} s -> {end:6.1f} s ({end - start:.1f} s)")
-        if not args.warm_head:
-            for kind, count, seconds in times.cpu.by_kind():
-                print(f"  CPU {seconds:6.1f} s in {count} process(es): {kind}")
+        here = timed_sweep(sweep_file, Path(scratch) / "parallel", env, "processes")
+        report_sweep(f"parallel (mbtrpo sweep, worker processes, {CPUS} CPUs)", here, cpu=True)
+
+        ray_times = None
+        if not args.no_ray:
+            head = None
+            if args.warm_head:
+                head, env["RAY_ADDRESS"] = start_head(Path(scratch))
+            try:
+                ray_times = timed_sweep(sweep_file, Path(scratch) / "ray", env, "ray")
+            finally:
+                if head is not None:
+                    stop_head(head)
+            where = "a head started beforehand" if args.warm_head else "local Ray"
+            # (Not with --warm-head: the head's workers are not the sweep's children.)
+            report_sweep(f"parallel (mbtrpo sweep, {where})", ray_times, cpu=not args.warm_head)
 
         started, cpu_before = time.perf_counter(), own_cpu()
         run_seeds(seeds, args.epochs, Path(scratch) / "sequential")
         sequential, sequential_cpu = time.perf_counter() - started, own_cpu() - cpu_before
         print(f"sequential (one process): {sequential:.1f} s")
         bare = bare_parallel(seeds, args.epochs, Path(scratch))
-        print(f"bare parallel ({CPUS} plain processes, no Ray): {bare:.1f} s")
-    trials_s = times.last_end - times.first_start
-    print(
-        json.dumps(
-            {
-                "runs": args.runs,
-                "epochs": args.epochs,
-                "warm_head": args.warm_head,
-                "parallel_s": round(parallel, 2),
-                "sequential_s": round(sequential, 2),
-                "startup_s": round(times.first_start, 2),
-                "per_trial_overhead_s": round((trials_s - sequential / CPUS) * CPUS / args.runs, 2),
-                "teardown_s": round(times.exit - times.last_end, 2),
-                "ratio_parallel_over_sequential": round(parallel / sequential, 3),
-                "bare_parallel_s": round(bare, 2),
-                "ratio_bare_parallel_over_sequential": round(bare / sequential, 3),
-                "ray_overhead_s": round(parallel - bare, 2),
-                # CPU seconds: what the sweep costs beyond the runs, whatever else loads the
-                # machine (wall times stretch with other work; these barely do).
-                # (Not with --warm-head: the head's workers are not the sweep's children.)
-                "sweep_cpu_s": None if args.warm_head else round(times.cpu.total, 2),
-                "sequential_cpu_s": round(sequential_cpu, 2),
-                "overhead_cpu_s": (
-                    None if args.warm_head else round(times.cpu.total - sequential_cpu, 2)
-                ),
-                "load_average_1min": round(os.getloadavg()[0], 2),
-            }
+        print(f"bare parallel ({CPUS} plain processes, no executor): {bare:.1f} s")
+    result: dict[str, object] = {
+        "runs": args.runs,
+        "epochs": args.epochs,
+        **split(here, sequential, args.runs),
+        "sequential_s": round(sequential, 2),
+        "bare_parallel_s": round(bare, 2),
+        "ratio_bare_parallel_over_sequential": round(bare / sequential, 3),
+        # CPU seconds: what a sweep costs beyond the runs, whatever else loads the machine
+        # (wall times stretch with other work; these barely do).
+        "sweep_cpu_s": round(here.cpu.total, 2),
+        "sequential_cpu_s": round(sequential_cpu, 2),
+        "overhead_cpu_s": round(here.cpu.total - sequential_cpu, 2),
+    }
+    if ray_times is not None:
+        result |= {"warm_head": args.warm_head, **split(ray_times, sequential, args.runs, "ray_")}
+        result["ray_overhead_s"] = round(ray_times.exit - bare, 2)
+        result["ray_overhead_cpu_s"] = (
+            None if args.warm_head else round(ray_times.cpu.total - sequential_cpu, 2)
         )
-    )
+    result["load_average_1min"] = round(os.getloadavg()[0], 2)
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":
