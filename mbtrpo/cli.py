@@ -48,6 +48,7 @@ if TYPE_CHECKING:
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as the shell reports a Ctrl-C
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -382,6 +383,12 @@ def _sweep(args: argparse.Namespace) -> int:
         )
     except (SweepFileError, SweepError) as error:
         _fail(str(error))
+    except KeyboardInterrupt:  # Ctrl-C: the runs under way wrote nothing, the finished are kept
+        print(
+            "mbtrpo: sweep interrupted; its finished runs are kept: run it again with --resume",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     from mbtrpo.results import ResultsError
     from mbtrpo.storage import is_uri
 

@@ -24,6 +24,7 @@ trial could not run: an exception outside the run itself, one line).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -130,7 +131,16 @@ class _Pool:
             args=(theirs, self.imports, self.out, self.worker_env),
             name="mbtrpo-sweep-worker",
         )
-        process.start()
+        # Started with Ctrl-C ignored (inherited through exec, and kept by Python): the
+        # terminal's SIGINT reaches the whole process group, and what happens to the workers
+        # is the driver's to decide (it kills them; their runs write nothing).
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            process.start()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
         theirs.close()  # the worker's end lives in the worker alone: its death ends our reads
         worker = _Worker(process, ours)
         self.workers.append(worker)
@@ -138,7 +148,7 @@ class _Pool:
 
     def _give(self, worker: _Worker, index: int) -> None:
         worker.job = index
-        worker.conn.send((index, self.todo[index].model_dump_json()))
+        _send(worker, (index, self.todo[index].model_dump_json()))
 
     def _serve(self, worker: _Worker) -> None:
         """Read everything ``worker`` sent; if it has exited (or closed its end), retire it."""
@@ -175,7 +185,7 @@ class _Pool:
             if self.pending:
                 self._give(worker, self.pending.popleft())
             else:
-                worker.conn.send(None)  # nothing left: it exits, and _serve retires it
+                _send(worker, None)  # nothing left: it exits, and _serve retires it
 
     def _failed(self, index: int, why: str) -> None:
         """The trial of run ``index`` failed, ``why`` in one line: retry it or give it up. (A
@@ -200,11 +210,17 @@ class _Pool:
         self.workers.clear()
 
 
+def _send(worker: _Worker, message: tuple[int, str] | None) -> None:
+    """Send to a worker; one that has just died is retired (and its run retried) by _serve,
+    once its process's sentinel is ready."""
+    with contextlib.suppress(OSError):
+        worker.conn.send(message)
+
+
 def work(conn: Connection, imports: list[str], out: str, env: dict[str, str]) -> None:
     """A worker process: run each run it is given, reporting down ``conn``, until told to stop."""
     os.environ.update(env)  # before torch is imported (by the first run)
-    # Ctrl-C reaches the whole process group; the driver decides what happens to the workers.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (already, unless started off the main thread)
     parent = os.getppid()
     threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
 

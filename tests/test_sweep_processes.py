@@ -187,6 +187,34 @@ def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path:
     _assert_complete(out, 6)
 
 
+def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) -> None:
+    epochs = 40
+    path = _long_planner_sweep(tmp_path / "interrupt.yaml", epochs)
+    out = tmp_path / "out"
+    driver = _start(path, out)
+    workers: list[psutil.Process] = []
+    try:
+        lines = _Lines(driver)
+        assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
+        workers = _workers(driver.pid)
+        os.killpg(driver.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+        driver.wait(timeout=60)
+        lines.join(timeout=30)
+        _, alive = psutil.wait_procs(workers, timeout=20)
+        assert not alive, alive
+    finally:
+        _kill_tree(driver.pid)
+    assert driver.returncode == 130, lines.text[-3000:]
+    assert "Traceback" not in lines.text and "KeyboardInterrupt" not in lines.text, lines.text
+    assert lines.lines[-1] == (
+        "mbtrpo: sweep interrupted; its finished runs are kept: run it again with --resume\n"
+    )
+    assert not (out / "runs").exists() or not list((out / "runs").rglob("*.parquet"))
+    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    _assert_complete(out, 2, epochs=epochs)
+
+
 def test_a_worker_between_two_reports_exits_when_its_driver_dies(tmp_path: Path) -> None:
     # A worker that reports finds a dead driver at its next report; this one is inside a run
     # that reports nothing for ten minutes, so only its watch on its parent can end it.
