@@ -1,9 +1,10 @@
 """A sweep's runs in a pool of plain worker processes on this machine: no Ray, no Tune.
 
 ``mbtrpo sweep`` runs here when it runs on one machine (no ``--address``, no ``RAY_ADDRESS``;
-see :func:`mbtrpo.sweep.choose_executor`). A local Ray costs a sweep about 9 s of start-up and
-17 s of the two cores in its own processes and threads (BENCHMARKS.md); this pool costs what the
-runs cost plus each worker's Python and torch imports.
+see :func:`mbtrpo.sweep.choose_executor`). A local Ray costs a sweep about 7 s of start-up and
+25-29 CPU-seconds in its own processes and threads (BENCHMARKS.md); this pool costs what the
+runs cost plus each worker's Python and torch imports (a sweep's first run starts about 1 s
+after launch).
 
 It keeps the guarantees of the Ray path, because they live in the result store, not in Ray:
 
