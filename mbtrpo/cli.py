@@ -396,12 +396,19 @@ def _sweep(args: argparse.Namespace) -> int:
         print_summary(out if is_uri(out) else str(Path(out).resolve()), outcome)
     except ResultsError as error:
         print(f"mbtrpo: no summary: {_printable(str(error))}", file=sys.stderr)
+    unfinished = outcome.total - outcome.ok - outcome.failed
+    if unfinished:  # e.g. a Ctrl-C on Ray: Tune stops its trials and returns as if done
+        print(
+            f"mbtrpo: {unfinished} of the sweep's {outcome.total} runs did not finish; "
+            "run it again with --resume",
+            file=sys.stderr,
+        )
+        return EXIT_RUN_FAILED
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
 
 
 def _dry_run(sweep: Any, out: str, resume: bool) -> int:
     """List what a sweep would run and estimate its CPU time; writes nothing, starts no Ray."""
-    import os
 
     from mbtrpo.estimate import estimate_seconds, rates_from
     from mbtrpo.results import ResultsError, ResultStore
@@ -437,7 +444,9 @@ def _dry_run(sweep: Any, out: str, resume: bool) -> int:
     print("\n".join(rows))
     for source in sorted(sources):
         print(f"  rate: {source}")
-    cores = os.cpu_count() or 1
+    from mbtrpo.sweep import usable_cpus
+
+    cores = usable_cpus()
     slots = max(1, int(cores // sweep.cpus_per_trial))
     print(
         f"estimate: {total / 3600:.1f} CPU-hours, about {total / 3600 / slots:.1f} h here "

@@ -49,6 +49,8 @@ class _Worker:
     conn: Connection
     job: int | None = None
     """The index (into the runs to do) of the run it is running, None when idle."""
+    stopping: bool = False
+    """Told to stop (nothing left to run)."""
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,8 @@ def run_in_processes(
         workers: how many runs at a time.
         max_failures: how many times a run is retried after its trial failed (its worker died
             or raised outside the run).
-        worker_env: variables set in each worker before it imports anything else (threads,
-            visible GPUs).
+        worker_env: variables each worker starts with (threads, visible GPUs): in its
+            environment from the start, before numpy or torch size their thread pools.
         lines: the live view, a line per trial event.
     """
     pool = _Pool(todo, imports, out, max_failures, worker_env, lines)
@@ -129,19 +131,25 @@ class _Pool:
         ours, theirs = self.context.Pipe()
         process = self.context.Process(
             target=work,
-            args=(theirs, self.imports, self.out, self.worker_env),
+            args=(theirs, self.imports, self.out, os.getpid()),
             name="mbtrpo-sweep-worker",
         )
-        # Started with Ctrl-C ignored (inherited through exec, and kept by Python): the
-        # terminal's SIGINT reaches the whole process group, and what happens to the workers
-        # is the driver's to decide (it kills them; their runs write nothing).
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        # The worker's environment is copied from ours when it starts, and with it a blocked
+        # Ctrl-C: the terminal's SIGINT reaches the whole process group, and what happens to
+        # the workers is the driver's to decide (it kills them; their runs write nothing).
+        # Blocked rather than ignored here, so that a Ctrl-C meanwhile still reaches the driver.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        saved = {name: os.environ.get(name) for name in self.worker_env}
+        os.environ.update(self.worker_env)
         try:
             process.start()
         finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         theirs.close()  # the worker's end lives in the worker alone: its death ends our reads
         worker = _Worker(process, ours)
         self.workers.append(worker)
@@ -152,7 +160,8 @@ class _Pool:
         _send(worker, (index, self.todo[index].model_dump_json()))
 
     def _serve(self, worker: _Worker) -> None:
-        """Read everything ``worker`` sent; if it has exited (or closed its end), retire it."""
+        """Read everything ``worker`` sent; retire it if it has exited (or closed its end),
+        else give it the next run if it is idle."""
         closed = False
         while not closed and worker.conn.poll():
             try:
@@ -162,14 +171,25 @@ class _Pool:
                 break
             self._handle(worker, kind, index, payload)
         if closed or not worker.process.is_alive():
-            worker.process.join(timeout=10)
-            if worker.process.is_alive():  # closed its end but lives on: not one of ours
-                worker.process.kill()
-                worker.process.join()
-            worker.conn.close()
-            self.workers.remove(worker)
-            if worker.job is not None:
-                self._failed(worker.job, f"worker died, exit code {worker.process.exitcode}")
+            self._retire(worker)
+        elif worker.job is None and not worker.stopping:
+            # Only now, once it is known to be alive: a worker that died right after its
+            # last run is not charged with a run it never received.
+            if self.pending:
+                self._give(worker, self.pending.popleft())
+            else:
+                worker.stopping = True
+                _send(worker, None)  # nothing left: it exits, and is retired then
+
+    def _retire(self, worker: _Worker) -> None:
+        worker.process.join(timeout=10)
+        if worker.process.is_alive():  # closed its end but lives on: end it
+            worker.process.kill()
+            worker.process.join()
+        worker.conn.close()
+        self.workers.remove(worker)
+        if worker.job is not None:
+            self._failed(worker.job, f"worker died, exit code {worker.process.exitcode}")
 
     def _handle(self, worker: _Worker, kind: str, index: int, payload: Any) -> None:
         config = self.todo[index]
@@ -177,16 +197,12 @@ class _Pool:
             self.lines.started(config)
         elif kind == "report":
             self.lines.reported(config, payload)
-        elif kind in ("done", "error"):
+        elif kind == "done":
             worker.job = None
-            if kind == "done":
-                self.lines.completed(config, payload)
-            else:
-                self._failed(index, payload)
-            if self.pending:
-                self._give(worker, self.pending.popleft())
-            else:
-                _send(worker, None)  # nothing left: it exits, and _serve retires it
+            self.lines.completed(config, payload)
+        elif kind == "error":
+            worker.job = None
+            self._failed(index, payload)
 
     def _failed(self, index: int, why: str) -> None:
         """The trial of run ``index`` failed, ``why`` in one line: retry it or give it up. (A
@@ -218,12 +234,11 @@ def _send(worker: _Worker, message: tuple[int, str] | None) -> None:
         worker.conn.send(message)
 
 
-def work(conn: Connection, imports: list[str], out: str, env: dict[str, str]) -> None:
-    """A worker process: run each run it is given, reporting down ``conn``, until told to stop."""
-    os.environ.update(env)  # before torch is imported (by the first run)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (already, unless started off the main thread)
-    parent = os.getppid()
-    threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+def work(conn: Connection, imports: list[str], out: str, driver: int) -> None:
+    """A worker process: run each run it is given, reporting down ``conn``, until told to stop;
+    ``driver``: the process id of the driver that started it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's (blocked until now)
+    threading.Thread(target=_exit_when_orphaned, args=(driver,), daemon=True).start()
 
     def send(message: tuple[str, int, Any]) -> None:
         try:
@@ -268,8 +283,10 @@ def _run_one(
     return ("done", index, done_report(summary))
 
 
-def _exit_when_orphaned(parent: int) -> None:
-    """Exit the worker, writing nothing more, once the driver that started it has died."""
-    while os.getppid() == parent:
+def _exit_when_orphaned(driver: int) -> None:
+    """Exit the worker, writing nothing more, once the driver that started it has died (the
+    worker is then another process's child; a driver that died before this thread started is
+    caught too)."""
+    while os.getppid() == driver:
         time.sleep(0.5)
     os._exit(1)

@@ -81,7 +81,7 @@ def connect(address: str | None) -> str:
     _single_machine_mode()
     ray.init(
         address="local",
-        num_cpus=os.cpu_count() or 1,
+        num_cpus=usable_cpus(),
         include_dashboard=False,
         log_to_driver=False,
     )
@@ -320,10 +320,26 @@ def choose_executor(requested: Executor, sweep: Sweep, address: str | None) -> s
     return "processes"
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may use: its affinity mask, capped by a cgroup v2 CPU quota (a
+    container's ``--cpus``; ``os.cpu_count()`` counts the host's), at least 1."""
+    try:
+        count = len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS has no affinity masks
+        count = os.cpu_count() or 1
+    try:
+        quota, period = Path("/sys/fs/cgroup/cpu.max").read_text().split()
+        if quota != "max":
+            count = min(count, int(quota) // int(period))
+    except (OSError, ValueError):  # no cgroup v2 quota here
+        pass
+    return max(1, count)
+
+
 def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str) -> None:
     """Run ``todo`` in worker processes on this machine, as many at a time as a local Ray would."""
-    cores = os.cpu_count() or 1
-    if sweep.cpus_per_trial > cores:
+    cores = usable_cpus()
+    if todo and sweep.cpus_per_trial > cores:
         raise SweepError(
             f"cpus_per_trial {sweep.cpus_per_trial:g}: this machine has {cores} CPUs; "
             "no run could start"

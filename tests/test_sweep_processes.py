@@ -16,7 +16,7 @@ import pytest
 from mbtrpo.cli import main
 from mbtrpo.pipeline import run_experiment
 from mbtrpo.results import ResultStore
-from mbtrpo.sweep import SweepError, choose_executor
+from mbtrpo.sweep import SweepError, SweepOutcome, choose_executor, usable_cpus
 from mbtrpo.sweep_file import Sweep, load_sweep
 from tests.sweep_helpers import REPO, table_counts, write_sweep
 from tests.test_sweep_ray import (
@@ -88,7 +88,7 @@ def test_a_local_sweep_runs_in_worker_processes_without_ray(tmp_path: Path) -> N
     out = tmp_path / "out"
     code, output, seen = _sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
     assert code == 0, output[-3000:]
-    assert "4 to run in 2 worker processes here (no Ray)" in output
+    assert f"4 to run in {min(4, usable_cpus())} worker processes here (no Ray)" in output
     assert not seen, seen  # no Ray (nor anything else) listening: the workers use pipes
     assert output.count(": started") == 4  # a line per trial
     assert output.count(": epoch 2: reward") == 4  # a line per teacher epoch
@@ -122,7 +122,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
         lines = _Lines(driver)
         assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
         victims = _workers(driver.pid)
-        assert len(victims) == 2, victims  # both runs are under way, one per worker
+        assert len(victims) == min(2, usable_cpus()), victims  # a worker per run under way
         victims[0].kill()
         driver.wait(timeout=480)
         lines.join(timeout=30)
@@ -157,6 +157,42 @@ def test_a_run_whose_worker_keeps_dying_is_recorded_failed_and_the_others_go_on(
     assert runs.loc["dying", "status"] == "failed"
     assert runs.loc["dying", "error"] == f"trial failed for good: {died}"
     assert (table_counts(out)["runs"] == 1).all()
+
+
+@pytest.mark.parametrize("max_failures", [0, 1])
+def test_a_trial_that_fails_outside_its_run_is_retried_then_recorded(
+    tmp_path: Path, max_failures: int
+) -> None:
+    path = write_sweep(
+        tmp_path / "refusing.yaml",
+        [{"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]}],
+        imports=[str(REPO / "tests" / "fixtures" / "worker_only_failure.py")],
+        max_failures=max_failures,
+    )
+    out = tmp_path / "out"
+    finished = _sweep(str(path), "--out", str(out))
+    assert finished.returncode == 1, finished.stdout + finished.stderr
+    assert finished.stdout.count("; retrying") == max_failures
+    assert finished.stdout.count("pothole/rs-planner/seed0: failed for good (") == 1
+    assert "0 ok, 1 failed" in finished.stdout
+    runs = pd.read_parquet(out / "runs")
+    assert len(runs) == 1 and runs.loc[0, "status"] == "failed"
+    assert runs.loc[0, "error"].startswith("trial failed for good: ")
+    assert "this module refuses to load in a sweep worker" in runs.loc[0, "error"]
+
+
+def test_runs_that_did_not_finish_are_named_and_exit_1(tmp_path: Path, capsys, monkeypatch) -> None:
+    # On Ray a Ctrl-C makes Tune stop its trials and return as if it were done.
+    path = write_sweep(tmp_path / "cut.yaml", [{**PLANNERS, "seeds": [0]}])
+    monkeypatch.setattr(
+        "mbtrpo.sweep.run_sweep",
+        lambda *args: SweepOutcome(total=3, ran=3, skipped=0, ok=1, failed=0),
+    )
+    monkeypatch.setattr("mbtrpo.sweep.print_summary", lambda *args: None)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
+    assert capsys.readouterr().err == (
+        "mbtrpo: 2 of the sweep's 3 runs did not finish; run it again with --resume\n"
+    )
 
 
 def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path: Path) -> None:
@@ -197,6 +233,7 @@ def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) 
         lines = _Lines(driver)
         assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
         workers = _workers(driver.pid)
+        assert len(workers) == min(2, usable_cpus()), workers
         os.killpg(driver.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
         driver.wait(timeout=60)
         lines.join(timeout=30)
