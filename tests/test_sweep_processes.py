@@ -123,6 +123,11 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
         assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
         victims = _workers(driver.pid)
         assert len(victims) == min(2, usable_cpus()), victims  # a worker per run under way
+        # What a one-CPU Ray trial gets, in the environment the worker started with (before
+        # numpy or torch sized a thread pool): one OpenMP thread, no GPU in sight.
+        started_with = victims[0].environ()
+        assert started_with["OMP_NUM_THREADS"] == os.environ.get("OMP_NUM_THREADS", "1")
+        assert started_with["CUDA_VISIBLE_DEVICES"] == ""
         victims[0].kill()
         driver.wait(timeout=480)
         lines.join(timeout=30)
