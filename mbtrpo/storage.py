@@ -18,7 +18,9 @@ never from a configuration or the store:
   pyarrow 26 honours ``AWS_ENDPOINT_URL`` only in ``FileSystem.from_uri``, not in the
   ``S3FileSystem`` constructor, which this module uses (for its timeouts): it reads the
   variables itself and passes ``endpoint_override``.
-- GCS: Google's application default credentials (``GOOGLE_APPLICATION_CREDENTIALS``, ...).
+- GCS: Google's application default credentials (``GOOGLE_APPLICATION_CREDENTIALS``, ...); an
+  emulator (``fake-gcs-server``, ``gcp-storage-emulator``) from ``STORAGE_EMULATOR_HOST``, the
+  variable Google's own client libraries read (``http://HOST:PORT``), without credentials.
 
 A URI with credentials or options in it (``s3://KEY:SECRET@bucket``, ``?endpoint_override=``) is
 refused: it would travel into Ray's trial parameters and Tune's state.
@@ -132,11 +134,27 @@ def _s3(bucket: str) -> pafs.FileSystem:
     )
 
 
+def _gcs() -> pafs.FileSystem:
+    """A GCS filesystem: Google's default credentials, or the emulator of STORAGE_EMULATOR_HOST."""
+    retry = dt.timedelta(seconds=REQUEST_TIMEOUT_S)
+    emulator = _env("STORAGE_EMULATOR_HOST")
+    if emulator is None:
+        return pafs.GcsFileSystem(retry_time_limit=retry)
+    parts = urlsplit(emulator if "://" in emulator else f"http://{emulator}")
+    if parts.scheme not in ("http", "https") or not parts.netloc or parts.path.strip("/"):
+        raise ResultsError(
+            f"STORAGE_EMULATOR_HOST={emulator}: not an emulator's address (http://HOST:PORT)"
+        )
+    return pafs.GcsFileSystem(
+        anonymous=True, endpoint_override=parts.netloc, scheme=parts.scheme, retry_time_limit=retry
+    )
+
+
 def _filesystem(scheme: str, bucket: str) -> pafs.FileSystem:
     """A filesystem for ``bucket``, configured from the environment as it is now."""
     if scheme == "s3":
         return _s3(bucket)
-    return pafs.GcsFileSystem(retry_time_limit=dt.timedelta(seconds=REQUEST_TIMEOUT_S))
+    return _gcs()
 
 
 class Location:
