@@ -88,16 +88,19 @@ def test_a_run_writes_to_gs_and_a_second_run_finds_it_done(
     assert main(["evaluate", uri, run_id, "--teacher", "--episodes", "1"]) == 0  # artefacts back
 
 
-def test_a_sweep_in_worker_processes_writes_to_gs(
-    emulator: str, bucket: str, tmp_path: Path
+@pytest.mark.parametrize("executor", ["processes", "ray"])
+def test_a_sweep_writes_to_gs_and_resumes(
+    emulator: str, bucket: str, tmp_path: Path, executor: str
 ) -> None:
-    # The workers reach the emulator through the STORAGE_EMULATOR_HOST they inherit.
+    # The workers reach the emulator through the STORAGE_EMULATOR_HOST they inherit; on Ray,
+    # Tune's state goes to the bucket too, through pyarrow's GCS filesystem.
     path = write_sweep(
         tmp_path / "gs.yaml",
         [{"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"], "seeds": [0]}],
     )
     uri = f"gs://{bucket}/sweep"
     command = [sys.executable, "-m", "mbtrpo", "sweep", str(path), "--out", uri]
+    command += ["--executor", executor]
     first = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=REPO)
     assert first.returncode == 0, first.stdout + first.stderr
     assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
@@ -108,6 +111,8 @@ def test_a_sweep_in_worker_processes_writes_to_gs(
     assert "2 already finished, 0 to run" in again.stdout
     runs = pd.read_parquet(f"{bucket}/sweep/runs", filesystem=_gcs(emulator))
     assert len(runs) == 2 and runs["run_id"].is_unique and (runs["status"] == "ok").all()
+    tune_state = [key for key in _keys(emulator, f"{bucket}/sweep") if "/_tune/" in key]
+    assert bool(tune_state) == (executor == "ray"), tune_state
 
 
 def test_a_missing_bucket_is_one_line_and_exit_2(emulator: str, capsys) -> None:
