@@ -258,6 +258,8 @@ def bare_parallel(seeds: list[int], epochs: int, scratch: Path) -> float:
                 str(scratch / f"bare-{index}"),
             ],
             cwd=REPO,
+            # What a sweep's one-CPU worker gets (either executor): one OpenMP thread.
+            env={**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")},
         )
         for index in range(CPUS)
         if seeds[index::CPUS]  # fewer runs than CPUs: no worker without a share
