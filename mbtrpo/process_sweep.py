@@ -2,7 +2,7 @@
 
 ``mbtrpo sweep`` runs here when it runs on one machine (no ``--address``, no ``RAY_ADDRESS``;
 see :func:`mbtrpo.sweep.choose_executor`). A local Ray costs a sweep about 7 s of start-up and
-25-29 CPU-seconds in its own processes and threads (BENCHMARKS.md); this pool costs what the
+12-33 CPU-seconds in its own processes and threads (BENCHMARKS.md); this pool costs what the
 runs cost plus each worker's Python and torch imports (a sweep's first run starts about 1 s
 after launch).
 

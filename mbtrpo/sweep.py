@@ -5,7 +5,7 @@
 
 - ``processes``, the default on one machine: a pool of plain worker processes
   (:mod:`mbtrpo.process_sweep`); no Ray is started, which saves a 4-run sweep of a minute
-  8-18 s on two cores (BENCHMARKS.md);
+  6-18 s on two cores (BENCHMARKS.md);
 - ``ray``: Ray Tune trials, on a local Ray or a cluster (``--address``, or ``RAY_ADDRESS``,
   which ``ray job submit`` sets); chosen by default when the sweep asks for a cluster, live
   tracking or GPUs.
