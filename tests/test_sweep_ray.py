@@ -85,7 +85,7 @@ def _is_loopback(ip: str) -> bool:
 
 def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
     """Every listening TCP socket and bound UDP socket of a process and its descendants now:
-    (address, port) -> the owning process's command (program name and arguments, 60 characters)."""
+    (address, port) -> the owning process's command (program name and arguments, 300 characters)."""
     found: dict[tuple[str, int], str] = {}
     try:
         root = psutil.Process(root_pid)
@@ -96,7 +96,7 @@ def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
         try:
             connections = process.net_connections(kind="inet")
             argv = process.cmdline()
-            command = " ".join([Path(argv[0]).name, *argv[1:]])[:60] if argv else "?"
+            command = " ".join([Path(argv[0]).name, *argv[1:]])[:300] if argv else "?"
         except (psutil.NoSuchProcess, psutil.AccessDenied):
             continue
         for connection in connections:
@@ -142,8 +142,17 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     )
     assert code == 0, output[-3000:]
     commands = " ".join(seen.values())
-    for server in ("gcs_server", "raylet", "DashboardAgent", "RuntimeEnvAgent", "ImplicitFunc"):
-        assert server in commands, (server, seen)  # the sampling saw every kind of Ray process
+    # The sampling saw every kind of Ray process: each by its title, or by its script while it
+    # is still starting (the agents set their titles a moment after they start listening).
+    kinds = {
+        "gcs_server": ("gcs_server",),
+        "raylet": ("raylet",),
+        "DashboardAgent": ("DashboardAgent", "ray/dashboard/agent.py"),
+        "RuntimeEnvAgent": ("RuntimeEnvAgent", "runtime_env/agent/main.py"),
+        "ImplicitFunc": ("ImplicitFunc",),
+    }
+    for kind, names in kinds.items():
+        assert any(name in commands for name in names), (kind, seen)
     exposed = {
         f"{ip}:{port}": command for (ip, port), command in seen.items() if not _is_loopback(ip)
     }
