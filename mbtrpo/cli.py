@@ -110,7 +110,8 @@ def _parser() -> argparse.ArgumentParser:
         "--out", help="results directory or s3:// URI (default: results/<sweep name>)"
     )
     sweep.add_argument(
-        "--address", help="Ray cluster to join (default: RAY_ADDRESS, else a local Ray)"
+        "--address",
+        help="Ray cluster to join (default: RAY_ADDRESS, else this machine: see --executor)",
     )
     sweep.add_argument(
         "--resume", action="store_true", help="finish a sweep that was started before"

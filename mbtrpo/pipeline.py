@@ -205,7 +205,7 @@ def _run_row(
 
 
 def _ray_node_id() -> str | None:
-    """The Ray node this process runs on (a sweep trial's worker), or None outside Ray."""
+    """The Ray node this process runs on (a Ray sweep trial's worker), or None outside Ray."""
     import sys
 
     if "ray" not in sys.modules:  # never import Ray just to find out

@@ -1,10 +1,10 @@
 """A sweep's runs in a pool of plain worker processes on this machine: no Ray, no Tune.
 
-``mbtrpo sweep`` runs here when it runs on one machine (no ``--address``, no ``RAY_ADDRESS``;
-see :func:`mbtrpo.sweep.choose_executor`). A local Ray costs a sweep about 7 s of start-up and
-12-33 CPU-seconds in its own processes and threads (BENCHMARKS.md); this pool costs what the
-runs cost plus each worker's Python and torch imports (a sweep's first run starts about 1 s
-after launch).
+``mbtrpo sweep`` runs here when it runs on one machine (no ``--address``, no ``RAY_ADDRESS``)
+and needs neither live tracking nor GPUs (:func:`mbtrpo.sweep.choose_executor`). A local Ray
+costs a sweep about 7 s of start-up and 12-33 CPU-seconds in its own processes and threads
+(BENCHMARKS.md); this pool costs what the runs cost plus each worker's Python and torch imports
+(a sweep's first run starts about 1 s after launch).
 
 It keeps the guarantees of the Ray path, because they live in the result store, not in Ray:
 
@@ -39,8 +39,8 @@ from multiprocessing.process import BaseProcess
 from typing import Any
 
 from mbtrpo.config import ExperimentConfig
-from mbtrpo.sweep_reports import Report, SweepLines, done_report, reporting_progress
-from mbtrpo.trial import run_trial
+from mbtrpo.sweep_reports import Report, SweepLines
+from mbtrpo.trial import run_sweep_trial
 
 
 @dataclass
@@ -271,16 +271,10 @@ def _run_one(
         send(("report", index, report))
 
     try:
-        summary = run_trial(
-            imports,
-            lambda: ExperimentConfig.model_validate_json(config_json),
-            out,
-            reporting_progress(report),
-        )
+        return ("done", index, run_sweep_trial(imports, config_json, out, report))
     except Exception as error:  # the run itself records its own errors; this is the rest
         lines = f"{type(error).__name__}: {error}".strip().splitlines()
         return ("error", index, (lines[-1] if lines else type(error).__name__)[:500])
-    return ("done", index, done_report(summary))
 
 
 def _exit_when_orphaned(driver: int) -> None:

@@ -70,7 +70,10 @@ RUNS_SCHEMA = pa.schema(
         ("host", pa.string()),
         ("device", pa.string()),  # where the model and planners ran: "cpu", "cuda (<GPU name>)"
         ("artifacts", pa.string()),  # the run's artefact folder, relative; null: none kept
-        ("node_id", pa.string()),  # the Ray node that ran it (a sweep trial); null outside Ray
+        (
+            "node_id",
+            pa.string(),
+        ),  # the Ray node that ran it (a sweep trial on Ray); null outside Ray
         # the planners' arithmetic as run, "float32" | "int8" (`auto` resolved); null: no planner
         ("planning_precision", pa.string()),
     ]

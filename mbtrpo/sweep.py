@@ -46,12 +46,11 @@ from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.storage import Location, is_remote
 from mbtrpo.store_check import verify_store
 from mbtrpo.sweep_file import Sweep
-from mbtrpo.sweep_reports import SweepLines, done_report, reporting_progress
+from mbtrpo.sweep_reports import SweepLines
 from mbtrpo.tracking import mlflow_store_problem, tune_callbacks
-from mbtrpo.trial import run_trial
+from mbtrpo.trial import run_sweep_trial
 
 Executor = Literal["auto", "ray", "processes"]
-EXECUTORS: tuple[Executor, ...] = ("auto", "ray", "processes")
 
 
 class SweepError(ValueError):
@@ -183,13 +182,7 @@ def _trial(params: dict[str, Any]) -> None:
     """One Tune trial: one experiment, its rows written through the result store."""
     from ray import tune
 
-    summary = run_trial(
-        params["imports"],
-        lambda: ExperimentConfig.model_validate_json(params["config"]),
-        params["out"],
-        reporting_progress(tune.report),
-    )
-    tune.report(done_report(summary))
+    tune.report(run_sweep_trial(params["imports"], params["config"], params["out"], tune.report))
 
 
 def _trial_name(trial: Any) -> str:
@@ -295,7 +288,9 @@ def run_sweep(
     return SweepOutcome(len(sweep.configs), len(todo), skipped, ok, len(mine) - ok)
 
 
-def choose_executor(requested: Executor, sweep: Sweep, address: str | None) -> str:
+def choose_executor(
+    requested: Executor, sweep: Sweep, address: str | None
+) -> Literal["ray", "processes"]:
     """``ray`` or ``processes``: where a sweep's trials run.
 
     ``processes`` (:mod:`mbtrpo.process_sweep`): a pool of plain worker processes on this
@@ -345,11 +340,11 @@ def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, ou
             "no run could start"
         )
     workers = min(len(todo), max(1, int(cores // sweep.cpus_per_trial)))
-    where = f"in {workers} worker processes here (no Ray)" if todo else "(nothing to start)"
-    print(
-        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
-        f"already finished, {len(todo)} to run {where}; results in {out}",
-        flush=True,
+    _announce(
+        sweep,
+        todo,
+        f"in {workers} worker processes here (no Ray)" if todo else "(nothing to start)",
+        out,
     )
     if not todo:
         return
@@ -370,6 +365,15 @@ def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, ou
             record_failure(config, store, failure.why)
 
 
+def _announce(sweep: Sweep, todo: list[ExperimentConfig], where: str, out: str) -> None:
+    """The sweep's first line: its runs, those finished, those to run ``where``, and ``out``."""
+    print(
+        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
+        f"already finished, {len(todo)} to run {where}; results in {out}",
+        flush=True,
+    )
+
+
 def _run_on_ray(
     sweep: Sweep,
     todo: list[ExperimentConfig],
@@ -384,11 +388,7 @@ def _run_on_ray(
     if todo:
         check_storage(out, local=where == "local" or shared_storage)
         check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
-    print(
-        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
-        f"already finished, {len(todo)} to run on Ray ({where}); results in {out}",
-        flush=True,
-    )
+    _announce(sweep, todo, f"on Ray ({where})", out)
     if not todo:
         return
     store.initialise()  # before Tune writes its state under out/_tune

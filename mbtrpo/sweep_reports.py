@@ -82,9 +82,11 @@ class SweepLines:
         self.finished = 0
 
     def say(self, config: ExperimentConfig, text: str) -> None:
+        """One line about ``config``'s trial, after the count of trials finished so far."""
         print(f"[{self.finished}/{self.total}] {label(config)}: {text}", flush=True)
 
     def started(self, config: ExperimentConfig) -> None:
+        """The trial's worker has its run and begins it."""
         self.say(config, "started")
 
     def reported(self, config: ExperimentConfig, report: Report) -> None:
@@ -102,6 +104,7 @@ class SweepLines:
             )
 
     def retrying(self, config: ExperimentConfig, why: str = "") -> None:
+        """The trial failed (its worker died, ``why``) and runs again."""
         self.say(config, f"worker failed{f' ({why})' if why else ''}; retrying")
 
     def completed(self, config: ExperimentConfig, report: Report) -> None:
@@ -112,5 +115,6 @@ class SweepLines:
         self.say(config, f"{status}{detail}")
 
     def gave_up(self, config: ExperimentConfig, why: str = "worker kept dying") -> None:
+        """The trial failed more than ``max_failures`` times: it is recorded failed."""
         self.finished += 1
         self.say(config, f"failed for good ({why})")

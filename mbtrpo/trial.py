@@ -1,4 +1,4 @@
-"""The one body of a Ray Tune trial, shared by ``mbtrpo sweep`` and ``mbtrpo tune``.
+"""The one body of a trial, shared by ``mbtrpo sweep`` (on either executor) and ``mbtrpo tune``.
 
 A trial imports the modules that register the sweep's tasks (a worker is a fresh process),
 builds its experiment configuration, runs it through :func:`mbtrpo.pipeline.run_experiment`
@@ -15,6 +15,7 @@ from mbtrpo.config import ExperimentConfig
 from mbtrpo.progress import Progress
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep_file import import_task_modules
+from mbtrpo.sweep_reports import Report, done_report, reporting_progress
 
 if TYPE_CHECKING:
     from mbtrpo.pipeline import RunSummary
@@ -26,7 +27,7 @@ def run_trial(
     out: str,
     progress: Progress,
 ) -> RunSummary:
-    """Run one experiment inside a Tune worker; returns its summary.
+    """Run one experiment inside a worker process (Ray's or a local one); returns its summary.
 
     Args:
         imports: absolute paths or module names that register tasks (see sweep files).
@@ -38,3 +39,18 @@ def run_trial(
 
     import_task_modules(imports, Path("/"))
     return run_experiment(config_of(), ResultStore.open(out), progress)
+
+
+def run_sweep_trial(
+    imports: list[str], config_json: str, out: str, report: Callable[[Report], None]
+) -> Report:
+    """Run one trial of a sweep: the experiment of ``config_json`` (an ``ExperimentConfig`` as
+    JSON), each teacher epoch and learner evaluation handed to ``report`` as it ends; returns
+    the trial's last report (:func:`~mbtrpo.sweep_reports.done_report`)."""
+    summary = run_trial(
+        imports,
+        lambda: ExperimentConfig.model_validate_json(config_json),
+        out,
+        reporting_progress(report),
+    )
+    return done_report(summary)

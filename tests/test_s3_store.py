@@ -3,8 +3,8 @@
 The server runs in a thread of this process on a free port of the loopback interface, for this
 module only, and is stopped at its end. The store is reached only through the standard AWS
 variables (``AWS_ENDPOINT_URL``, fake keys), as a user's would be; the sweeps' subprocesses
-and Ray workers inherit them. Nothing here contacts AWS or EC2's metadata service
-(``AWS_EC2_METADATA_DISABLED``).
+and their workers (Ray's or local processes) inherit them. Nothing here contacts AWS or EC2's
+metadata service (``AWS_EC2_METADATA_DISABLED``).
 """
 
 import pickle
@@ -214,7 +214,7 @@ def test_a_half_uploaded_artefact_folder_is_a_leftover(endpoint: str, bucket: st
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    """``mbtrpo ARGS`` in a subprocess (Ray's workers inherit the AWS variables)."""
+    """``mbtrpo ARGS`` in a subprocess (its workers, Ray's or local, inherit the AWS variables)."""
     return subprocess.run(
         [sys.executable, "-m", "mbtrpo", *args],
         capture_output=True,

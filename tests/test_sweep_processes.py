@@ -18,16 +18,18 @@ from mbtrpo.pipeline import run_experiment
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep import SweepError, SweepOutcome, choose_executor, usable_cpus
 from mbtrpo.sweep_file import Sweep, load_sweep
-from tests.sweep_helpers import REPO, table_counts, write_sweep
-from tests.test_sweep_ray import (
+from tests.sweep_helpers import (
     PLANNERS,
     PYTHON,
-    _assert_complete,
-    _kill_tree,
-    _long_planner_sweep,
-    _rows,
-    _sweep,
-    _sweep_sampling_sockets,
+    REPO,
+    assert_complete,
+    kill_tree,
+    long_planner_sweep,
+    rows_in_order,
+    run_sweep_cli,
+    sweep_sampling_sockets,
+    table_counts,
+    write_sweep,
 )
 
 
@@ -86,14 +88,14 @@ def _start(path: Path, out: Path) -> subprocess.Popen[str]:
 def test_a_local_sweep_runs_in_worker_processes_without_ray(tmp_path: Path) -> None:
     path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
     out = tmp_path / "out"
-    code, output, seen = _sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
+    code, output, seen = sweep_sampling_sockets(tmp_path, str(path), "--out", str(out))
     assert code == 0, output[-3000:]
     assert f"4 to run in {min(4, usable_cpus())} worker processes here (no Ray)" in output
     assert not seen, seen  # no Ray (nor anything else) listening: the workers use pipes
     assert output.count(": started") == 4  # a line per trial
     assert output.count(": epoch 2: reward") == 4  # a line per teacher epoch
     assert "4 ok, 0 failed" in output
-    _assert_complete(out, 4)
+    assert_complete(out, 4)
     runs = pd.read_parquet(out / "runs")
     assert runs["node_id"].isna().all()  # no Ray node ran them
     assert not (out / "_tune").exists()
@@ -103,19 +105,19 @@ def test_a_local_sweep_runs_in_worker_processes_without_ray(tmp_path: Path) -> N
     for config in load_sweep(path).configs:
         run_experiment(config, alone)
     for table in ("curves", "episodes"):
-        pd.testing.assert_frame_equal(_rows(out / table), _rows(alone.root / table))
+        pd.testing.assert_frame_equal(rows_in_order(out / table), rows_in_order(alone.root / table))
 
-    again = _sweep(str(path), "--out", str(out))
+    again = run_sweep_cli(str(path), "--out", str(out))
     assert again.returncode == 2 and "pass --resume" in again.stderr
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert "4 already finished, 0 to run (nothing to start)" in resumed.stdout
-    _assert_complete(out, 4)
+    assert_complete(out, 4)
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
     epochs = 40  # about 13 s a run here: the kill lands well inside it
-    path = _long_planner_sweep(tmp_path / "kill.yaml", epochs)
+    path = long_planner_sweep(tmp_path / "kill.yaml", epochs)
     out = tmp_path / "out"
     driver = _start(path, out)
     try:
@@ -132,10 +134,10 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
         driver.wait(timeout=480)
         lines.join(timeout=30)
     finally:
-        _kill_tree(driver.pid)
+        kill_tree(driver.pid)
     assert driver.returncode == 0, lines.text[-3000:]
     assert "worker failed (worker died, exit code -9); retrying" in lines.text
-    _assert_complete(out, 2, epochs=epochs)
+    assert_complete(out, 2, epochs=epochs)
 
 
 def test_a_run_whose_worker_keeps_dying_is_recorded_failed_and_the_others_go_on(
@@ -151,7 +153,7 @@ def test_a_run_whose_worker_keeps_dying_is_recorded_failed_and_the_others_go_on(
         max_failures=1,
     )
     out = tmp_path / "out"
-    finished = _sweep(str(path), "--out", str(out))
+    finished = run_sweep_cli(str(path), "--out", str(out))
     assert finished.returncode == 1, finished.stdout + finished.stderr
     died = "worker died, exit code -9"
     assert finished.stdout.count(f"dying/rs-planner/seed0: worker failed ({died}); retrying") == 1
@@ -175,7 +177,7 @@ def test_a_trial_that_fails_outside_its_run_is_retried_then_recorded(
         max_failures=max_failures,
     )
     out = tmp_path / "out"
-    finished = _sweep(str(path), "--out", str(out))
+    finished = run_sweep_cli(str(path), "--out", str(out))
     assert finished.returncode == 1, finished.stdout + finished.stderr
     assert finished.stdout.count("; retrying") == max_failures
     assert finished.stdout.count("pothole/rs-planner/seed0: failed for good (") == 1
@@ -222,15 +224,15 @@ def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path:
             os.killpg(driver.pid, signal.SIGKILL)
     done_before = len(table_counts(out)["runs"])
     assert 1 <= done_before < 6
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
     assert f"{done_before} already finished, {6 - done_before} to run in" in resumed.stdout
-    _assert_complete(out, 6)
+    assert_complete(out, 6)
 
 
 def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) -> None:
     epochs = 40
-    path = _long_planner_sweep(tmp_path / "interrupt.yaml", epochs)
+    path = long_planner_sweep(tmp_path / "interrupt.yaml", epochs)
     out = tmp_path / "out"
     driver = _start(path, out)
     workers: list[psutil.Process] = []
@@ -245,16 +247,16 @@ def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) 
         _, alive = psutil.wait_procs(workers, timeout=20)
         assert not alive, alive
     finally:
-        _kill_tree(driver.pid)
+        kill_tree(driver.pid)
     assert driver.returncode == 130, lines.text[-3000:]
     assert "Traceback" not in lines.text and "KeyboardInterrupt" not in lines.text, lines.text
     assert lines.lines[-1] == (
         "mbtrpo: sweep interrupted; its finished runs are kept: run it again with --resume\n"
     )
     assert not (out / "runs").exists() or not list((out / "runs").rglob("*.parquet"))
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
-    _assert_complete(out, 2, epochs=epochs)
+    assert_complete(out, 2, epochs=epochs)
 
 
 def test_a_worker_between_two_reports_exits_when_its_driver_dies(tmp_path: Path) -> None:

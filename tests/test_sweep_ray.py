@@ -4,13 +4,9 @@ These start real Ray processes (a local Ray per sweep; a head and a second node,
 process group and temp dir, for the cluster tests: tests/ray_cluster.py) and stop exactly those.
 """
 
-import contextlib
-import ipaddress
 import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 import urllib.error
 import urllib.request
@@ -25,119 +21,26 @@ from mbtrpo.pipeline import run_experiment
 from mbtrpo.results import ResultStore
 from mbtrpo.sweep_file import load_sweep
 from tests.ray_cluster import LoopbackCluster, finish
-from tests.sweep_helpers import REPO, table_counts, write_sweep
-
-PYTHON = sys.executable
-PLANNERS = {"tasks": ["pothole"], "methods": ["rs-planner", "eff-planner"]}
-
-
-def _sweep(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [PYTHON, "-m", "mbtrpo", "sweep", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=REPO,
-    )
-
-
-def _assert_complete(out: Path, run_count: int, epochs: int = 2) -> None:
-    counts = table_counts(out)
-    assert len(counts["runs"]) == run_count and (counts["runs"] == 1).all()
-    runs = pd.read_parquet(out / "runs")
-    assert (runs["status"] == "ok").all(), runs[["method", "seed", "error"]]
-    curves = pd.read_parquet(out / "curves")
-    teacher = curves[curves["stage"] == "teacher"]
-    per_run = teacher.groupby("run_id").size()
-    assert (per_run == epochs).all()  # every epoch once: nothing lost, nothing duplicated
-    assert not teacher.duplicated(["run_id", "step"]).any()
-
-
-def _rows(table: Path) -> pd.DataFrame:
-    """A table's rows in a fixed order, without the wall times (the only non-deterministic
-    column)."""
-    frame = pd.read_parquet(table).drop(columns=["wall_time_s"], errors="ignore")
-    keys = [column for column in ("run_id", "stage", "step", "episode") if column in frame]
-    return frame.sort_values(keys).reset_index(drop=True)
-
-
-def _kill_tree(root_pid: int) -> None:
-    """Kill a process and every descendant it has now (its own local Ray included): only what
-    this test started, never another Ray on the machine."""
-    try:
-        root = psutil.Process(root_pid)
-        tree = [root, *root.children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return
-    for process in tree:
-        with contextlib.suppress(psutil.NoSuchProcess):
-            process.kill()
-    psutil.wait_procs(tree, timeout=30)
-
-
-def _is_loopback(ip: str) -> bool:
-    """127.0.0.0/8 or ::1, also written as an IPv4-mapped IPv6 address (::ffff:127.0.0.1)."""
-    address = ipaddress.ip_address(ip)
-    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
-        return address.ipv4_mapped.is_loopback
-    return address.is_loopback
-
-
-def _bound_sockets(root_pid: int) -> dict[tuple[str, int], str]:
-    """Every listening TCP socket and bound UDP socket of a process and its descendants now:
-    (address, port) -> the owning process's command (program name and arguments, 300 characters)."""
-    found: dict[tuple[str, int], str] = {}
-    try:
-        root = psutil.Process(root_pid)
-        tree = [root, *root.children(recursive=True)]
-    except psutil.NoSuchProcess:
-        return found
-    for process in tree:
-        try:
-            connections = process.net_connections(kind="inet")
-            argv = process.cmdline()
-            command = " ".join([Path(argv[0]).name, *argv[1:]])[:300] if argv else "?"
-        except (psutil.NoSuchProcess, psutil.AccessDenied):
-            continue
-        for connection in connections:
-            listening = connection.status == psutil.CONN_LISTEN
-            bound_udp = connection.type == socket.SOCK_DGRAM and connection.laddr
-            if listening or bound_udp:
-                found[(connection.laddr.ip, connection.laddr.port)] = command
-    return found
-
-
-def _sweep_sampling_sockets(
-    tmp_path: Path, *args: str
-) -> tuple[int, str, dict[tuple[str, int], str]]:
-    """Run `mbtrpo sweep` and sample, every 0.1 s while it runs, the sockets its process tree
-    listens on (the driver, the GCS, raylet, agents and trial workers of its local Ray; never
-    another Ray here): exit code, output, and every (address, port) -> process seen."""
-    with (tmp_path / "stdout").open("w") as stdout, (tmp_path / "stderr").open("w") as stderr:
-        driver = subprocess.Popen(
-            [PYTHON, "-m", "mbtrpo", "sweep", *args],
-            stdout=stdout,
-            stderr=stderr,
-            cwd=REPO,
-            start_new_session=True,
-        )
-        seen: dict[tuple[str, int], str] = {}
-        try:
-            deadline = time.time() + 600
-            while driver.poll() is None and time.time() < deadline:
-                seen.update(_bound_sockets(driver.pid))
-                time.sleep(0.1)
-            driver.wait(timeout=60)
-        finally:
-            _kill_tree(driver.pid)  # on a timeout: the driver and its Ray, nothing else
-    output = (tmp_path / "stdout").read_text() + (tmp_path / "stderr").read_text()
-    return driver.returncode, output, seen
+from tests.sweep_helpers import (
+    PLANNERS,
+    PYTHON,
+    REPO,
+    assert_complete,
+    is_loopback,
+    kill_tree,
+    long_planner_sweep,
+    rows_in_order,
+    run_sweep_cli,
+    sweep_sampling_sockets,
+    table_counts,
+    write_sweep,
+)
 
 
 def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> None:
     path = write_sweep(tmp_path / "local.yaml", [{**PLANNERS, "seeds": [0, 1]}])
     out = tmp_path / "out"
-    code, output, seen = _sweep_sampling_sockets(
+    code, output, seen = sweep_sampling_sockets(
         tmp_path, str(path), "--out", str(out), "--executor", "ray"
     )
     assert code == 0, output[-3000:]
@@ -154,14 +57,14 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     for kind, names in kinds.items():
         assert any(name in commands for name in names), (kind, seen)
     exposed = {
-        f"{ip}:{port}": command for (ip, port), command in seen.items() if not _is_loopback(ip)
+        f"{ip}:{port}": command for (ip, port), command in seen.items() if not is_loopback(ip)
     }
     assert not exposed, exposed  # every socket of the local Ray on 127.0.0.1 (or ::1)
     assert "warning: the local Ray" not in output
     assert "4 ok, 0 failed" in output
     assert output.count(": started") == 4  # a line per trial
     assert output.count(": epoch 2: reward") == 4  # a line per teacher epoch
-    _assert_complete(out, 4)
+    assert_complete(out, 4)
     runs = pd.read_parquet(out / "runs")
     assert runs["node_id"].notna().all()  # the Ray node that ran each trial
     assert (runs["artifacts"].notna()).all()
@@ -176,22 +79,15 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     for config in load_sweep(path).configs:
         run_experiment(config, alone)
     for table in ("curves", "episodes"):
-        swept, single = (_rows(store / table) for store in (out, alone.root))
+        swept, single = (rows_in_order(store / table) for store in (out, alone.root))
         pd.testing.assert_frame_equal(swept, single)
 
-    again = _sweep(str(path), "--out", str(out), "--executor", "ray")
+    again = run_sweep_cli(str(path), "--out", str(out), "--executor", "ray")
     assert again.returncode == 2 and "pass --resume" in again.stderr
-    resumed = _sweep(str(path), "--out", str(out), "--resume", "--executor", "ray")
+    resumed = run_sweep_cli(str(path), "--out", str(out), "--resume", "--executor", "ray")
     assert resumed.returncode == 0 and "4 already finished, 0 to run" in resumed.stdout
     assert "Ray (not started: nothing to run)" in resumed.stdout  # a no-op resume starts no Ray
-    _assert_complete(out, 4)
-
-
-def _long_planner_sweep(path: Path, epochs: int) -> Path:
-    """Both tiny planners, seed 0, ``epochs`` epochs of 128 steps: trials long enough for a
-    kill to land inside a run."""
-    settings = {"teacher.epochs": epochs, "teacher.steps_per_epoch": 128}
-    return write_sweep(path, [{**PLANNERS, "seeds": [0], "set": settings}])
+    assert_complete(out, 4)
 
 
 @pytest.fixture
@@ -231,7 +127,7 @@ def test_job_submit_to_two_nodes_runs_trials_on_both(
     assert code == 0, output[-3000:]
     assert "6 ok, 0 failed" in output
     assert f"on Ray (127.0.0.1:{two_nodes.gcs_port})" in output
-    _assert_complete(out, 6)
+    assert_complete(out, 6)
     runs = pd.read_parquet(out / "runs")
     assert set(runs["node_id"]) == {head, second}  # trials ran on both nodes
 
@@ -241,7 +137,7 @@ def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
 ) -> None:
     head, second = two_nodes.nodes
     epochs = 30  # about 10 s a trial here: the kill lands inside a run
-    path = _long_planner_sweep(tmp_path / "node-kill.yaml", epochs)
+    path = long_planner_sweep(tmp_path / "node-kill.yaml", epochs)
     out = tmp_path / "out"
     job = two_nodes.submit(
         REPO, PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--shared-storage"
@@ -260,7 +156,7 @@ def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
             os.killpg(job.pid, signal.SIGKILL)
     assert job.returncode == 0, output[-3000:]
     assert "worker failed; retrying" in output
-    _assert_complete(out, 2, epochs=epochs)
+    assert_complete(out, 2, epochs=epochs)
     runs = pd.read_parquet(out / "runs")
     assert set(runs["node_id"]) == {head.node_id()}  # the killed node's trial finished on the head
 
@@ -295,7 +191,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     # Long enough (about 13 s a trial here) that the kill lands well inside a run: the tiny
     # planner runs one epoch in a third of a second.
     base_epochs = 40
-    path = _long_planner_sweep(tmp_path / "kill.yaml", base_epochs)
+    path = long_planner_sweep(tmp_path / "kill.yaml", base_epochs)
     out = tmp_path / "out"
     driver = subprocess.Popen(
         [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out), "--executor", "ray"],
@@ -320,7 +216,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
             os.killpg(driver.pid, signal.SIGKILL)
     assert driver.returncode == 0, stdout[-2000:] + stderr[-2000:]
     assert "worker failed; retrying" in stdout
-    _assert_complete(out, 2, epochs=base_epochs)
+    assert_complete(out, 2, epochs=base_epochs)
 
 
 def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
@@ -342,14 +238,14 @@ def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
             time.sleep(0.2)
         assert finished, "no run finished before the deadline"
     finally:
-        _kill_tree(driver.pid)  # the driver and the local Ray it started, nothing else
+        kill_tree(driver.pid)  # the driver and the local Ray it started, nothing else
         driver.wait(timeout=30)
     done_before = len(table_counts(out)["runs"])
     assert 1 <= done_before < 6
-    resumed = _sweep(str(path), "--out", str(out), "--resume")
+    resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
     assert f"{done_before} already finished, {6 - done_before} to run" in resumed.stdout
-    _assert_complete(out, 6)
+    assert_complete(out, 6)
 
 
 def test_a_trial_that_fails_for_good_is_recorded_and_the_others_go_on(tmp_path: Path) -> None:
@@ -362,7 +258,7 @@ def test_a_trial_that_fails_for_good_is_recorded_and_the_others_go_on(tmp_path: 
         imports=[str(REPO / "tests" / "fixtures" / "broken_task.py")],
     )
     out = tmp_path / "out"
-    finished = _sweep(str(path), "--out", str(out))
+    finished = run_sweep_cli(str(path), "--out", str(out))
     assert finished.returncode == 1, finished.stdout + finished.stderr
     assert "1 ok, 1 failed" in finished.stdout
     runs = pd.read_parquet(out / "runs").set_index("task")
