@@ -5,7 +5,6 @@ memory, for this module only. The store reaches it only through ``STORAGE_EMULAT
 variable Google's client libraries read for an emulator; nothing here contacts Google.
 """
 
-import socket
 import subprocess
 import sys
 import uuid
@@ -21,21 +20,16 @@ from mbtrpo.cli import main
 from mbtrpo.results import ResultsError
 from mbtrpo.storage import Location
 from tests.conftest import TINY_CLI_FLAGS
+from tests.ray_cluster import free_port
 from tests.sweep_helpers import REPO, write_sweep
 
 RUN = ["run", "--epochs", "1", "--quiet", *TINY_CLI_FLAGS]
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def emulator() -> Iterator[str]:
     """The emulator on loopback (its host:port), and STORAGE_EMULATOR_HOST pointing at it."""
-    port = _free_port()
+    port = free_port()
     server = create_server("127.0.0.1", port, in_memory=True)
     server.start()
     with pytest.MonkeyPatch.context() as patch:

@@ -8,7 +8,6 @@ metadata service (``AWS_EC2_METADATA_DISABLED``).
 """
 
 import pickle
-import socket
 import subprocess
 import sys
 import tempfile
@@ -29,22 +28,17 @@ from mbtrpo.cli import main
 from mbtrpo.storage import Location
 from mbtrpo.tune_journal import MirrorJournal, fetch_journal, journal_backend, journal_path
 from tests.conftest import TINY_CLI_FLAGS
+from tests.ray_cluster import free_port
 from tests.sweep_helpers import REPO, write_sweep
 from tests.test_tune import SEARCH
 
 RUN = ["run", "--epochs", "1", "--quiet", *TINY_CLI_FLAGS]
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.fixture(scope="module")
 def endpoint(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """moto's S3 on loopback, and this process's AWS variables pointing at it."""
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=_free_port(), verbose=False)
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=free_port(), verbose=False)
     server.start()
     host, port = server.get_host_and_port()
     url = f"http://{host}:{port}"
@@ -310,7 +304,7 @@ def test_unreachable_endpoint_and_missing_credentials(
     endpoint: str, bucket: str, monkeypatch, capsys
 ) -> None:
     uri = f"s3://{bucket}/x"
-    monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{_free_port()}")  # nobody there
+    monkeypatch.setenv("AWS_ENDPOINT_URL", f"http://127.0.0.1:{free_port()}")  # nobody there
     with pytest.raises(SystemExit) as exit_info:
         main([*RUN, "--out", uri])
     assert exit_info.value.code == 2

@@ -74,6 +74,25 @@ class _Lines(threading.Thread):
         return "".join(self.lines)
 
 
+def _kill_the_driver_alone(
+    driver: subprocess.Popen[str], workers: list[psutil.Process], timeout: float
+) -> tuple[list[psutil.Process], list[psutil.Process]]:
+    """SIGKILL the driver, not its process group (as a ``kill -9`` of it would); then wait up to
+    ``timeout`` seconds for its workers to exit by themselves: (gone, alive)."""
+    driver.kill()
+    driver.wait(timeout=30)
+    return psutil.wait_procs(workers, timeout=timeout)
+
+
+def _end(driver: subprocess.Popen[str], workers: list[psutil.Process]) -> None:
+    """Kill whatever of the test's driver, its process group and its workers is left."""
+    for worker in workers:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            worker.kill()
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(driver.pid, signal.SIGKILL)
+
+
 def _start(path: Path, out: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [PYTHON, "-m", "mbtrpo", "sweep", str(path), "--out", str(out)],
@@ -212,16 +231,10 @@ def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path:
         assert lines.seen(": ok", timeout=240), lines.text[-2000:]
         workers = _workers(driver.pid)
         assert workers
-        driver.kill()  # the driver alone, as a kill -9 of it would: not its process group
-        driver.wait(timeout=30)
-        _, alive = psutil.wait_procs(workers, timeout=20)
+        _, alive = _kill_the_driver_alone(driver, workers, timeout=20)
         assert not alive, alive  # each worker saw its parent die and exited
     finally:
-        for worker in workers:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                worker.kill()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(driver.pid, signal.SIGKILL)
+        _end(driver, workers)
     done_before = len(table_counts(out)["runs"])
     assert 1 <= done_before < 6
     resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
@@ -275,16 +288,10 @@ def test_a_worker_between_two_reports_exits_when_its_driver_dies(tmp_path: Path)
         assert lines.seen("stuck/rs-planner/seed0: started", timeout=120), lines.text[-2000:]
         workers = _workers(driver.pid)
         assert len(workers) == 1
-        driver.kill()
-        driver.wait(timeout=30)
-        _, alive = psutil.wait_procs(workers, timeout=10)
+        _, alive = _kill_the_driver_alone(driver, workers, timeout=10)
         assert not alive, alive
     finally:
-        for worker in workers:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                worker.kill()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(driver.pid, signal.SIGKILL)
+        _end(driver, workers)
     assert not (out / "runs").exists() or not list((out / "runs").rglob("*.parquet"))
 
 
