@@ -271,6 +271,8 @@ def _run(args: argparse.Namespace) -> int:
         verify_store(store.root)
     except (ConfigError, ResultsError) as error:
         _fail(str(error))
+    for warning in config.warnings():
+        print(f"warning: {warning}", file=sys.stderr)
 
     from tqdm import tqdm
 
@@ -376,6 +378,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
     try:
         sweep = load_sweep(args.file)
+        _warn_once(sweep.configs)
         out = args.out or f"results/{sweep.name}"
         if args.dry_run:
             return _dry_run(sweep, out, args.resume)
@@ -406,6 +409,16 @@ def _sweep(args: argparse.Namespace) -> int:
         )
         return EXIT_RUN_FAILED
     return EXIT_OK if outcome.failed == 0 else EXIT_RUN_FAILED
+
+
+def _warn_once(configs: list[ExperimentConfig]) -> None:
+    """Each distinct configuration warning of a sweep's runs, once, with how many it concerns."""
+    counts: dict[str, int] = {}
+    for config in configs:
+        for warning in config.warnings():
+            counts[warning] = counts.get(warning, 0) + 1
+    for warning, count in counts.items():
+        print(f"warning: {count} of {len(configs)} runs: {warning}", file=sys.stderr)
 
 
 def _dry_run(sweep: Any, out: str, resume: bool) -> int:

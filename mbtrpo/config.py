@@ -207,10 +207,22 @@ class LearnerConfig(StrictModel):
     """Before TRPO, fit the value function to the discounted returns of the planner's
     episodes, so that a random critic does not spoil the first updates of a warm start."""
     critic_pretrain_epochs: Int = Field(20, ge=0, le=MAX_EPOCHS)
-    eval_every: Int = Field(10_000, ge=0, le=MAX_STEPS)
-    """Deterministic evaluation every this many learner steps (and at step 0); 0: never."""
+    eval_every: Int = Field(10_240, ge=0, le=MAX_STEPS)
+    """Evaluation every this many learner steps (and at step 0 and after the last update); 0:
+    never. Best a multiple of ``n_steps × n_envs`` (the default: five rollouts of 2048), since
+    the policy only changes at rollout ends (:meth:`ExperimentConfig.warnings`)."""
     eval_episodes: Int = Field(5, gt=0, le=MAX_EVAL_EPISODES)
-    """Episodes per evaluation."""
+    """Episodes per evaluation (per protocol: deterministic and stochastic)."""
+    eval_timing: Literal["after-update", "in-rollout"] = "after-update"
+    """When the learner is evaluated (:mod:`mbtrpo.learner`). ``after-update``: at the start of
+    the first rollout at or past each multiple of ``eval_every``, so that an evaluation labelled
+    s learner samples scores the policy trained on exactly s samples, and always once after the
+    last update (the policy that is saved); episode i starts from ``reset(seed=seed + i)``, as
+    in ``mbtrpo evaluate``. ``in-rollout``: the timing of every run stored before this setting
+    existed (a stored configuration without it reads as ``in-rollout``): inside the rollout that
+    passes the point, before that rollout's update, so the policy scored is up to one rollout
+    older than its label, and no evaluation after the last update when the last point fell on
+    the final step."""
 
     @field_validator("net_arch")
     @classmethod
@@ -341,25 +353,43 @@ class ExperimentConfig(StrictModel):
     def from_stored(cls, text: str) -> ExperimentConfig:
         """A configuration read back from the ``config`` column of the result store.
 
-        Settings added since the run was stored take their defaults; the task need not be
+        Settings added since the run was stored take their defaults (or, for a setting whose
+        default is not what earlier runs did, that earlier value: :data:`_STORED_BEFORE`, e.g.
+        ``learner.eval_timing`` reads as ``in-rollout``); the task need not be
         registered in this process; and the rules added since (bounds, cross-field checks) do
         not refuse a run that an earlier version accepted and finished: such a configuration is
         read back as stored, without validation. Raises :class:`ConfigError` when ``text`` is
         not a JSON object of configuration sections.
         """
         try:
-            return cls.model_validate_json(text, context={STORED: True})
-        except ValidationError as error:
-            problem = describe(error)
-        try:
             values = json.loads(text)
         except ValueError:
             values = None
+        if isinstance(values, dict):
+            _stored_defaults(values)
+            text = json.dumps(values)
+        try:
+            return cls.model_validate_json(text, context={STORED: True})
+        except ValidationError as error:
+            problem = describe(error)
         if not isinstance(values, dict) or any(
             name in values and not isinstance(values[name], dict) for name in CONFIG_SECTIONS
         ):
             raise ConfigError(f"stored configuration: {problem}") from None
         return _constructed(cls, values)
+
+    def warnings(self) -> list[str]:
+        """One-line warnings about settings that are valid but probably not what was meant."""
+        learner = self.learner
+        rollout = learner.n_steps * learner.n_envs
+        found = []
+        if self.method_record.learner and learner.eval_every % rollout:
+            found.append(
+                f"learner.eval_every {learner.eval_every} is not a multiple of one rollout "
+                f"(n_steps × n_envs = {rollout}): the policy only changes at rollout ends, so "
+                "evaluations are labelled with the first rollout end past each multiple"
+            )
+        return found
 
     @property
     def method_record(self) -> Method:
@@ -394,6 +424,19 @@ class ExperimentConfig(StrictModel):
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
 
+_STORED_BEFORE: tuple[tuple[str, str, Any], ...] = (("learner", "eval_timing", "in-rollout"),)
+"""Settings whose default changed when they were added: a stored configuration without the key
+was made under the value given here, not under today's default."""
+
+
+def _stored_defaults(values: dict[str, Any]) -> None:
+    """Fill in :data:`_STORED_BEFORE`'s values where a stored configuration lacks the key."""
+    for section, key, before in _STORED_BEFORE:
+        inner = values.setdefault(section, {})
+        if isinstance(inner, dict):
+            inner.setdefault(key, before)
+
+
 def _constructed(model: type[StrictModelT], values: dict[str, Any]) -> StrictModelT:
     """``model`` from ``values`` without validation (stored configurations only), sections
     included; missing keys take their defaults."""
@@ -415,9 +458,11 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("learner", "n_envs", 1),
     ("learner", "cg_damping", 0.1),
     ("learner", "normalize_rewards", False),
+    *_STORED_BEFORE,
 )
 """Settings added after results were first stored: hashed into the run id only when set away
-from their default, so that run ids of earlier results stay valid."""
+from the value earlier results were made under (their default, or :data:`_STORED_BEFORE`'s),
+so that run ids of earlier results stay valid."""
 
 
 def _merge(target: dict[str, Any], key: str, value: Any) -> None:

@@ -7,8 +7,9 @@
   normaliser starts from the statistics the clone was trained on. Before any update the TRPO
   policy's mean is the cloned mean (``tests/test_transfer.py``).
 - :func:`pretrain_critic` fits TRPO's value function to the planner's discounted returns.
-- :func:`train` runs ``learn()`` with a callback that evaluates deterministic episodes every
-  ``eval_every`` learner steps (and before the first update) and records training episodes.
+- :func:`train` runs ``learn()`` with a callback that evaluates the policy every ``eval_every``
+  learner steps (before the first update, after the update that passes each multiple, and
+  after the last update: ``learner.eval_timing``) and records training episodes.
 """
 
 from __future__ import annotations
@@ -180,16 +181,21 @@ def evaluate(
     episodes: int,
     seed: int,
     deterministic: bool = True,
+    seed_every_episode: bool = True,
 ) -> list[float]:
-    """Returns of ``episodes`` episodes of ``model``'s policy in ``env``, starting from
-    ``env.reset(seed=seed)``: the policy's mean action when ``deterministic``, else actions
-    drawn from the policy with torch's random stream seeded by ``seed`` *inside a fork* of it,
-    so that training after the evaluation draws exactly what it would have drawn without it."""
+    """Returns of ``episodes`` episodes of ``model``'s policy in ``env``: the policy's mean
+    action when ``deterministic``, else actions drawn from the policy with torch's random stream
+    seeded by ``seed`` *inside a fork* of it, so that training after the evaluation draws
+    exactly what it would have drawn without it.
+
+    Episode i starts from ``env.reset(seed=seed + i)``, as in ``mbtrpo evaluate``; without
+    ``seed_every_episode`` (the ``in-rollout`` timing's episodes) only the first reset is
+    seeded and the others continue the environment's random stream."""
     if deterministic:
-        return _episodes(model, env, episodes, seed, deterministic=True)
+        return _episodes(model, env, episodes, seed, True, seed_every_episode)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return _episodes(model, env, episodes, seed, deterministic=False)
+        return _episodes(model, env, episodes, seed, False, seed_every_episode)
 
 
 def _mean_std(returns: list[float]) -> tuple[float, float]:
@@ -198,11 +204,19 @@ def _mean_std(returns: list[float]) -> tuple[float, float]:
 
 
 def _episodes(
-    model: BaseAlgorithm, env: gym.Env[Any, Any], episodes: int, seed: int, deterministic: bool
+    model: BaseAlgorithm,
+    env: gym.Env[Any, Any],
+    episodes: int,
+    seed: int,
+    deterministic: bool,
+    seed_every_episode: bool,
 ) -> list[float]:
     returns = []
-    observation, _ = env.reset(seed=seed)
-    for _ in range(episodes):
+    for episode in range(episodes):
+        if episode == 0 or seed_every_episode:
+            observation, _ = env.reset(seed=seed + episode)
+        else:
+            observation, _ = env.reset()
         total, done = 0.0, False
         while not done:
             normalised = normalise_for(model, np.asarray(observation)[None])
@@ -211,12 +225,17 @@ def _episodes(
             total += float(reward)
             done = terminated or truncated
         returns.append(total)
-        observation, _ = env.reset()
     return returns
 
 
 class _Progress(BaseCallback):
-    """Evaluates every ``eval_every`` learner steps and keeps training episodes; no logging."""
+    """Evaluates the policy as ``config.eval_timing`` says and keeps training episodes.
+
+    sb3 calls ``_on_rollout_start`` before each rollout, that is after the previous rollout's
+    update, and ``_on_step`` after every vectorised step, inside a rollout (the policy there is
+    the one that collects the rollout, updated only at its end). ``after-update`` evaluates in
+    the first, ``in-rollout`` (the earlier timing, kept for stored runs) in the second.
+    """
 
     def __init__(
         self,
@@ -229,6 +248,7 @@ class _Progress(BaseCallback):
         super().__init__()
         self.on_evaluation = on_evaluation
         self.config = config
+        self.after_update = config.eval_timing == "after-update"
         self.eval_env = task.make_env() if config.eval_every > 0 else None
         self.eval_seed = eval_seed
         self.result = result
@@ -238,9 +258,10 @@ class _Progress(BaseCallback):
     def _evaluate(self) -> None:
         assert self.eval_env is not None
         episodes, seed = self.config.eval_episodes, self.eval_seed
-        mean, std = _mean_std(evaluate(self.model, self.eval_env, episodes, seed))
+        each = self.after_update
+        mean, std = _mean_std(evaluate(self.model, self.eval_env, episodes, seed, True, each))
         drawn_mean, drawn_std = _mean_std(
-            evaluate(self.model, self.eval_env, episodes, seed, deterministic=False)
+            evaluate(self.model, self.eval_env, episodes, seed, False, each)
         )
         evaluation = Evaluation(
             learner_samples=self.num_timesteps,
@@ -254,11 +275,22 @@ class _Progress(BaseCallback):
         self.result.evaluations.append(evaluation)
         if self.on_evaluation is not None:
             self.on_evaluation(evaluation)
-        self.next_eval = self.num_timesteps + self.config.eval_every
+        every = self.config.eval_every
+        if self.after_update:  # the next multiple of eval_every, wherever rollouts end
+            self.next_eval = (self.num_timesteps // every + 1) * every
+        else:
+            self.next_eval = self.num_timesteps + every
+
+    def _due(self) -> bool:
+        return self.eval_env is not None and self.num_timesteps >= self.next_eval
 
     def _on_training_start(self) -> None:
         self.started = time.perf_counter()
         if self.eval_env is not None:
+            self._evaluate()
+
+    def _on_rollout_start(self) -> None:
+        if self.after_update and self._due():
             self._evaluate()
 
     def _on_step(self) -> bool:
@@ -268,11 +300,14 @@ class _Progress(BaseCallback):
                 self.result.episodes.append(
                     TrainingEpisode(self.num_timesteps, float(episode["r"]), int(episode["l"]))
                 )
-        if self.eval_env is not None and self.num_timesteps >= self.next_eval:
+        if not self.after_update and self._due():
             self._evaluate()
         return True
 
     def _on_training_end(self) -> None:
+        """After the last update: the final policy, unless an evaluation at this counter was
+        already made after that update (the ``after-update`` timing's only case: no update at
+        all) or, under ``in-rollout``, inside the last rollout."""
         self.result.learner_samples = self.num_timesteps
         last = self.result.evaluations[-1].learner_samples if self.result.evaluations else -1
         if self.eval_env is not None and last != self.num_timesteps:
@@ -291,8 +326,8 @@ def train(
 ) -> LearnerResult:
     """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
 
-    The evaluation environment is reset with ``eval_seed`` before each evaluation's first
-    episode, so that every evaluation sees the same starts. With ``tensorboard_dir``, sb3 logs
+    Every evaluation's episodes start from the same resets (``eval_seed``, ``eval_seed + 1``,
+    ...), so that evaluations differ only by the policy. With ``tensorboard_dir``, sb3 logs
     its training statistics there (``learner_1/``).
 
     sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to

@@ -124,6 +124,8 @@ def setting_of(config: ExperimentConfig) -> dict[str, Any]:
     values = json.loads(config.canonical_json())
     if not values["task_options"]:  # as before task options existed: setting ids stay the same
         del values["task_options"]
+    if values["learner"]["eval_timing"] == "in-rollout":  # as before the setting existed
+        del values["learner"]["eval_timing"]
     unused = config.unused_sections()
     return {k: v for k, v in values.items() if k not in IGNORED_KEYS and k not in unused}
 

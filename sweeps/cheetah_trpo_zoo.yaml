@@ -7,8 +7,9 @@
 name: cheetah_trpo_zoo
 experiment: cheetah-trpo-zoo
 description: HalfCheetah TRPO, 1M steps, 3 seeds, zoo preset and our defaults
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
-  learner: {timesteps: 1000000, eval_every: 50000, eval_episodes: 10}
+  learner: {timesteps: 1000000, eval_every: 50000, eval_episodes: 10, eval_timing: in-rollout}
 grids:
   - tasks: [halfcheetah]
     methods: [trpo]

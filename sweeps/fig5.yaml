@@ -10,4 +10,8 @@ grids:
   - tasks: [halfcheetah]
     methods: [trpo]
     seeds: [0, 1, 2]
-    set: {learner.timesteps: 65360, learner.n_steps: 512}  # 50,000 + 30 x 512 real samples
+    # 50,000 + 30 x 512 real samples; the earlier evaluation and its default
+    # eval_every, as shipped (README)
+    set:
+      {learner.timesteps: 65360, learner.n_steps: 512, learner.eval_every: 10000,
+       learner.eval_timing: in-rollout}

@@ -13,6 +13,7 @@
 name: fig5_multiseed_seed0
 experiment: fig5
 description: HalfCheetah planners (both re-planning readings) and TRPO, seed 0 of 3 (Fig 5)
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 30, steps_per_epoch: 512}
 grids:  # the long fresh-set run first, so that the three short runs share the other core
@@ -26,4 +27,8 @@ grids:  # the long fresh-set run first, so that the three short runs share the o
   - tasks: [halfcheetah]
     methods: [trpo]
     seeds: [0]
-    set: {learner.timesteps: 65360, learner.n_steps: 512}  # 50,000 + 30 x 512 real samples
+    # 50,000 + 30 x 512 real samples; the earlier evaluation and its default
+    # eval_every, as shipped (README)
+    set:
+      {learner.timesteps: 65360, learner.n_steps: 512, learner.eval_every: 10000,
+       learner.eval_timing: in-rollout}

@@ -9,10 +9,11 @@
 name: fig8_small
 experiment: fig8-small
 description: Pothole MB-TRPO vs MB-MF vs TRPO at the reduced budget, 3 seeds (Fig 8)
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 20}
   transfer: {samples: 10000}
-  learner: {timesteps: 100000, eval_every: 10000, eval_episodes: 1}
+  learner: {timesteps: 100000, eval_every: 10000, eval_episodes: 1, eval_timing: in-rollout}
 grids:
   - tasks: [pothole]
     methods: [mbtrpo, trpo]

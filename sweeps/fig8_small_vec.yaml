@@ -6,10 +6,13 @@
 name: fig8_small_vec
 experiment: fig8-small-vec
 description: Pothole MB-TRPO vs TRPO with 8 vectorised environments, 3 seeds
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 20}
   transfer: {samples: 10000}
-  learner: {timesteps: 100000, eval_every: 10000, eval_episodes: 1, n_envs: 8, n_steps: 256}
+  learner:
+    {timesteps: 100000, eval_every: 10000, eval_episodes: 1, n_envs: 8, n_steps: 256,
+     eval_timing: in-rollout}
 grids:
   - tasks: [pothole]
     methods: [mbtrpo, trpo]

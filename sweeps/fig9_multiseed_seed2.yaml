@@ -11,10 +11,11 @@
 name: fig9_multiseed_seed2
 experiment: cheetah-fig9
 description: HalfCheetah TRPO / MB-MF / MB-TRPO, seed 2 of 3 (Fig 9)
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 100, steps_per_epoch: 512}
   transfer: {samples: 100000}
-  learner: {timesteps: 300000, eval_every: 20000, eval_episodes: 5}
+  learner: {timesteps: 300000, eval_every: 20000, eval_episodes: 5, eval_timing: in-rollout}
 grids:
   - tasks: [halfcheetah]
     methods: [mbmf, mbtrpo, trpo]

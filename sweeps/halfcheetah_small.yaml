@@ -7,9 +7,10 @@
 name: halfcheetah_small
 experiment: halfcheetah-small
 description: HalfCheetah MB-TRPO and TRPO, one seed, reduced budget
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 10, pretrain_samples: 5000}
-  learner: {timesteps: 50000, eval_every: 10000, eval_episodes: 2}
+  learner: {timesteps: 50000, eval_every: 10000, eval_episodes: 2, eval_timing: in-rollout}
 grids:
   - tasks: [halfcheetah]
     methods: [mbtrpo, trpo]

@@ -9,9 +9,10 @@
 #   mbtrpo sweep sweeps/readings_transfer_more.yaml --out data/readings --resume
 name: readings
 description: The paper's open choices one at a time, Pothole transfer (fig8-small), 3 seeds
+# learner.eval_timing in-rollout: the shipped runs' evaluation, from before the fix (README).
 base:
   teacher: {epochs: 20}
-  learner: {timesteps: 100000, eval_every: 10000, eval_episodes: 1}
+  learner: {timesteps: 100000, eval_every: 10000, eval_episodes: 1, eval_timing: in-rollout}
 grids:
   - tasks: [pothole]
     methods: [trpo, mbtrpo]

@@ -38,7 +38,8 @@ class ReportData:
     """The results directory or URI, as given."""
     runs: pd.DataFrame
     """``ok`` runs with extra columns: variant (:class:`~mbtrpo.variants.Variant`), setting,
-    epochs, steps_per_epoch, pretrain_samples."""
+    evaluation (the learner's evaluation timing in words), epochs, steps_per_epoch,
+    pretrain_samples."""
     failed: pd.DataFrame
     """Runs whose status is not ``ok``."""
     curves: pd.DataFrame
@@ -54,11 +55,25 @@ def _stored(run_id: Any, text: Any) -> ExperimentConfig:
         raise ResultsError(f"run {run_id}: {error}") from None
 
 
+EARLIER_EVALUATION = "earlier (one update behind)"
+"""How the report names the ``in-rollout`` evaluation timing of runs stored before the fix."""
+
+
+def _evaluation_of(config: ExperimentConfig) -> str:
+    """The learner's evaluation timing in words; ``–`` for a method without a learner."""
+    if not config.method_record.learner:
+        return "–"
+    if config.learner.eval_timing == "in-rollout":
+        return EARLIER_EVALUATION
+    return "after update"
+
+
 def _derived(runs: pd.DataFrame) -> pd.DataFrame:
     configs = [_stored(i, text) for i, text in zip(runs["run_id"], runs["config"], strict=True)]
     derived = runs.copy()
     derived["variant"] = pd.Series([Variant.of(c) for c in configs], index=runs.index, dtype=object)
     derived["setting"] = [setting_id(config) for config in configs]
+    derived["evaluation"] = [_evaluation_of(config) for config in configs]
     derived["task_options"] = [json.dumps(c.task_options, sort_keys=True) for c in configs]
     derived["epochs"] = [config.teacher.epochs for config in configs]
     derived["steps_per_epoch"] = [config.teacher.steps_per_epoch for config in configs]
@@ -132,9 +147,10 @@ def select(
 
     The switches apply where the method has them (aggregation: methods with a teacher; critic
     pre-training: methods that transfer); every other switch of the variant
-    (:class:`~mbtrpo.variants.Variant`) is at its default. Of several settings the one with
-    most seeds is taken (ties: the most recently finished); a seed run twice in it counts once
-    (the latest).
+    (:class:`~mbtrpo.variants.Variant`) is at its default. Of several settings one whose
+    learner is evaluated after its updates is preferred to one stored with the earlier
+    evaluation (``learner.eval_timing``), then the one with most seeds (ties: the most
+    recently finished); a seed run twice in it counts once (the latest).
     """
     wanted = Variant.default(method)
     if wanted.aggregation is not None:
@@ -147,10 +163,11 @@ def select(
     candidates = runs[match]
     if candidates.empty:
         return Selection(task, method, label, candidates, candidates)
+    current = candidates.assign(current=candidates["evaluation"] != EARLIER_EVALUATION)
     ranked = (
-        candidates.groupby("setting")
-        .agg(seeds=("seed", "nunique"), latest=("finished_at", "max"))
-        .sort_values(["seeds", "latest"], ascending=False)
+        current.groupby("setting")
+        .agg(current=("current", "max"), seeds=("seed", "nunique"), latest=("finished_at", "max"))
+        .sort_values(["current", "seeds", "latest"], ascending=False)
     )
     best = ranked.index[0]
     chosen = (

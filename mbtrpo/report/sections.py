@@ -20,7 +20,8 @@ def _join(values: Sequence[object]) -> str:
 
 
 def runs_behind(selections: Sequence[Selection]) -> list[Block]:
-    """A table of the runs behind an artefact: ids, seeds, setting, experiments, code versions."""
+    """A table of the runs behind an artefact: ids, seeds, setting, the learner's evaluation
+    timing (runs stored before the fix say ``earlier``), experiments, code versions."""
     rows = []
     for s in selections:
         if s.empty:
@@ -39,6 +40,7 @@ def runs_behind(selections: Sequence[Selection]) -> list[Block]:
                 "seeds": _join(s.seeds),
                 "run ids": _join(s.run_ids),
                 "setting": _join(sorted(set(s.runs["setting"]))),
+                "evaluation": _join(sorted(set(s.runs["evaluation"]))),
                 "experiments": _join(sorted(set(s.runs["experiment"]))),
                 "code versions": _join(sorted(set(s.runs["code_version"]))),
                 "left out": excluded,
