@@ -69,10 +69,19 @@ def test_keys_set_anywhere_win_over_the_preset() -> None:
 
 
 def test_default_run_ids_are_unchanged_by_the_new_learner_settings() -> None:
-    # Values computed before learner.cg_damping and learner.normalize_rewards existed.
-    assert build_config({"task": "halfcheetah", "method": "trpo"}).run_id() == "9fe9c8cc8467f0dc"
-    assert build_config({"task": "halfcheetah", "method": "mbtrpo"}).run_id() == "a737357a0991f4a9"
-    assert build_config({"task": "halfcheetah", "method": "mbmf"}).run_id() == "ca9e56bb05ce04c5"
+    # Values computed before learner.cg_damping, learner.normalize_rewards and
+    # learner.eval_timing existed, when eval_every's default was 10,000: the evaluation fix
+    # moved both defaults, so that the earlier defaults now read as those two set.
+    before = {"eval_timing": "in-rollout", "eval_every": 10_000}
+    expected = {
+        "trpo": "9fe9c8cc8467f0dc",
+        "mbtrpo": "a737357a0991f4a9",
+        "mbmf": "ca9e56bb05ce04c5",
+    }
+    for method, run_id in expected.items():
+        config = {"task": "halfcheetah", "method": method}
+        assert build_config({**config, "learner": before}).run_id() == run_id
+        assert build_config(config).run_id() != run_id  # the new evaluation: new runs
     # Away from their defaults they are part of the run.
     trpo = build_config({"task": "halfcheetah", "method": "trpo"}).run_id()
     for key, value in (("cg_damping", 0.05), ("normalize_rewards", True)):

@@ -14,7 +14,9 @@ import pytest
 from mbtrpo.config import build_config
 from mbtrpo.report import build_report, main, stats
 from mbtrpo.report.command import _threshold
-from mbtrpo.report.load import load, select
+from mbtrpo.report.document import Table
+from mbtrpo.report.load import EARLIER_EVALUATION, load, select
+from mbtrpo.report.sections import runs_behind
 from mbtrpo.report.series import reward_per_epoch_from_episodes
 from mbtrpo.results import ResultStore
 
@@ -165,8 +167,9 @@ def test_claims_have_verdicts(report: Path) -> None:
     verdict = claims["verdict"]
     assert verdict["The effective-action planner reaches the goal more often"] == "supported"
     assert verdict["The effective-action planner reaches the goal in fewer steps"] == "supported"
-    # Equal collisions: the claim is not supported, and the report says so.
-    assert verdict["The effective-action planner collides less"] == "not supported by our data"
+    # Equal collisions: no difference as large as the margin, and the report says so.
+    assert verdict["The effective-action planner collides less"] == "equivalent"
+    assert claims.loc["The effective-action planner collides less", "margin"] == "±0.25"
     assert verdict["Aggregation (D_rand ∪ D_RL) beats fine-tuning on D_RL alone"] == "supported"
     assert verdict["MB-TRPO has a jumpstart over TRPO (pothole)"] == "supported"
     assert verdict["MB-TRPO has a jumpstart over TRPO (halfcheetah)"] == "no data"
@@ -176,7 +179,7 @@ def test_claims_have_verdicts(report: Path) -> None:
     # TRPO never reaches the threshold in its 3000 samples, MB-TRPO does after 6048 (teacher
     # included): which is sooner is left open. MB-MF never does in 8048: MB-TRPO is sooner.
     sooner = claims.loc["MB-TRPO reaches the threshold sooner than TRPO (pothole)"]
-    assert sooner["verdict"] == "not supported by our data"
+    assert sooner["verdict"] == "undecided"
     assert sooner["why"].startswith("runs that never reached the threshold leave it open")
     assert verdict["MB-TRPO reaches the threshold sooner than MB-MF (pothole)"] == "supported"
     # At equal real samples: TRPO's runs end (3000) before MB-TRPO's teacher does (5048); MB-MF
@@ -245,6 +248,29 @@ def test_runs_of_one_setting_are_chosen(tmp_path: Path) -> None:
     selection = select(load(tmp_path), "pothole", "eff-planner", "eff")
     assert selection.seeds == [0, 1]
     assert selection.excluded["run_id"].tolist() == [other["run_id"]]
+
+
+def test_runs_evaluated_after_their_updates_are_chosen_over_more_seeds_of_the_earlier_timing(
+    tmp_path: Path,
+) -> None:
+    store = ResultStore.open(tmp_path)
+    earlier = {"learner.eval_timing": "in-rollout"}
+    old = [_run_row("trpo", seed, **earlier) for seed in range(3)]
+    new = [_run_row("trpo", seed) for seed in range(2)]
+    for row in [*old, *new]:
+        store.write_run(row, *_learner("trpo", int(row["seed"]), [0.0, 1.0, 2.0]))
+    selection = select(load(tmp_path), "pothole", "trpo", "TRPO")
+    assert selection.run_ids == [row["run_id"] for row in new]
+    assert set(selection.runs["evaluation"]) == {"after update"}
+    assert sorted(selection.excluded["run_id"]) == sorted(row["run_id"] for row in old)
+    # Alone, the earlier runs are still read, and named as such behind the artefact.
+    only_old = ResultStore.open(tmp_path / "old")
+    for row in old:
+        only_old.write_run(row, *_learner("trpo", int(row["seed"]), [0.0, 1.0, 2.0]))
+    behind = runs_behind([select(load(tmp_path / "old"), "pothole", "trpo", "TRPO")])
+    table = behind[1]
+    assert isinstance(table, Table)
+    assert table.frame["evaluation"].tolist() == [EARLIER_EVALUATION]
 
 
 def test_unusable_directories_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

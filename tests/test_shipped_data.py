@@ -18,44 +18,23 @@ SWEEPS = REPO / "sweeps"
 
 README_READINGS = [
     # (claim, reading, cell of readings.md) as quoted in the README
-    (
-        "The effective-action planner reaches the goal more often",
-        "default",
-        "20.0 [18.3, 21.7] supported",
-    ),
-    (
-        "The effective-action planner collides less",
-        "fresh re-planning",
-        "0.52 [0.24, 0.79] opposite",
-    ),
-    (
-        "MB-TRPO has a jumpstart over TRPO (pothole)",
-        "default",
-        "-3213.0 [-4646.2, -2346.4] opposite",
-    ),
-    (
-        "MB-TRPO has a jumpstart over TRPO (pothole)",
-        "stochastic evaluation",
-        "4117.5 [-743.3, 11741.0] not supported",
-    ),
-    (
-        "MB-TRPO has better asymptotic performance than TRPO (pothole)",
-        "default",
-        "36.5 [34.9, 37.9] supported",
-    ),
-    (
-        "The effective-action planner reaches the goal more often",
-        "reward timed",
-        "33.3 [31.7, 35.0] supported",
-    ),
-    ("The effective-action planner collides less", "layout wall", "0.08 [0.02, 0.12] opposite"),
-    ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset", "53.6 [51.6, 54.8] supported"),
-    (
-        "MB-TRPO has better asymptotic performance than TRPO (pothole)",
-        "layout wall",
-        "34.6 [30.4, 42.0] supported",
-    ),
-]
+    ("The effective-action planner reaches the goal more often", "default",
+     "20.0 [16.8, 23.2] supported"),
+    ("The effective-action planner collides less", "fresh re-planning",
+     "0.52 [0.02, 1.03] undecided (8 seeds needed)"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "default",
+     "-3213.0 [-6319.0, -107.0] undecided (5 seeds needed)"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "stochastic evaluation",
+     "4117.5 [-12483.0, 20718.0] undecided (41 seeds needed)"),
+    ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "default",
+     "36.5 [33.7, 39.3] supported"),
+    ("The effective-action planner reaches the goal more often", "reward timed",
+     "33.3 [30.2, 36.5] supported"),
+    ("The effective-action planner collides less", "layout wall", "0.08 [-0.00, 0.16] equivalent"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset", "53.6 [49.2, 58.0] supported"),
+    ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "layout wall",
+     "34.6 [18.8, 50.5] undecided (4 seeds needed)"),
+]  # fmt: skip
 
 
 def test_the_replanning_readings_regenerate_the_readme_numbers(capsys) -> None:
@@ -127,10 +106,16 @@ def test_the_shipped_table1_sweep_regenerates_the_readme_checklist(table1_report
     claims = pd.read_csv(table1_report / "claims.csv").set_index("claim (paper)")
     effect = claims["effect [95% CI]"]
     assert effect["Aggregation (D_rand ∪ D_RL) beats fine-tuning on D_RL alone"] == (
-        "-8.8 [-20.4, 2.7]"
+        "-8.8 [-30.8, 13.1]"
     )
-    assert effect["Our planner starts better than TRPO (pothole)"] == "3992.9 [1568.7, 7140.4]"
-    assert effect["Our planner learns faster than TRPO (pothole)"] == "2630.0 [1649.6, 4325.7]"
+    assert effect["Our planner starts better than TRPO (pothole)"] == "3992.9 [-3121.0, 11106.8]"
+    assert effect["Our planner learns faster than TRPO (pothole)"] == "2630.0 [-1033.6, 6293.7]"
+    verdict = claims["verdict"]
+    assert verdict["The effective-action planner reaches the goal more often"] == "supported"
+    assert verdict["Our planner learns faster than random shooting (pothole)"] == "undecided"
+    assert claims.loc["Our planner learns faster than random shooting (pothole)", "p (Holm)"] == "1"
+    report = (table1_report / "report.md").read_text()
+    assert "How verdicts are decided" in report and "Holm–Bonferroni" in report
     assert (
         "| 110.3 [109.0, 111.0] | 130.3 [129.0, 132.0] |"
         in (table1_report / "table1.md").read_text()
@@ -230,22 +215,22 @@ def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
     }
     where, stochastic = "Fig. 9", "Fig. 9, stochastic evaluation"
     trpo, mbmf = "TRPO (halfcheetah)", "MB-MF (halfcheetah)"
-    assert cells[where, f"MB-TRPO has a jumpstart over {trpo}"] == (
-        "-18.9 [-26.1, -10.0] not supported by our data"
+    assert cells[where, f"MB-TRPO has a jumpstart over {trpo}"] == ("-18.9 [-39.2, 1.5] equivalent")
+    assert cells[where, f"MB-TRPO reaches the threshold sooner than {trpo}"] == (
+        "61200.0 [35023.4, 87376.6] undecided"
     )
-    assert cells[where, f"MB-TRPO reaches the threshold sooner than {trpo}"].startswith(
-        "61200.0 [47866.7, 74533.3] "
-    )
-    assert cells[where, f"MB-TRPO has better asymptotic performance than {trpo}"].startswith(
-        "444.4 [-63.1, 951.9] "
+    assert cells[where, f"MB-TRPO has better asymptotic performance than {trpo}"] == (
+        "444.4 [-472.0, 1360.8] undecided"
     )
     equal = "MB-TRPO has better asymptotic performance than {}, at equal real samples (halfcheetah)"
-    assert cells[where, equal.format("TRPO")].startswith("-350.0 [-819.5, 119.4] ")
-    assert cells[where, equal.format("MB-MF")].startswith("176.0 [-440.1, 792.2] ")
-    assert cells[where, f"MB-TRPO has a jumpstart over {mbmf}"].startswith("-10.2 [-17.1, -2.0] ")
+    assert cells[where, equal.format("TRPO")] == "-350.0 [-1233.0, 532.9] undecided"
+    assert cells[where, equal.format("MB-MF")] == "176.0 [-922.9, 1275.0] undecided"
+    assert cells[where, f"MB-TRPO has a jumpstart over {mbmf}"] == "-10.2 [-28.6, 8.2] equivalent"
     assert cells[stochastic, f"MB-TRPO has a jumpstart over {trpo}"] == (
-        "168.7 [141.1, 218.4] supported"
+        "168.7 [61.5, 276.0] undecided"
     )
+    needed = claims.set_index(["where", "claim (paper)"])["seeds needed (80% power)"]
+    assert needed[where, f"MB-TRPO has better asymptotic performance than {trpo}"] == "30 seeds"
 
 
 def test_the_shipped_fig5_runs_regenerate_the_readme_figure5(
@@ -268,17 +253,19 @@ def test_the_shipped_fig5_runs_regenerate_the_readme_figure5(
         if row["where"] == "Fig. 5"
     }
     where = "(halfcheetah)"
-    assert cells[f"Our planner starts better than random shooting {where}"].startswith(
-        "-31.3 [-101.5, 41.3] "
+    assert cells[f"Our planner starts better than random shooting {where}"] == (
+        "-31.3 [-167.9, 105.4] undecided"
     )
-    assert cells[f"Our planner starts better than TRPO {where}"] == "147.4 [103.1, 200.2] supported"
-    assert cells[f"Our planner learns faster than random shooting {where}"].startswith(
-        "-33.5 [-71.7, 2.1] "
+    assert cells[f"Our planner starts better than TRPO {where}"] == "147.4 [53.4, 241.5] undecided"
+    assert cells[f"Our planner learns faster than random shooting {where}"] == (
+        "-33.5 [-104.5, 37.5] undecided"
     )
-    assert cells[f"Our planner learns faster than TRPO {where}"].startswith("-7.1 [-62.4, 38.5] ")
+    assert cells[f"Our planner learns faster than TRPO {where}"] == "-7.1 [-112.5, 98.3] undecided"
     readings = (out / "readings.md").read_text()
     fresh = [line for line in readings.splitlines() if "than random shooting (halfcheetah)" in line]
-    assert any("-48.9 [-87.0, -19.0] opposite" in line for line in fresh), fresh
+    assert any("-48.9 [-126.5, 28.8] undecided (8 seeds needed)" in line for line in fresh), fresh
+    by_trpo = [line for line in readings.splitlines() if "better than TRPO (halfcheetah)" in line]
+    assert by_trpo and "147.4 [53.4, 241.5] supported" in by_trpo[0]
 
 
 def test_the_shipped_search_gives_the_readme_best_constants() -> None:

@@ -15,9 +15,12 @@ from pathlib import Path
 
 from mbtrpo import __version__
 from mbtrpo.report.claims import (
+    Claim,
     aggregation_claims,
     claims_table,
+    judged,
     learner_claims,
+    margins_used,
     planner_claims,
     table1_claims,
 )
@@ -25,7 +28,7 @@ from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_
 from mbtrpo.report.figures import FigureResult, build_figures
 from mbtrpo.report.learning import task_learners
 from mbtrpo.report.load import load
-from mbtrpo.report.readings import READINGS_NOTE, readings_table, write_readings
+from mbtrpo.report.readings import READINGS_NOTE, readings_table, shown, write_readings
 from mbtrpo.report.sections import (
     configurations,
     failures,
@@ -35,6 +38,7 @@ from mbtrpo.report.sections import (
     runs_behind,
 )
 from mbtrpo.report.table1 import build_table1, write_table1
+from mbtrpo.report.verdicts import ALPHA, MIN_SEEDS
 
 LEARNER_FIGURES = {"fig8": "pothole", "fig9": "halfcheetah"}
 ARTEFACTS = (
@@ -50,13 +54,51 @@ ARTEFACTS = (
 """Every file the report writes (removed before writing, so that none is left over)."""
 
 STATISTICS = (
-    "Statistics: every interval is a 95% percentile bootstrap over seeds (2000 resamples), "
-    "stratified by method — each method's runs are resampled on their own, which is rliable's "
-    "stratified bootstrap for one task — computed with `scipy.stats.bootstrap` because rliable "
-    "1.2.0 does not work with this project's packages (it needs arch<8, which fails to import "
-    "under pandas 3). With 3 seeds a group has only 10 distinct resamples: such intervals are "
-    "crude and tend to be too narrow."
+    "Descriptive intervals (Table I's means and ratios, the figures' bands, the learner "
+    "aggregates) are 95% percentile bootstraps over seeds (2000 resamples), stratified by "
+    "method, computed with `scipy.stats.bootstrap` (rliable 1.2.0 does not work with this "
+    "project's packages). With 3 seeds a group has only 10 distinct resamples: such intervals "
+    "are crude and too narrow, which is why they decide no verdict."
 )
+PAPER_SEEDS = {"Table I": 3, "Fig. 4": 3, "Fig. 5": 3, "Fig. 6": 3, "Fig. 7": 3}
+"""Agents the paper averages per artefact where it says (Figures 8 and 9: 10); planners' 3 is
+what this project's planner figures use."""
+PAPER_LEARNER_SEEDS = 10
+
+
+def verdict_method(claims: list[Claim]) -> str:
+    """The methods paragraph: how the checklist's verdicts are decided and what they risk."""
+    below = sorted(
+        {
+            c.artefact
+            for c in claims
+            if c.effect is not None
+            and min(c.effect.counts) < PAPER_SEEDS.get(c.artefact, PAPER_LEARNER_SEEDS)
+        }
+    )
+    margins = "; ".join(margins_used(claims)) or "none"
+    return (
+        "How verdicts are decided: seeds are the unit (one value per run). Each claim's effect "
+        "is tested by Welch's t-test (unequal variances, two-sided, α/2 per side: `supported` on "
+        "the claimed side, `opposite` on the other) and by an equivalence test (two one-sided "
+        "Welch tests, TOST) against the claim's margin (`equivalent`: no effect as large as "
+        "the margin). All tests of the checklist are one family, Holm–Bonferroni at "
+        f"α = {ALPHA:g}: "
+        "the chance that any verdict of the checklist is a false `supported`, `opposite` or "
+        f"`equivalent` is at most {ALPHA:g}. `undecided`: neither test rejects, with the seeds "
+        "per group a Welch test would need for 80% power at the observed effect and pooled "
+        "standard deviation at the family's Bonferroni level α / m (m tests; Holm's threshold is "
+        "never lower, so that many suffice); `too few seeds`: "
+        f"fewer than {MIN_SEEDS} runs in a group. Computed with statsmodels (`ttest_ind`, "
+        "`ttost_ind`, `TTestIndPower`, `multipletests`); `claims.csv` has n, raw and "
+        f"adjusted p per claim. Margins: {margins}. Below the paper's seed count (3 per planner "
+        f"artefact, 10 agents in Figures 8 and 9): {', '.join(below) or 'none'}."
+    )
+
+
+CHECKLIST_SHOWN = ["claim (paper)", "where", "measured effect", "effect [95% CI]", "n", "verdict"]
+CHECKLIST_SHOWN += ["why"]
+"""The checklist's columns in report.md and .html (claims.csv has all)."""
 
 
 def _figure_blocks(figure: FigureResult) -> list[Block]:
@@ -105,6 +147,7 @@ def build_report(
             claims += learner_claims(
                 drawn.measures, task, f"{artefact}, stochastic evaluation", drawn.threshold
             )
+    claims = judged(claims)  # the checklist is one family
     checklist = claims_table(claims)
     checklist.to_csv(out_dir / "claims.csv", index=False)
     readings = readings_table(data)
@@ -123,15 +166,16 @@ def build_report(
         *(notes_blocks(missing) or [Paragraph("Nothing: every artefact has data.")]),
         Heading("The paper's claims"),
         Paragraph(
-            "Each claim with the effect we measure (first named minus second, mean over seeds) "
-            "and its 95% interval. Supported: the whole interval lies on the claimed side; "
-            "not supported by our data: it does not (see why); no data: a side has no runs."
+            "Each claim with the effect we measure (first named minus second, mean over seeds), "
+            "its Welch 95% confidence interval and its verdict (see why; `claims.csv` has every "
+            "p-value)."
         ),
-        Table(checklist),
+        Table(checklist[CHECKLIST_SHOWN]),
+        Paragraph(verdict_method(claims)),
         Paragraph(STATISTICS),
         Heading("The claims under each reading of the paper's open choices"),
         Paragraph(READINGS_NOTE),
-        Table(readings),
+        Table(shown(readings)),
         Heading("Table I — Pothole: effectiveness of the planners"),
     ]
     if table1.empty:

@@ -1,18 +1,19 @@
-"""The paper's claims as a checklist, each with the effect we measure and its 95% interval.
+"""The paper's claims as a checklist, each with the effect we measure and its verdict.
 
 An effect is a difference between two methods' means over seeds (the first named minus the
-second), with a stratified bootstrap interval over seeds. A claim is **supported** when the whole
-interval lies on the side the paper claims; otherwise it is **not supported by our data** (the
-interval includes no difference, lies on the other side, or one seed gives no interval); with no
-runs for one side it is **no data**. Times to a threshold count a run that never reached it as
-its last sample count, a bound on its true time: a verdict is drawn only where that bound cannot
-overturn it.
+second); the verdict is :mod:`mbtrpo.report.verdicts`' rule (Welch's t-test for a difference,
+a two one-sided tests for equivalence within the claim's margin, Holm–Bonferroni over every test
+of the table): **supported**, **opposite**, **equivalent**, **undecided** (with the seeds per
+group 80% power would need), **too few seeds** or **no data**. Times to a threshold count a run
+that never reached it as its last sample count, a bound on its true time: a verdict is drawn
+only where that bound cannot overturn it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -23,14 +24,53 @@ from mbtrpo.method_table import EFF_PLANNER, MBMF, MBTRPO, RS_PLANNER, TRPO
 from mbtrpo.report.learning import RunMeasures
 from mbtrpo.report.load import ReportData, select
 from mbtrpo.report.series import learner_reward_per_epoch, teacher_metric
-from mbtrpo.report.stats import Interval, difference_of_means, interval, interval_over_runs
 from mbtrpo.report.table1 import goal_lengths
+from mbtrpo.report.verdicts import (
+    EQUIVALENT,
+    NO_DATA,
+    OPPOSITE,
+    SUPPORTED,
+    TOO_FEW,
+    UNDECIDED,
+    Comparison,
+    Margin,
+    compare,
+    decide,
+    verdict_of,
+)
 
 Bound = Literal["exact", "upper", "lower", "open"]
 
-SUPPORTED = "supported"
-NOT_SUPPORTED = "not supported by our data"
-NO_DATA = "no data"
+__all__ = ["EQUIVALENT", "NO_DATA", "OPPOSITE", "SUPPORTED", "TOO_FEW", "UNDECIDED"]
+
+MARGINS: dict[tuple[str, str], Margin] = {
+    ("goals", "pothole"): Margin(
+        5.0, "a twentieth of the ~100 goals per run either planner reaches"
+    ),
+    ("steps", "pothole"): Margin(5.0, "under 5% of the ~120–140 steps a goal takes"),
+    ("collisions", "pothole"): Margin(
+        0.25, "a quarter of a collision step per 512-step epoch: one contact in four epochs"
+    ),
+    ("reward", "pothole"): Margin(10.0, "4% of a late epoch's reward (about 250)"),
+    ("reward", "halfcheetah"): Margin(10.0, "5% of a typical epoch's reward (about 200)"),
+    ("return", "pothole"): Margin(5.0, "a tenth of a collision-free path's return (54.6)"),
+    ("return", "halfcheetah"): Margin(250.0, "5% of the ~5,000 the best runs here reach"),
+    ("samples", "pothole"): Margin(
+        5_120.0, "half the evaluation interval (10,240): times are read off that grid"
+    ),
+    ("samples", "halfcheetah"): Margin(
+        10_000.0, "half the evaluation interval (20,000): times are read off that grid"
+    ),
+}
+"""Equivalence margins: the largest difference that does not matter, per measured quantity and
+task, each with its reason (printed in the report)."""
+_FALLBACK_MARGIN = Margin(math.nan, "no margin stated for this task: equivalence is not tested")
+
+
+def margin_for(quantity: str, task: str) -> Margin:
+    """The equivalence margin of ``quantity`` (goals, steps, collisions, reward, return,
+    samples) on ``task``; a task without one gets NaN (never ``equivalent``)."""
+    return MARGINS.get((quantity, task), _FALLBACK_MARGIN)
 
 
 @dataclass(frozen=True)
@@ -39,45 +79,72 @@ class Claim:
     artefact: str
     measure: str
     """What is measured: ``A − B`` of a per-run quantity, with its unit."""
-    effect: Interval | None
+    effect: Comparison | None
     higher_is_claimed: bool
     """Whether the paper claims a positive effect (else a negative one)."""
+    margin: Margin = _FALLBACK_MARGIN
     note: str = ""
     bound: Bound = "exact"
     """How the measured effect relates to the true one when runs are censored (a threshold never
     reached counts as the run's last sample count): ``upper``: the true effect is at most the
     measured one; ``lower``: at least; ``open``: either."""
 
-    def _side(self, positive: bool) -> bool:
-        """Whether the interval lies wholly on the ``positive`` side, censoring notwithstanding."""
-        assert self.effect is not None
-        on_side = self.effect.excludes(0.0) and (self.effect.estimate > 0) == positive
-        kept = self.bound == "exact" or self.bound == ("lower" if positive else "upper")
-        return on_side and kept
+    def _kept(self, positive: bool) -> bool:
+        """Whether censoring leaves a conclusion on the ``positive`` side standing."""
+        return self.bound == "exact" or self.bound == ("lower" if positive else "upper")
 
     @property
     def verdict(self) -> str:
-        if self.effect is None or not math.isfinite(self.effect.estimate):
-            return NO_DATA
-        return SUPPORTED if self._side(self.higher_is_claimed) else NOT_SUPPORTED
+        verdict = verdict_of(self.effect)
+        if verdict in (SUPPORTED, OPPOSITE):
+            positive = (verdict == SUPPORTED) == self.higher_is_claimed
+            return verdict if self._kept(positive) else UNDECIDED
+        if verdict == EQUIVALENT and self.bound != "exact":
+            return UNDECIDED
+        return verdict
+
+    @property
+    def censored(self) -> bool:
+        """Whether censored runs turned a rejection into ``undecided``."""
+        return self.verdict == UNDECIDED and verdict_of(self.effect) != UNDECIDED
 
     @property
     def reason(self) -> str:
-        if self.verdict == NO_DATA:
+        verdict, effect = self.verdict, self.effect
+        if verdict == NO_DATA:
             return self.note or "one side has no finished runs"
-        effect = self.effect
         assert effect is not None
-        if self.verdict == SUPPORTED:
-            why = "the interval lies on the claimed side"
-        elif not effect.has_interval:
-            why = "too few seeds for an interval"
-        elif self._side(not self.higher_is_claimed):
-            why = "our data show the opposite"
-        elif effect.excludes(0.0):
+        if verdict == TOO_FEW:
+            why = f"fewer than 3 seeds in a group ({effect.counts[0]} and {effect.counts[1]})"
+        elif verdict in (SUPPORTED, OPPOSITE):
+            side = "claimed" if verdict == SUPPORTED else "other"
+            why = (
+                f"Welch p = {effect.p_difference_adjusted:.2g} after Holm "
+                f"(raw {effect.p_difference:.2g}), effect on the {side} side"
+            )
+        elif verdict == EQUIVALENT:
+            why = (
+                f"equivalence (TOST) p = {effect.p_equivalence_adjusted:.2g} after Holm: no "
+                f"effect as large as ±{self.margin.value:g}"
+            )
+        elif self.censored:
             why = "runs that never reached the threshold leave it open"
         else:
-            why = "the interval includes no difference"
+            why = (
+                f"neither test rejects (Welch p = {effect.p_difference_adjusted:.2g}, TOST p = "
+                f"{effect.p_equivalence_adjusted:.2g} after Holm); "
+                f"{effect.seeds_text()} per group for 80% power at this effect"
+            )
         return f"{why}; {self.note}" if self.note else why
+
+
+def judged(claims: Sequence[Claim]) -> list[Claim]:
+    """``claims`` as one family: their tests adjusted together (Holm–Bonferroni)."""
+    decided = decide([claim.effect for claim in claims])
+    return [
+        dataclasses.replace(claim, effect=effect)
+        for claim, effect in zip(claims, decided, strict=True)
+    ]
 
 
 def bound_of(target_censored: bool, baseline_censored: bool) -> Bound:
@@ -89,10 +156,19 @@ def bound_of(target_censored: bool, baseline_censored: bool) -> Bound:
     return "lower" if target_censored else "exact"
 
 
-def _difference(a: np.ndarray, b: np.ndarray) -> Interval | None:
-    if len(a) == 0 or len(b) == 0:
-        return None
-    return interval([a, b], difference_of_means)
+def _claim(
+    claim: str,
+    artefact: str,
+    measure: str,
+    values: tuple[np.ndarray, np.ndarray],
+    higher_is_claimed: bool,
+    margin: Margin,
+    note: str = "",
+    bound: Bound = "exact",
+) -> Claim:
+    """A claim on the per-seed ``values`` (first, second), tested as the verdict rule says."""
+    effect = compare(values[0], values[1], higher_is_claimed, margin.value)
+    return Claim(claim, artefact, measure, effect, higher_is_claimed, margin, note, bound)
 
 
 def _per_run(table: pd.DataFrame) -> np.ndarray:
@@ -111,47 +187,43 @@ def table1_claims(data: ReportData) -> list[Claim]:
     eff = select(data, "pothole", EFF_PLANNER.name, "eff")
     rs = select(data, "pothole", RS_PLANNER.name, "rs")
     eff_lengths, rs_lengths = goal_lengths(data, eff), goal_lengths(data, rs)
-    goals = _difference(
+    goals = (
         np.array([len(x) for x in eff_lengths], float),
         np.array([len(x) for x in rs_lengths], float),
     )
-
-    def pooled_mean_difference(a: list[np.ndarray], b: list[np.ndarray]) -> float:
-        joined_a, joined_b = np.concatenate(a), np.concatenate(b)
-        if len(joined_a) == 0 or len(joined_b) == 0:
-            return math.nan
-        return float(joined_a.mean() - joined_b.mean())
-
-    steps = (
-        interval_over_runs([eff_lengths, rs_lengths], pooled_mean_difference)
-        if eff_lengths and rs_lengths
-        else None
+    # Seeds are the unit: each run's mean steps to goal (a run without a goal has none).
+    steps = tuple(
+        np.array([x.mean() if len(x) else math.nan for x in lengths], float)
+        for lengths in (eff_lengths, rs_lengths)
     )
-    collisions = _difference(
+    collisions = (
         _per_run(teacher_metric(data, eff, "collisions")),
         _per_run(teacher_metric(data, rs, "collisions")),
     )
     return [
-        Claim(
+        _claim(
             "The effective-action planner reaches the goal more often",
             "Table I",
             "goals per run, eff − rs",
             goals,
             True,
+            margin_for("goals", "pothole"),
         ),
-        Claim(
+        _claim(
             "The effective-action planner reaches the goal in fewer steps",
             "Table I",
-            "steps to goal (pooled over goal episodes), eff − rs",
-            steps,
+            "steps to goal (each run's mean over its goal episodes), eff − rs",
+            (steps[0], steps[1]),
             False,
+            margin_for("steps", "pothole"),
         ),
-        Claim(
+        _claim(
             "The effective-action planner collides less",
             "Fig. 7",
             "collision steps per epoch (mean over epochs), eff − rs",
             collisions,
             False,
+            margin_for("collisions", "pothole"),
         ),
     ]
 
@@ -171,34 +243,39 @@ def planner_claims(data: ReportData, task: str, artefact: str) -> list[Claim]:
         if len(trpo_reward) < epochs:
             trpo_note = f"TRPO covers {len(trpo_reward)} of the planner's {epochs} epochs"
     where = f"({task})"
+    margin = margin_for("reward", task)
     return [
-        Claim(
+        _claim(
             f"Our planner starts better than random shooting {where}",
             artefact,
             "reward in epoch 1, eff − rs",
-            _difference(_epoch_one(eff_reward), _epoch_one(rs_reward)),
+            (_epoch_one(eff_reward), _epoch_one(rs_reward)),
             True,
+            margin,
         ),
-        Claim(
+        _claim(
             f"Our planner starts better than TRPO {where}",
             artefact,
             "reward in epoch 1 (TRPO: its first 512 samples), eff − TRPO",
-            _difference(_epoch_one(eff_reward), _epoch_one(trpo_reward)),
+            (_epoch_one(eff_reward), _epoch_one(trpo_reward)),
             True,
+            margin,
         ),
-        Claim(
+        _claim(
             f"Our planner learns faster than random shooting {where}",
             artefact,
             "mean reward per epoch over all epochs (area under the curve / epochs), eff − rs",
-            _difference(_per_run(eff_reward), _per_run(rs_reward)),
+            (_per_run(eff_reward), _per_run(rs_reward)),
             True,
+            margin,
         ),
-        Claim(
+        _claim(
             f"Our planner learns faster than TRPO {where}",
             artefact,
             "mean reward per epoch over the planner's epochs, eff − TRPO",
-            _difference(_per_run(eff_reward), _per_run(trpo_reward)),
+            (_per_run(eff_reward), _per_run(trpo_reward)),
             True,
+            margin,
             trpo_note,
         ),
     ]
@@ -208,36 +285,42 @@ def aggregation_claims(data: ReportData) -> list[Claim]:
     """Fig 6: aggregation beats fine-tuning on D_RL alone."""
     with_agg = select(data, "pothole", EFF_PLANNER.name, "with")
     without = select(data, "pothole", EFF_PLANNER.name, "without", aggregation=False)
-    effect = _difference(
+    values = (
         _per_run(teacher_metric(data, with_agg, "reward")),
         _per_run(teacher_metric(data, without, "reward")),
     )
     return [
-        Claim(
+        _claim(
             "Aggregation (D_rand ∪ D_RL) beats fine-tuning on D_RL alone",
             "Fig. 6",
             "mean reward per epoch, with − without aggregation",
-            effect,
+            values,
             True,
+            margin_for("reward", "pothole"),
         ),
     ]
+
+
+_EMPTY = (np.array([]), np.array([]))
 
 
 def _pair_claims(
     target: RunMeasures | None,
     baseline: RunMeasures | None,
     name: str,
-    where: str,
+    artefact: str,
+    task: str,
     threshold: float,
-) -> list[tuple[str, str, Interval | None, bool, str, Bound]]:
-    """(claim, measure, effect, higher is claimed, note, bound) of MB-TRPO against ``name``."""
-    start = final = time = equal = None
+) -> list[Claim]:
+    """Jumpstart, time to threshold, asymptote and asymptote at equal samples of MB-TRPO
+    against ``name``."""
+    start = final = time = equal = _EMPTY
     note: str = ""
     equal_note: str = ""
     bound: Bound = "exact"
     if target is not None and baseline is not None:
-        start = _difference(target.start, baseline.start)
-        final = _difference(target.final, baseline.final)
+        start = (target.start, baseline.start)
+        final = (target.final, baseline.final)
         equal, equal_note = _at_equal_samples(target, baseline)
         reached = (int(target.reached.sum()), int(baseline.reached.sum()))
         note = (
@@ -246,29 +329,34 @@ def _pair_claims(
             "counts its last sample count)"
         )
         if sum(reached) > 0:
-            time = _difference(target.time_to_threshold, baseline.time_to_threshold)
+            time = (target.time_to_threshold, baseline.time_to_threshold)
             bound = bound_of(not target.reached.all(), not baseline.reached.all())
+    where = f"({task})"
+    returns, samples = margin_for("return", task), margin_for("samples", task)
     return [
-        (f"MB-TRPO has a jumpstart over {name} {where}",
-         f"first evaluation return, MB-TRPO − {name}", start, True, "", "exact"),
-        (f"MB-TRPO reaches the threshold sooner than {name} {where}",
-         f"real samples (teacher's included) to the threshold, MB-TRPO − {name}",
-         time, False, note, bound),
-        (f"MB-TRPO has better asymptotic performance than {name} {where}",
-         f"mean of the last 3 evaluation returns, MB-TRPO − {name}", final, True, "", "exact"),
-        (f"MB-TRPO has better asymptotic performance than {name}, at equal real samples {where}",
-         f"evaluation return at the real-sample count both reach, MB-TRPO − {name}",
-         equal, True, equal_note, "exact"),
+        _claim(f"MB-TRPO has a jumpstart over {name} {where}", artefact,
+               f"first evaluation return, MB-TRPO − {name}", start, True, returns),
+        _claim(f"MB-TRPO reaches the threshold sooner than {name} {where}", artefact,
+               f"real samples (teacher's included) to the threshold, MB-TRPO − {name}",
+               time, False, samples, note, bound),
+        _claim(f"MB-TRPO has better asymptotic performance than {name} {where}", artefact,
+               f"mean of the last 3 evaluation returns, MB-TRPO − {name}", final, True, returns),
+        _claim(f"MB-TRPO has better asymptotic performance than {name}, at equal real samples "
+               f"{where}", artefact,
+               f"evaluation return at the real-sample count both reach, MB-TRPO − {name}",
+               equal, True, returns, equal_note),
     ]  # fmt: skip
 
 
-def _at_equal_samples(target: RunMeasures, baseline: RunMeasures) -> tuple[Interval | None, str]:
+def _at_equal_samples(
+    target: RunMeasures, baseline: RunMeasures
+) -> tuple[tuple[np.ndarray, np.ndarray], str]:
     """Both methods' returns at the largest real-sample count (teacher's included) that every
     run of both reaches: the last 3 evaluations of a run that also counts a teacher's samples
     lie further along the axis than a baseline of as many learner steps."""
     curves = [*target.curves.values(), *baseline.curves.values()]
     if not curves:
-        return None, ""
+        return _EMPTY, ""
     samples = min(float(curve.real_samples[-1]) for curve in curves)
     values = [
         np.array([curve.return_at(samples) for curve in m.curves.values()], dtype=float)
@@ -277,9 +365,9 @@ def _at_equal_samples(target: RunMeasures, baseline: RunMeasures) -> tuple[Inter
     kept = [v[np.isfinite(v)] for v in values]  # a run that starts after it has no value
     if not len(kept[0]) or not len(kept[1]):
         late = "MB-TRPO" if not len(kept[0]) else "baseline"
-        return None, f"no {late} evaluation by {samples:,.0f} real samples, where a run ends"
+        return _EMPTY, f"no {late} evaluation by {samples:,.0f} real samples, where a run ends"
     note = f"at {samples:,.0f} real samples (the last evaluation at or before it)"
-    return _difference(kept[0], kept[1]), note
+    return (kept[0], kept[1]), note
 
 
 def learner_claims(
@@ -289,32 +377,51 @@ def learner_claims(
     present = {k: m for k, m in measures.items() if len(m.final)}
     claims = []
     for key, name in ((TRPO.name, "TRPO"), (MBMF.name, "MB-MF")):
-        rows = _pair_claims(
-            present.get(MBTRPO.name), present.get(key), name, f"({task})", threshold
-        )
-        for claim, measure, effect, higher, note, bound in rows:
-            claims.append(Claim(claim, artefact, measure, effect, higher, note, bound))
+        target, baseline = present.get(MBTRPO.name), present.get(key)
+        claims += _pair_claims(target, baseline, name, artefact, task, threshold)
     return claims
 
 
+def _p(value: float) -> str:
+    return f"{value:.2g}" if math.isfinite(value) else "–"
+
+
 def claims_table(claims: list[Claim]) -> pd.DataFrame:
-    """The checklist as a table of strings."""
-    return pd.DataFrame(
-        [
+    """The checklist as a table of strings (the claims as judged: :func:`judged`)."""
+    rows = []
+    for c in claims:
+        e = c.effect
+        rows.append(
             {
                 "claim (paper)": c.claim,
                 "where": c.artefact,
                 "measured effect": c.measure,
-                "effect [95% CI]": c.effect.format(2 if _small(c.effect) else 1)
-                if c.effect is not None
-                else "–",
+                "effect [95% CI]": e.format(2 if _small(e) else 1) if e is not None else "–",
+                "n": f"{e.counts[0]} vs {e.counts[1]}" if e is not None else "–",
+                "p": _p(e.p_difference) if e is not None else "–",
+                "p (Holm)": _p(e.p_difference_adjusted) if e is not None else "–",
+                "margin": f"±{c.margin.value:g}" if math.isfinite(c.margin.value) else "–",
+                "p equivalence": _p(e.p_equivalence) if e is not None else "–",
+                "p equivalence (Holm)": _p(e.p_equivalence_adjusted) if e is not None else "–",
                 "verdict": c.verdict,
+                "seeds needed (80% power)": e.seeds_text()
+                if e is not None and c.verdict == UNDECIDED
+                else "",
                 "why": c.reason,
             }
-            for c in claims
-        ]
-    )
+        )
+    return pd.DataFrame(rows)
 
 
-def _small(effect: Interval) -> bool:
+def _small(effect: Comparison) -> bool:
     return math.isfinite(effect.estimate) and abs(effect.estimate) < 1
+
+
+def margins_used(claims: Sequence[Claim]) -> list[str]:
+    """``quantity: ±value — reason`` for each distinct margin of ``claims``."""
+    seen: dict[str, str] = {}
+    for claim in claims:
+        margin = claim.margin
+        if math.isfinite(margin.value):
+            seen.setdefault(f"{claim.measure.split(',')[0]}: ±{margin.value:g}", margin.reason)
+    return [f"{what} ({reason})" for what, reason in seen.items()]

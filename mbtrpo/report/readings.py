@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,8 +28,9 @@ import pandas as pd
 from mbtrpo.config import EffectiveActionConfig
 from mbtrpo.report.claims import (
     NO_DATA,
-    SUPPORTED,
+    UNDECIDED,
     Claim,
+    judged,
     learner_claims,
     planner_claims,
     table1_claims,
@@ -121,39 +123,61 @@ def claims_under(data: ReportData) -> list[Claim]:
 
 
 def _cell(claim: Claim) -> str:
+    """``effect [95% CI] verdict``; an undecided cell adds the seeds 80% power would need."""
     if claim.verdict == NO_DATA or claim.effect is None:
         return "no data"
     digits = 2 if abs(claim.effect.estimate) < 1 else 1
-    if claim.verdict == SUPPORTED:
-        verdict = "supported"
-    elif claim.reason.startswith("our data show the opposite"):
-        verdict = "opposite"
-    else:
-        verdict = "not supported"
+    verdict = claim.verdict
+    if verdict == UNDECIDED and not claim.censored and claim.effect.seeds_needed is not None:
+        verdict = f"undecided ({claim.effect.seeds_text()} needed)"
     return f"{claim.effect.format(digits)} {verdict}"
+
+
+def _judged_by_row(by_reading: list[list[Claim]], applies: list[list[bool]]) -> list[list[Claim]]:
+    """Each claim row (one claim under every reading where it applies) as one family."""
+    rows = len(by_reading[0]) if by_reading else 0
+    result = [list(claims) for claims in by_reading]
+    for row in range(rows):
+        columns = [c for c in range(len(by_reading)) if applies[c][row]]
+        family = judged([by_reading[c][row] for c in columns])
+        for c, claim in zip(columns, family, strict=True):
+            result[c][row] = claim
+    return result
 
 
 def readings_table(data: ReportData) -> pd.DataFrame:
     """Rows: the paper's claims (with where and what is measured); columns: the readings;
-    cells: ``effect [95% CI] verdict`` (``opposite``: the interval lies on the other side)."""
+    cells: ``effect [95% CI] verdict`` (:mod:`mbtrpo.report.verdicts`; each row one family)."""
     readings = readings_in(data)
-    columns: dict[str, list[str]] = {}
-    first: list[Claim] = []
-    for reading in readings:
-        claims = claims_under(under(data, reading))
-        first = first or claims
-        # The protocol reads the learners' evaluations only: the planners' claims do not move.
-        columns[reading.name] = [
-            _cell(c) if reading.protocol == "deterministic" or c.artefact in LEARNER_ARTEFACTS
-            else NOT_APPLICABLE
-            for c in claims
-        ]  # fmt: skip
+    by_reading = [claims_under(under(data, reading)) for reading in readings]
+    # The protocol reads the learners' evaluations only: the planners' claims do not move.
+    applies = [
+        [r.protocol == "deterministic" or c.artefact in LEARNER_ARTEFACTS for c in claims]
+        for r, claims in zip(readings, by_reading, strict=True)
+    ]
+    by_reading = _judged_by_row(by_reading, applies)
+    first = by_reading[0] if by_reading else []
+    columns = {
+        reading.name: [
+            _cell(c) if applies[i][j] else NOT_APPLICABLE for j, c in enumerate(by_reading[i])
+        ]
+        for i, reading in enumerate(readings)
+    }
+    # Raw and adjusted p-values per cell, for readings.csv.
+    details = {
+        f"{reading.name} | {what}": [
+            _detail(c, what) if applies[i][j] else "" for j, c in enumerate(by_reading[i])
+        ]
+        for i, reading in enumerate(readings)
+        for what in DETAILS
+    }
     table = pd.DataFrame(
         {
             "claim (paper)": [c.claim for c in first],
             "where": [c.artefact for c in first],
             "measured effect": [c.measure for c in first],
             **columns,
+            **details,
         }
     )
     unjudged = table[list(columns)].isin(["no data", NOT_APPLICABLE])
@@ -161,27 +185,58 @@ def readings_table(data: ReportData) -> pd.DataFrame:
     # counterpart yet, say random shooting alone under a layout), are left out.
     kept = [name for name in columns if not unjudged[name].all()]
     rows = ~unjudged[kept].all(axis=1)
-    return table.loc[rows, ["claim (paper)", "where", "measured effect", *kept]].reset_index(
-        drop=True
-    )
+    kept_details = [f"{name} | {what}" for name in kept for what in DETAILS]
+    return table.loc[
+        rows, ["claim (paper)", "where", "measured effect", *kept, *kept_details]
+    ].reset_index(drop=True)
+
+
+DETAILS = ("n", "p", "p (Holm)", "p equivalence", "p equivalence (Holm)", "seeds needed")
+"""The per-cell numbers readings.csv adds beside each reading's column (not in readings.md)."""
+
+
+def _detail(claim: Claim, what: str) -> str:
+    effect = claim.effect
+    if effect is None:
+        return ""
+    values: dict[str, str | float] = {
+        "n": f"{effect.counts[0]} vs {effect.counts[1]}",
+        "p": effect.p_difference,
+        "p (Holm)": effect.p_difference_adjusted,
+        "p equivalence": effect.p_equivalence,
+        "p equivalence (Holm)": effect.p_equivalence_adjusted,
+        "seeds needed": effect.seeds_text(),
+    }
+    value = values[what]
+    if isinstance(value, float):
+        return f"{value:.3g}" if math.isfinite(value) else ""
+    return value
+
+
+def shown(table: pd.DataFrame) -> pd.DataFrame:
+    """The readings table without the per-cell details (what readings.md shows)."""
+    return table[[column for column in table.columns if " | " not in column]]
 
 
 READINGS_NOTE = (
     "Each column judges the paper's claims on the runs made under one reading of a choice the "
     "paper leaves open, every other choice at the project's default (`shared/DESIGN.md` §1a); "
     "a method without the switch (random shooting has no re-planning) takes part in every "
-    "reading of it. Cells: effect (first named minus second, mean over seeds) [95% bootstrap "
-    "interval over seeds] and verdict — supported (the interval lies on the claimed side), "
-    "not supported (it includes no difference, or too few seeds), opposite (it lies on the "
-    "other side). The `stochastic evaluation` column reads the learners' evaluation episodes "
-    "with actions drawn from the policy instead of its mean action (– : a planner's claim, which "
-    "the protocol does not touch)."
+    "reading of it, and a column may combine switches (e.g. `reward timed, fresh re-planning`). "
+    "Cells: effect (first named minus second, mean over seeds) [Welch 95% confidence interval] "
+    "and verdict by the report's rule (Welch's t-test, equivalence within the claim's margin, "
+    "Holm–Bonferroni over each row's cells as one family; `readings.csv` has n, raw and "
+    "adjusted p per cell): supported, opposite, equivalent, undecided (with the seeds per group "
+    "80% power would need at the observed effect, at the row's Bonferroni level), too few "
+    "seeds. The `stochastic evaluation` "
+    "column reads the learners' evaluation episodes with actions drawn from the policy instead "
+    "of its mean action (– : a planner's claim, which the protocol does not touch)."
 )
 
 
 def write_readings(table: pd.DataFrame, out_dir: Path) -> None:
-    """``readings.md`` and ``readings.csv`` in ``out_dir``."""
+    """``readings.md`` (the verdicts) and ``readings.csv`` (with every cell's n and p-values)."""
     table.to_csv(out_dir / "readings.csv", index=False)
     text = "# The paper's claims under each reading of its open choices\n\n"
-    text += READINGS_NOTE + "\n\n" + markdown_table(table) + "\n"
+    text += READINGS_NOTE + "\n\n" + markdown_table(shown(table)) + "\n"
     (out_dir / "readings.md").write_text(text)

@@ -1,0 +1,245 @@
+"""How a claim is decided: Welch's t-test, an equivalence test and Holm–Bonferroni over a table.
+
+Seeds are the unit: each group is one value per run (seed), and two groups are compared by the
+difference of their means (first minus second). For every comparison (statsmodels throughout):
+
+- **Difference**: Welch's t-test (unequal variances, ``ttest_ind(usevar="unequal")``), two-sided;
+  its 95% confidence interval of the difference (``tconfint_diff``). A rejection on the claimed
+  side is ``supported``, on the other side ``opposite``: each side gets α/2, so that two
+  identical groups are called different (either way) at most α of the time.
+- **Equivalence**: two one-sided Welch tests (TOST, ``ttost_ind``) against ±``margin``, the
+  largest difference that does not matter for the claim (stated beside each claim with its
+  reason). A rejection is ``equivalent``: the data exclude any effect as large as the margin.
+- **Multiplicity**: the p-values of both tests of every comparison in one table (one *family*)
+  are adjusted together by Holm–Bonferroni (``multipletests(method="holm")``); a test rejects
+  when its adjusted p is below α = 0.05. The family-wise error rate of the table is then at
+  most α.
+- Neither rejects: ``undecided``, with the seeds per group that Welch's test would need for 80%
+  power at the observed effect and pooled standard deviation (``TTestIndPower``) at the
+  family's Bonferroni level α / m, m its number of tests (Holm's threshold is never lower, so
+  that many are enough whatever the other tests give). Fewer than
+  :data:`MIN_SEEDS` runs in a group: ``too few seeds``, no test.
+
+``tests/test_verdicts.py`` checks these error rates by simulation through :func:`compare` and
+:func:`decide` themselves.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from statsmodels.stats.multitest import multipletests
+from statsmodels.stats.power import TTestIndPower
+from statsmodels.stats.weightstats import CompareMeans, DescrStatsW, ttest_ind, ttost_ind
+
+ALPHA = 0.05
+"""Family-wise error rate of each table's verdicts."""
+POWER = 0.8
+MIN_SEEDS = 3
+"""Runs per group below which no test is made (Welch's test on 2 values has 1 degree of
+freedom at best, and the paper averages 5–10 agents)."""
+MAX_SEEDS_SHOWN = 100
+"""Seeds needed beyond this are shown as ``> 100``."""
+
+SUPPORTED = "supported"
+OPPOSITE = "opposite"
+EQUIVALENT = "equivalent"
+UNDECIDED = "undecided"
+TOO_FEW = "too few seeds"
+NO_DATA = "no data"
+
+Array = np.ndarray[Any, np.dtype[np.float64]]
+
+
+@dataclass(frozen=True)
+class Margin:
+    """The equivalence margin of a claim: differences within ±``value`` do not matter."""
+
+    value: float
+    reason: str
+    """One line: why this value (shown in the report)."""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Two groups of per-seed values compared by their difference of means (first − second).
+
+    ``p_claimed``/``p_opposite``: one-sided Welch p-values for a positive/negative difference
+    on the claimed/other side (each side is judged at α/2). ``p_equivalence``: TOST p-value.
+    The ``*_adjusted`` values are those after the family's Holm–Bonferroni (:func:`decide`);
+    until then they equal the raw ones (a family of one comparison)."""
+
+    estimate: float
+    low: float
+    """Welch 95% confidence interval of the difference (NaN without a test)."""
+    high: float
+    counts: tuple[int, int]
+    """Runs (seeds) per group."""
+    margin: float
+    p_claimed: float = math.nan
+    p_opposite: float = math.nan
+    p_equivalence: float = math.nan
+    p_difference_adjusted: float = math.nan
+    """Holm-adjusted two-sided p of the difference (2 × the smaller one-sided p)."""
+    p_equivalence_adjusted: float = math.nan
+    pooled_std: float = math.nan
+    """√((s₁² + s₂²) / 2) of the two groups (NaN without a test)."""
+    family_tests: int = 2
+    """Tests in this comparison's family (two per tested comparison), set by :func:`decide`."""
+
+    @property
+    def tested(self) -> bool:
+        return math.isfinite(self.p_claimed)
+
+    @property
+    def p_difference(self) -> float:
+        """Two-sided p of the difference (raw)."""
+        return min(1.0, 2 * min(self.p_claimed, self.p_opposite))
+
+    def format(self, digits: int = 1) -> str:
+        """``12.3 [10.1, 14.5]`` (Welch 95% CI); ``12.3`` without a test."""
+        if not math.isfinite(self.estimate):
+            return "–"
+        text = f"{self.estimate:.{digits}f}"
+        if math.isfinite(self.low) and math.isfinite(self.high):
+            return f"{text} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+        return text
+
+    @property
+    def seeds_needed(self) -> int | None:
+        """Seeds per group for 80% power at the observed effect and spread, at the Bonferroni
+        level α / (tests in the family), which Holm's threshold never falls below: enough
+        whatever the other tests give (None without a test; above :data:`MAX_SEEDS_SHOWN` it
+        is ``MAX_SEEDS_SHOWN + 1``)."""
+        if not self.tested:
+            return None
+        alpha = ALPHA / self.family_tests
+        return seeds_for_power(abs(self.estimate), self.pooled_std, alpha)
+
+    def seeds_text(self) -> str:
+        """``14 seeds`` or ``> 100 seeds`` (empty without a test)."""
+        needed = self.seeds_needed
+        if needed is None:
+            return ""
+        if needed > MAX_SEEDS_SHOWN:
+            return f"> {MAX_SEEDS_SHOWN} seeds"
+        return f"{needed} seeds"
+
+
+def finite(values: Sequence[float] | Array) -> Array:
+    """The finite values of ``values`` as a float array."""
+    array: Array = np.asarray(values, dtype=float)
+    return array[np.isfinite(array)]
+
+
+def compare(
+    first: Sequence[float] | Array,
+    second: Sequence[float] | Array,
+    higher_is_claimed: bool,
+    margin: float,
+) -> Comparison | None:
+    """The tests of ``first`` against ``second`` (raw p-values; :func:`decide` adjusts them).
+
+    Non-finite values are dropped; None when a group is then empty. With fewer than
+    :data:`MIN_SEEDS` values in a group only the difference of means is given."""
+    a, b = finite(first), finite(second)
+    if len(a) == 0 or len(b) == 0:
+        return None
+    estimate = float(a.mean() - b.mean())
+    counts = (len(a), len(b))
+    if min(counts) < MIN_SEEDS:
+        return Comparison(estimate, math.nan, math.nan, counts, margin)
+    larger, smaller, equivalence, low, high = _welch(a, b, margin)
+    p_claimed, p_opposite = (larger, smaller) if higher_is_claimed else (smaller, larger)
+    return Comparison(
+        estimate,
+        low,
+        high,
+        counts,
+        margin,
+        p_claimed=p_claimed,
+        p_opposite=p_opposite,
+        p_equivalence=equivalence,
+        p_difference_adjusted=min(1.0, 2 * min(p_claimed, p_opposite)),
+        p_equivalence_adjusted=equivalence,
+        pooled_std=math.sqrt((float(np.var(a, ddof=1)) + float(np.var(b, ddof=1))) / 2),
+    )
+
+
+def _welch(a: Array, b: Array, margin: float) -> tuple[float, float, float, float, float]:
+    """(p of a > b, p of a < b, TOST p, CI low, CI high) by Welch's test."""
+    difference = float(a.mean() - b.mean())
+    if np.ptp(a) == 0 and np.ptp(b) == 0:  # no spread at all: the t statistic is undefined
+        larger = 0.0 if difference > 0 else 1.0
+        smaller = 0.0 if difference < 0 else 1.0
+        equivalence = 0.0 if abs(difference) < margin else 1.0
+        return larger, smaller, equivalence, difference, difference
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # e.g. one group without spread
+        t, two_sided, _ = ttest_ind(a, b, alternative="two-sided", usevar="unequal")
+        # The one-sided p-values from the two-sided one (the t distribution is symmetric).
+        larger = two_sided / 2 if t > 0 else 1 - two_sided / 2
+        smaller = 1 - larger
+        equivalence, _, _ = ttost_ind(a, b, -margin, margin, usevar="unequal")
+        low, high = CompareMeans(DescrStatsW(a), DescrStatsW(b)).tconfint_diff(
+            alpha=0.05, usevar="unequal"
+        )
+    return float(larger), float(smaller), float(equivalence), float(low), float(high)
+
+
+def seeds_for_power(difference: float, pooled_std: float, alpha: float = ALPHA) -> int:
+    """Seeds per group for which a two-sided Welch test at ``alpha`` has 80% power to detect a
+    ``difference`` of means between groups of standard deviation ``pooled_std``
+    (statsmodels' ``TTestIndPower`` over n = 2 … 100; ``MAX_SEEDS_SHOWN + 1`` beyond)."""
+    if pooled_std == 0:
+        return 2 if difference > 0 else MAX_SEEDS_SHOWN + 1
+    seeds = np.arange(2, MAX_SEEDS_SHOWN + 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        power = TTestIndPower().power(
+            effect_size=difference / pooled_std, nobs1=seeds, alpha=alpha, ratio=1.0
+        )
+    enough = np.flatnonzero(np.asarray(power) >= POWER)
+    return int(seeds[enough[0]]) if len(enough) else MAX_SEEDS_SHOWN + 1
+
+
+def decide(comparisons: Sequence[Comparison | None]) -> list[Comparison | None]:
+    """The comparisons of one table (one family) with Holm–Bonferroni-adjusted p-values: the
+    difference test and the equivalence test of every tested comparison, adjusted together."""
+    tested = [i for i, c in enumerate(comparisons) if c is not None and c.tested]
+    raw: list[float] = []
+    for i in tested:
+        comparison = comparisons[i]
+        assert comparison is not None
+        raw += [comparison.p_difference, comparison.p_equivalence]
+    adjusted = multipletests(raw, alpha=ALPHA, method="holm")[1] if raw else []
+    decided = list(comparisons)
+    for k, i in enumerate(tested):
+        comparison = comparisons[i]
+        assert comparison is not None
+        decided[i] = replace(
+            comparison,
+            p_difference_adjusted=float(adjusted[2 * k]),
+            p_equivalence_adjusted=float(adjusted[2 * k + 1]),
+            family_tests=len(raw),
+        )
+    return decided
+
+
+def verdict_of(comparison: Comparison | None) -> str:
+    """``supported`` / ``opposite`` / ``equivalent`` / ``undecided`` / ``too few seeds`` /
+    ``no data``, from the adjusted p-values (the claimed side is in ``p_claimed``)."""
+    if comparison is None or not math.isfinite(comparison.estimate):
+        return NO_DATA
+    if not comparison.tested:
+        return TOO_FEW
+    if comparison.p_difference_adjusted < ALPHA:
+        return SUPPORTED if comparison.p_claimed <= comparison.p_opposite else OPPOSITE
+    if comparison.p_equivalence_adjusted < ALPHA:
+        return EQUIVALENT
+    return UNDECIDED

@@ -1,0 +1,127 @@
+"""The verdict rule's error rates, checked by simulation through the report's own functions.
+
+Each check draws many groups with a known truth and counts verdicts. The repetitions are seeded
+(the test is deterministic); each tolerance is about 2.5 binomial standard errors of the rate
+at that number of repetitions. A percentile bootstrap over 3 seeds calls identical groups
+different about 19% of the time: it fails the first test by far.
+"""
+
+import gc
+import math
+
+import numpy as np
+import pytest
+from statsmodels.stats.power import TTestIndPower
+
+from mbtrpo.report.verdicts import (
+    ALPHA,
+    EQUIVALENT,
+    OPPOSITE,
+    SUPPORTED,
+    TOO_FEW,
+    UNDECIDED,
+    compare,
+    decide,
+    seeds_for_power,
+    verdict_of,
+)
+
+
+@pytest.fixture(autouse=True)
+def _no_full_collections(monkeypatch: pytest.MonkeyPatch) -> None:
+    # statsmodels' Holm step calls gc.collect() on every call (0.1 s each here); the
+    # simulation makes hundreds of families.
+    monkeypatch.setattr(gc, "collect", lambda *args: 0)
+
+
+def _tolerance(rate: float, repetitions: int) -> float:
+    return 2.5 * math.sqrt(rate * (1 - rate) / repetitions)
+
+
+def _draw(rng: np.random.Generator, shape: str, n: int, shift: float = 0.0) -> np.ndarray:
+    if shape == "normal":
+        return rng.normal(shift, 1.0, n)
+    return rng.lognormal(0.0, 1.0, n) + shift  # skewed: the same law in both groups
+
+
+@pytest.mark.parametrize("shape", ["normal", "skewed"])
+@pytest.mark.parametrize("n", [3, 5, 10])
+def test_identical_groups_are_called_different_at_most_at_the_nominal_rate(
+    shape: str, n: int
+) -> None:
+    rng = np.random.default_rng(1000 * n + len(shape))
+    repetitions = 500
+    different = 0
+    for _ in range(repetitions):
+        comparison = compare(_draw(rng, shape, n), _draw(rng, shape, n), True, margin=0.5)
+        different += verdict_of(comparison) in (SUPPORTED, OPPOSITE)
+    assert different / repetitions <= ALPHA + _tolerance(ALPHA, repetitions)
+
+
+def test_a_family_of_identical_comparisons_errs_at_most_at_the_nominal_rate() -> None:
+    # Holm–Bonferroni over a table: the chance of any false verdict in the family.
+    rng = np.random.default_rng(7)
+    repetitions, size = 200, 5
+    families_with_an_error = 0
+    for _ in range(repetitions):
+        family = [
+            compare(rng.normal(size=5), rng.normal(size=5), True, margin=0.1) for _ in range(size)
+        ]
+        verdicts = [verdict_of(c) for c in decide(family)]
+        families_with_an_error += any(v in (SUPPORTED, OPPOSITE, EQUIVALENT) for v in verdicts)
+    assert families_with_an_error / repetitions <= ALPHA + _tolerance(ALPHA, repetitions)
+
+
+def test_the_power_estimate_matches_the_observed_rejection_rate() -> None:
+    effect = 1.0  # in standard deviations
+    needed = seeds_for_power(effect, 1.0)
+    assert needed == 17  # a two-sided t-test at 0.05 needs 17 per group for d = 1 at 80%
+    predicted = float(TTestIndPower().power(effect_size=effect, nobs1=needed, alpha=ALPHA))
+    rng = np.random.default_rng(11)
+    repetitions = 500
+    supported = 0
+    for _ in range(repetitions):
+        comparison = compare(rng.normal(effect, 1, needed), rng.normal(0, 1, needed), True, 0.1)
+        supported += verdict_of(comparison) == SUPPORTED
+    assert abs(supported / repetitions - predicted) <= _tolerance(predicted, repetitions)
+    # From data, the estimate uses the observed effect and spread, at the Bonferroni level of
+    # its family (alone: its two tests).
+    drawn = compare(rng.normal(effect, 1, 400), rng.normal(0, 1, 400), True, 0.1)
+    assert drawn is not None and drawn.seeds_needed is not None
+    assert abs(drawn.seeds_needed - seeds_for_power(effect, 1.0, ALPHA / 2)) <= 4
+    (in_family, _) = decide([drawn, drawn])
+    assert in_family is not None and in_family.family_tests == 4
+    assert in_family.seeds_needed == seeds_for_power(
+        abs(drawn.estimate), drawn.pooled_std, ALPHA / 4
+    )
+
+
+def test_equivalence_holds_for_identical_groups_and_never_for_twice_the_margin() -> None:
+    rng = np.random.default_rng(13)
+    margin = 0.5
+    repetitions = 200
+    verdicts = [
+        verdict_of(compare(rng.normal(size=200), rng.normal(size=200), True, margin))
+        for _ in range(repetitions)
+    ]
+    # All but the difference test's own false alarms (α): TOST's power is ~1 here.
+    share = verdicts.count(EQUIVALENT) / repetitions
+    assert share >= 1 - ALPHA - _tolerance(ALPHA, repetitions)
+    for n in (3, 10, 100):
+        apart = [
+            verdict_of(compare(rng.normal(2 * margin, 1, n), rng.normal(0, 1, n), True, margin))
+            for _ in range(150)
+        ]
+        assert EQUIVALENT not in apart
+
+
+def test_the_other_side_is_opposite_and_small_groups_are_not_tested() -> None:
+    rng = np.random.default_rng(17)
+    worse = compare(rng.normal(-3, 1, 10), rng.normal(0, 1, 10), True, 0.5)
+    assert verdict_of(worse) == OPPOSITE
+    fewer = compare([1.0, 2.0], [0.0, 1.0, 2.0], True, 0.5)
+    assert fewer is not None and verdict_of(fewer) == TOO_FEW and fewer.seeds_needed is None
+    assert compare([], [1.0, 2.0, 3.0], True, 0.5) is None
+    undecided = compare([1.0, 2.0, 3.0], [1.5, 2.5, 0.5], True, 0.5)
+    assert verdict_of(undecided) == UNDECIDED
+    assert undecided is not None and undecided.seeds_text().endswith("seeds")
