@@ -1,14 +1,17 @@
 """A task registered by a user runs through the unchanged planners, teacher and pipeline."""
 
 import importlib.util
+import re
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 
 from mbtrpo.pipeline import run_experiment
-from mbtrpo.results import ResultStore
+from mbtrpo.report import build_report
+from mbtrpo.results import ResultsError, ResultStore
 from mbtrpo.tasks import task_names
 from tests.conftest import tiny_config
 
@@ -55,3 +58,30 @@ def test_registered_task_runs_end_to_end(tmp_path: Path) -> None:
     assert learner["eval_return_mean"].lt(0).all()  # Pendulum's rewards are all negative
     episodes = store.read("episodes")
     assert set(episodes["stage"]) == {"learner"}  # 96 teacher steps end no 200-step episode
+
+
+def test_a_user_task_gets_curves_and_a_comparison_table_from_the_report(tmp_path: Path) -> None:
+    _load_example()
+    store = ResultStore.open(tmp_path / "store")
+    for seed in range(3):
+        for log_std in (-1.0, 0.0):
+            config = tiny_config(
+                task="pendulum", method="trpo", seed=seed, **{"learner.log_std_init": log_std}
+            )
+            assert run_experiment(config, store).status == "ok"
+    out = tmp_path / "report"
+    with pytest.raises(ResultsError, match=r"^--baseline 'ppo': no variant of that name"):
+        build_report(tmp_path / "store", out, baseline="ppo")
+    assert not out.exists()  # refused before anything was written
+    report = build_report(tmp_path / "store", out, baseline="trpo (log std 0)")
+    text = report.read_text()
+    assert "### pendulum: learners against trpo (log std 0)" in text
+    assert (out / "compare-pendulum-learners.png").stat().st_size > 0
+    table = text.split("### pendulum: learners against trpo (log std 0)")[1]
+    rows = [line for line in table.splitlines() if line.startswith("| trpo")]
+    assert rows[0].startswith("| trpo | 3 |") and "baseline" in rows[1]
+    # The comparison cell is the verdict rule's: effect [Welch CI] and a verdict.
+    cell = rows[0].split(" | ")[3]
+    assert re.fullmatch(
+        r"-?\d+\.\d \[-?\d+\.\d, -?\d+\.\d\] (supported|opposite|undecided.*)", cell
+    )

@@ -220,8 +220,8 @@ def test_bootstrap_intervals_contain_the_known_mean() -> None:
     values = [8.0, 9.0, 10.0, 11.0, 12.0]
     mean = stats.interval([values], stats.mean)
     assert mean.estimate == 10.0 and mean.low < 10.0 < mean.high and mean.low > 8.0
-    difference = stats.interval([[5, 6, 7], [1, 2, 3]], stats.difference_of_means)
-    assert difference.low < 4.0 < difference.high and difference.excludes(0.0)
+    ratio = stats.interval([[5, 6, 7], [1, 2, 3]], stats.ratio_of_means)
+    assert ratio.estimate == 3.0 and ratio.low < 3.0 < ratio.high
     assert stats.interval([[5, 6, 7], [1, 2, 3]], stats.probability_of_improvement).estimate == 1
     assert stats.interval([[1, 2, 3, 4, 5, 6, 7, 1000]], stats.iqm).estimate == 4.5
     single = stats.interval([[3.0]], stats.mean)

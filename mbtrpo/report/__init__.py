@@ -24,7 +24,10 @@ __all__ = ["add_arguments", "build_report", "main", "run"]
 
 
 def build_report(
-    results_dir: str | Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
+    results_dir: str | Path,
+    out_dir: Path,
+    thresholds: Mapping[str, float] | None = None,
+    baseline: str | None = None,
 ) -> Path:
     """Write the report of ``results_dir`` into ``out_dir``; return the path of report.md.
 
@@ -32,4 +35,4 @@ def build_report(
     """
     from mbtrpo.report.build import build_report as build
 
-    return build(results_dir, out_dir, thresholds)
+    return build(results_dir, out_dir, thresholds, baseline)

@@ -24,6 +24,12 @@ from mbtrpo.report.claims import (
     planner_claims,
     table1_claims,
 )
+from mbtrpo.report.comparisons import (
+    COMPARISONS_NOTE,
+    TaskComparison,
+    check_baseline,
+    compare_variants,
+)
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
 from mbtrpo.report.figures import FigureResult, build_figures
 from mbtrpo.report.learning import task_learners
@@ -101,6 +107,20 @@ CHECKLIST_SHOWN += ["why"]
 """The checklist's columns in report.md and .html (claims.csv has all)."""
 
 
+def comparison_blocks(comparisons: list[TaskComparison]) -> list[Block]:
+    """The section for any experiment: per task and kind, its figure and its table."""
+    blocks: list[Block] = [
+        Heading("Every variant against a baseline (any experiment)"),
+        Paragraph(COMPARISONS_NOTE),
+    ]
+    for c in comparisons:
+        blocks.append(Heading(f"{c.task}: {c.kind} against {c.baseline}", 3))
+        if c.figure is not None:
+            blocks.append(Figure(c.figure[0], c.figure[1], f"{c.task}: {c.kind}"))
+        blocks += [Table(c.table), *runs_behind(list(c.selections.values()))]
+    return blocks
+
+
 def _figure_blocks(figure: FigureResult) -> list[Block]:
     blocks: list[Block] = [Heading(figure.title)]
     if figure.png is not None and figure.svg is not None:
@@ -111,15 +131,21 @@ def _figure_blocks(figure: FigureResult) -> list[Block]:
 
 
 def build_report(
-    results_dir: str | Path, out_dir: Path, thresholds: Mapping[str, float] | None = None
+    results_dir: str | Path,
+    out_dir: Path,
+    thresholds: Mapping[str, float] | None = None,
+    baseline: str | None = None,
 ) -> Path:
     """Write the report of ``results_dir`` into ``out_dir`` and return the path of report.md.
 
     ``thresholds`` maps a task to the evaluation return used for time to threshold (defaults:
-    see :mod:`mbtrpo.report.learning`). Raises :class:`ResultsError` when ``results_dir`` is
-    not a usable results directory or holds no runs; missing artefacts only get notes.
+    see :mod:`mbtrpo.report.learning`); ``baseline`` is the variant label every variant is
+    compared with in the section for any experiment (:mod:`mbtrpo.report.comparisons`).
+    Raises :class:`ResultsError` when ``results_dir`` is not a usable results directory or
+    holds no runs, or when ``baseline`` names no variant; missing artefacts only get notes.
     """
     data = load(results_dir)
+    check_baseline(data, baseline)
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ARTEFACTS:  # a figure whose data went away must not linger beside the report
         (out_dir / stale).unlink(missing_ok=True)
@@ -192,6 +218,7 @@ def build_report(
         blocks += _figure_blocks(figure)
         if figure.key in learners:
             blocks += learner_blocks(learners[figure.key], figure.title.split(" —")[0])
+    blocks += comparison_blocks(compare_variants(data, out_dir, baseline))
     blocks += [*failures(data), *configurations(data)]
 
     report_md = out_dir / "report.md"

@@ -47,6 +47,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="TASK=RETURN",
         help="evaluation return for time to threshold, e.g. pothole=50 (repeatable)",
     )
+    parser.add_argument(
+        "--baseline",
+        metavar="VARIANT",
+        help="the variant every other is compared with in the section for any experiment, "
+        "e.g. 'trpo (log std 0)' (default: trpo for learners, rs-planner for teachers)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,12 +63,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         out = Location.of(args.out) if args.out else Location.of(results) / "report"
         if not out.remote:
-            path = build_report(results, out.path, dict(args.threshold))
+            path = build_report(results, out.path, dict(args.threshold), args.baseline)
             shown = str(path)
         else:
             probe(out, "--out")  # before the report is built, not after
             with tempfile.TemporaryDirectory(prefix="mbtrpo-report-") as scratch:
-                path = build_report(results, Path(scratch), dict(args.threshold))
+                path = build_report(results, Path(scratch), dict(args.threshold), args.baseline)
                 _upload(Path(scratch), out)
             shown = str(out / path.name)
     except ResultsError as error:

@@ -160,9 +160,15 @@ def select(
     runs = data.runs
     match = (runs["task"] == task) & (runs["method"] == method)
     match &= pd.Series([variant == wanted for variant in runs["variant"]], index=runs.index)
-    candidates = runs[match]
+    chosen, excluded = one_setting(runs[match])
+    return Selection(task, method, label, chosen, excluded)
+
+
+def one_setting(candidates: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Of ``candidates`` (runs of one variant), the runs of one setting, one per seed (sorted
+    by seed), and the others: the ranking of :func:`select`."""
     if candidates.empty:
-        return Selection(task, method, label, candidates, candidates)
+        return candidates, candidates
     current = candidates.assign(current=candidates["evaluation"] != EARLIER_EVALUATION)
     ranked = (
         current.groupby("setting")
@@ -177,7 +183,7 @@ def select(
         .sort_values("seed")
     )
     excluded = candidates[~candidates["run_id"].isin(set(chosen["run_id"]))]
-    return Selection(task, method, label, chosen.reset_index(drop=True), excluded)
+    return chosen.reset_index(drop=True), excluded
 
 
 def learner_selections(data: ReportData, task: str) -> dict[str, Selection]:

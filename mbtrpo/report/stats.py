@@ -1,4 +1,7 @@
-"""95% bootstrap intervals over seeds: means, IQM, differences, probability of improvement.
+"""Descriptive 95% bootstrap intervals over seeds: means, IQM, ratios, probability of improvement.
+
+They describe (Table I, the figures' bands, the learner aggregates); they decide no verdict:
+:mod:`mbtrpo.report.verdicts` does, by tests whose error rates are known.
 
 The estimators are those of rliable (Agarwal et al., 2021, "Deep RL at the edge of the
 statistical precipice"), computed with :func:`scipy.stats.bootstrap` (percentile intervals, as
@@ -16,7 +19,8 @@ arch 8 rejects the ``random_state=None`` that rliable passes to it.
   (rliable's ``probability_of_improvement`` for one task).
 
 With 3 seeds a bootstrap has only 10 distinct resamples per group: the intervals are crude and
-tend to be too narrow. They are reported because they are what the data allow, not as proof.
+too narrow (an interval of a difference of two identical groups of 3 excludes zero about 19% of
+the time). They are reported because they describe the data, not as proof.
 """
 
 from __future__ import annotations
@@ -51,10 +55,6 @@ class Interval:
     @property
     def has_interval(self) -> bool:
         return math.isfinite(self.low) and math.isfinite(self.high)
-
-    def excludes(self, value: float) -> bool:
-        """Whether the whole interval lies on one side of ``value``."""
-        return self.has_interval and (self.low > value or self.high < value)
 
     def format(self, digits: int = 1) -> str:
         """``12.3 [10.1, 14.5]``; ``12.3 (no CI)`` when a group has a single run."""
@@ -142,10 +142,6 @@ def mean(x: Array, axis: int = -1) -> Array:
 def iqm(x: Array, axis: int = -1) -> Array:
     """Interquartile mean: the mean of the middle 50% of the values."""
     return np.asarray(scipy.stats.trim_mean(x, 0.25, axis=axis))
-
-
-def difference_of_means(x: Array, y: Array, axis: int = -1) -> Array:
-    return np.asarray(np.mean(x, axis=axis) - np.mean(y, axis=axis))
 
 
 def ratio_of_means(x: Array, y: Array, axis: int = -1) -> Array:

@@ -178,6 +178,8 @@ def _welch(a: Array, b: Array, margin: float) -> tuple[float, float, float, floa
         larger = 0.0 if difference > 0 else 1.0
         smaller = 0.0 if difference < 0 else 1.0
         equivalence = 0.0 if abs(difference) < margin else 1.0
+        if not math.isfinite(margin):
+            equivalence = math.nan
         return larger, smaller, equivalence, difference, difference
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # e.g. one group without spread
@@ -185,7 +187,9 @@ def _welch(a: Array, b: Array, margin: float) -> tuple[float, float, float, floa
         # The one-sided p-values from the two-sided one (the t distribution is symmetric).
         larger = two_sided / 2 if t > 0 else 1 - two_sided / 2
         smaller = 1 - larger
-        equivalence, _, _ = ttost_ind(a, b, -margin, margin, usevar="unequal")
+        equivalence = math.nan  # no margin: no equivalence test
+        if math.isfinite(margin):
+            equivalence, _, _ = ttost_ind(a, b, -margin, margin, usevar="unequal")
         low, high = CompareMeans(DescrStatsW(a), DescrStatsW(b)).tconfint_diff(
             alpha=0.05, usevar="unequal"
         )
@@ -210,24 +214,27 @@ def seeds_for_power(difference: float, pooled_std: float, alpha: float = ALPHA) 
 
 def decide(comparisons: Sequence[Comparison | None]) -> list[Comparison | None]:
     """The comparisons of one table (one family) with Holm–Bonferroni-adjusted p-values: the
-    difference test and the equivalence test of every tested comparison, adjusted together."""
-    tested = [i for i, c in enumerate(comparisons) if c is not None and c.tested]
+    difference test and the equivalence test of every tested comparison, adjusted together
+    (an equivalence test without a margin, NaN, is not made and not counted)."""
+    slots: list[tuple[int, str]] = []
     raw: list[float] = []
-    for i in tested:
-        comparison = comparisons[i]
-        assert comparison is not None
-        raw += [comparison.p_difference, comparison.p_equivalence]
+    for i, comparison in enumerate(comparisons):
+        if comparison is None or not comparison.tested:
+            continue
+        slots.append((i, "difference"))
+        raw.append(comparison.p_difference)
+        if math.isfinite(comparison.p_equivalence):
+            slots.append((i, "equivalence"))
+            raw.append(comparison.p_equivalence)
     adjusted = multipletests(raw, alpha=ALPHA, method="holm")[1] if raw else []
     decided = list(comparisons)
-    for k, i in enumerate(tested):
-        comparison = comparisons[i]
-        assert comparison is not None
-        decided[i] = replace(
-            comparison,
-            p_difference_adjusted=float(adjusted[2 * k]),
-            p_equivalence_adjusted=float(adjusted[2 * k + 1]),
-            family_tests=len(raw),
-        )
+    for (i, test), p in zip(slots, adjusted, strict=True):
+        current = decided[i]
+        assert current is not None
+        if test == "difference":
+            decided[i] = replace(current, p_difference_adjusted=float(p), family_tests=len(raw))
+        else:
+            decided[i] = replace(current, p_equivalence_adjusted=float(p), family_tests=len(raw))
     return decided
 
 
