@@ -46,7 +46,7 @@ from mbtrpo.dynamics import DeltaDynamicsModel
 from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of, task_of
 from mbtrpo.planners import Planner
 from mbtrpo.planning_model import PlanningModel, Precision
-from mbtrpo.results import ARTIFACTS, ResultsError, ResultStore
+from mbtrpo.results import ResultsError, ResultStore, artifacts_folder
 from mbtrpo.storage import Location
 from mbtrpo.tasks import Task
 from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
@@ -54,7 +54,7 @@ from mbtrpo.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 
 def artifact_dir(task: str, method: str, run_id: str) -> Path:
     """A run's artefact folder, relative to the results directory."""
-    return Path(ARTIFACTS) / f"task={task}" / f"method={method}" / run_id
+    return Path(artifacts_folder(task, method, run_id))
 
 
 def write_artifacts(
@@ -208,6 +208,12 @@ def _load_run(results: str | Path, run_id: str) -> LoadedRun:
     folder = row.get("artifacts")
     if folder is None or pd.isna(folder):
         raise ResultsError(f"run {run_id} kept no artefacts (artifacts: false, or older mbtrpo)")
+    expected = artifacts_folder(str(row["task"]), str(row["method"]), run_id)
+    if str(folder) != expected:  # never open files a crafted row points at
+        raise ResultsError(
+            f"run {run_id}: its row names artefacts at {str(folder)!r}, not its own place "
+            f"{expected}: refused (mbtrpo check names the damage)"
+        )
     stored = store.root / str(folder)
     if not stored.is_dir():
         raise ResultsError(f"run {run_id}: its artefacts {stored} are missing")

@@ -50,6 +50,14 @@ TABLES = ("runs", "curves", "episodes")
 ARTIFACTS = "artifacts"
 """The folder of the runs' artefacts (:mod:`mbtrpo.artifacts`), beside the tables."""
 
+
+def artifacts_folder(task: str, method: str, run_id: str) -> str:
+    """A run's artefact folder relative to the store, as its ``runs`` row names it: the only
+    value that row may hold (a row naming another place, ``..`` or an absolute path, is damage
+    and is never loaded: a shared store must not make its reader open files elsewhere)."""
+    return f"{ARTIFACTS}/task={task}/method={method}/{run_id}"
+
+
 PARTITION_SCHEMA = pa.schema([("task", pa.string()), ("method", pa.string())])
 """Columns encoded in the directory names (``task=.../method=...``)."""
 

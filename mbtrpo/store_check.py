@@ -35,7 +35,14 @@ from pathlib import Path
 import pyarrow as pa
 
 from mbtrpo.method_table import METHODS
-from mbtrpo.results import ARTIFACTS, SCHEMAS, TABLES, ResultsError, read_parquet
+from mbtrpo.results import (
+    ARTIFACTS,
+    SCHEMAS,
+    TABLES,
+    ResultsError,
+    artifacts_folder,
+    read_parquet,
+)
 from mbtrpo.storage import Location
 
 QUARANTINE = "_quarantine"
@@ -129,7 +136,14 @@ def _content(file: _RunFile) -> tuple[list[str], list[str | None], Problem | Non
 
 
 def _artifact_problems(root: Location, file: _RunFile, folder: str) -> list[Problem]:
-    """What is wrong with an ``ok`` run's artefact folder (nothing: an empty list)."""
+    """What is wrong with an ``ok`` run's artefact folder (nothing: an empty list). A row that
+    names any folder but its own place is damage of the row itself: nothing outside the store
+    is looked at (or quarantined)."""
+    expected = artifacts_folder(file.task, file.method, file.run_id)
+    if folder != expected:
+        shown = folder if folder.isprintable() else repr(folder)
+        problem = f"names artefacts at {shown[:80]}, not its own place {expected}"
+        return [Problem(file.path, problem, damage=True)]
     path = root / folder
     if not path.is_dir():
         return [Problem(path, f"run {file.run_id}'s artefacts are missing", damage=True)]
@@ -231,6 +245,19 @@ def verify_store(root: str | Path | Location) -> None:
     raise ResultsError("\n".join(lines))
 
 
+def _inside(root: Location, path: Location) -> bool:
+    """Whether ``path`` lies inside the store (no ``..``; locally, symbolic links resolved)."""
+    try:
+        parts = path.parts_below(root)
+    except ValueError:
+        return False
+    if ".." in parts:
+        return False
+    if path.local is not None and root.local is not None:
+        return path.local.resolve().is_relative_to(root.local.resolve())
+    return True
+
+
 def quarantine(
     root: str | Path | Location, problems: list[Problem]
 ) -> list[tuple[Location, Location]]:
@@ -239,11 +266,12 @@ def quarantine(
 
     Returns ``(from, to)`` per moved file. A file in a run's place takes the run's other files
     with it: a run is whole or not in the store (it then counts as unfinished and runs again).
+    Nothing outside the store is ever moved.
     """
     root = Location.of(root)
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%S%f")
     target = root / QUARANTINE / stamp
-    paths = {p.path for p in problems}
+    paths = {p.path for p in problems if _inside(root, p.path)}
     for path in list(paths):
         relative = path.parts_below(root)
         if len(relative) != 4 or relative[-1].startswith("."):

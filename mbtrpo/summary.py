@@ -121,7 +121,6 @@ def format_summary(table: pd.DataFrame) -> str:
     """The summary as a Markdown table (or a note when there is nothing to show)."""
     if table.empty:
         return "no finished runs"
-    header = "| " + " | ".join(table.columns) + " |"
-    rule = "|" + "|".join("---" for _ in table.columns) + "|"
-    lines = ["| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(False)]
-    return "\n".join([header, rule, *lines])
+    from mbtrpo.report.document import markdown_table  # escapes names (e.g. an experiment's)
+
+    return markdown_table(table)

@@ -55,8 +55,17 @@ class Code:
 Block = Heading | Paragraph | Bullets | Table | Figure | Code
 
 
+def escape_markdown(text: str) -> str:
+    """``text`` safe inside a Markdown table cell: no raw HTML (``<`` as an entity: no tag can
+    open), no link or image (``](`` and ``![`` broken), no cell break (``|``) and no line
+    break. Numbers, intervals (``20.0 [16.8, 23.2]``) and ``> 100`` come through unchanged."""
+    escaped = text.replace("<", "&lt;")
+    escaped = escaped.replace("](", "]\\(").replace("![", "!\\[")
+    return escaped.replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+
+
 def _cell_md(value: object) -> str:
-    return str(value).replace("|", "\\|").replace("\n", " ")
+    return escape_markdown(str(value))
 
 
 def markdown_table(frame: pd.DataFrame) -> str:

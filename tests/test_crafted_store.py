@@ -1,0 +1,105 @@
+"""A crafted store: a runs row pointing its artefacts outside the store is damage, never loaded,
+and `check --repair` moves nothing outside the store."""
+
+import os
+import pickle
+import re
+import shutil
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from mbtrpo.cli import main
+from tests.test_store_check import RUN
+
+
+class _Payload:
+    """Unpickling this writes a marker file: proof that code ran."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple[object, tuple[str, str]]:
+        return (os.system, (f"touch {self.marker}",))
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("crafted") / "store"
+    assert main([*RUN, "--seed", "0", "--out", str(out)]) == 0
+    return out
+
+
+def _point_artifacts_at(store: Path, folder: str) -> str:
+    (runs_file,) = (store / "runs").rglob("*.parquet")
+    table = pq.read_table(runs_file)
+    index = table.column_names.index("artifacts")
+    crafted = table.set_column(index, "artifacts", pa.array([folder], pa.string()))
+    pq.write_table(crafted, runs_file)
+    return runs_file.stem
+
+
+@pytest.mark.parametrize("where", ["relative", "absolute"])
+def test_artefacts_outside_the_store_are_refused_and_never_loaded_or_moved(
+    made: Path, tmp_path: Path, where: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    store = tmp_path / "store"
+    shutil.copytree(made, store)
+    victim = tmp_path / "victim"
+    (run_folder,) = (store / "artifacts").rglob("config.json")
+    victim.mkdir()
+    shutil.copy(run_folder, victim / "config.json")
+    marker = tmp_path / "payload-ran"
+    (victim / "dynamics.pt").write_bytes(pickle.dumps(_Payload(marker)))
+    (victim / "thesis.tex").write_text("a user's own file")
+    folder = "../victim" if where == "relative" else str(victim)
+    run_id = _point_artifacts_at(store, folder)
+    capsys.readouterr()
+
+    assert main(["check", str(store)]) == 1
+    out = capsys.readouterr().out
+    assert "names artefacts at" in out and "not its own place" in out
+    for command in (["evaluate", str(store), run_id, "--teacher"], ["summary", str(store)]):
+        with pytest.raises(SystemExit) as exit_info:
+            main(command)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1, err
+    assert not marker.exists()  # nothing was unpickled
+
+    from mbtrpo.artifacts import load_run
+    from mbtrpo.results import ResultsError
+
+    with pytest.raises(ResultsError, match="not its own place"):
+        load_run(store, run_id)
+    assert not marker.exists()
+
+    assert main(["check", str(store), "--repair"]) == 0
+    assert (victim / "thesis.tex").read_text() == "a user's own file"  # left where it was
+    assert sorted(p.name for p in victim.iterdir()) == ["config.json", "dynamics.pt", "thesis.tex"]
+    assert not marker.exists()
+
+
+NAME = (
+    "x<script>alert(1)</script><img src=x onerror=alert(2)>[click](javascript:alert(3))"
+    "![t](http://evil.invalid/p.png)|pipe"
+)
+
+
+def test_a_crafted_experiment_name_comes_out_of_markdown_inert(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    store = tmp_path / "store"
+    assert main([*RUN, "--seed", "0", "--out", str(store), "--set", f"experiment={NAME}"]) == 0
+    capsys.readouterr()
+    assert main(["summary", str(store)]) == 0
+    summary = capsys.readouterr().out
+    assert main(["report", str(store), "--out", str(tmp_path / "report")]) == 0
+    report = (tmp_path / "report" / "report.md").read_text()
+    for text in (summary, report):
+        assert "<script" not in text and "<img" not in text
+        assert "](javascript:" not in text and "![t](" not in text
+        assert re.search(r"(?<!\\)\|pipe", text) is None  # the pipe cannot split a cell
+    assert "&lt;script>" in report
