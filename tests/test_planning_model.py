@@ -131,7 +131,9 @@ def test_run_ids_ignore_the_device_and_keep_their_earlier_values() -> None:
     # keep matching their configurations.
     assert build_config({"method": "eff-planner"}).run_id() == "81255a844a1180bc"
     assert build_config({"method": "rs-planner"}).run_id() == "31b49b58a2f60b7f"
-    assert build_config({"method": "mbtrpo", "device": "cpu"}).run_id() == "7df7385745d5c1a4"
+    earlier = {"eval_timing": "in-rollout", "eval_every": 10_000}  # the defaults until the fix
+    learner = build_config({"method": "mbtrpo", "device": "cpu", "learner": earlier})
+    assert learner.run_id() == "7df7385745d5c1a4"
     int8 = build_config({"method": "eff-planner", "dynamics": {"planning_precision": "int8"}})
     assert int8.run_id() != "81255a844a1180bc"
     trpo = build_config({"method": "trpo", "dynamics": {"planning_precision": "int8"}})

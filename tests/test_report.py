@@ -140,8 +140,11 @@ def test_every_artefact_is_written(report: Path) -> None:
     for key in ("fig4", "fig6", "fig7", "fig8"):
         assert (out / f"{key}.png").read_bytes()[:4] == b"\x89PNG"
         assert (out / f"{key}.svg").read_text().lstrip().startswith("<?xml")
+    # Every variant against a baseline: the planners and the learners of pothole.
+    for kind in ("learners", "teachers"):
+        assert (out / f"compare-pothole-{kind}.png").read_bytes()[:4] == b"\x89PNG"
     html = (out / "report.html").read_text()
-    assert html.count('src="data:image/png;base64,') == 4  # self-contained: figures embedded
+    assert html.count('src="data:image/png;base64,') == 6  # self-contained: figures embedded
     text = report.read_text()
     assert "![fig8](fig8.png)" in text and "the paper used 10" in text
     assert "RuntimeError: model diverged" in text  # the failed run is listed, not used
