@@ -285,3 +285,35 @@ def test_the_shipped_search_gives_the_readme_best_constants() -> None:
     assert len(long_horizon) == 3 and (long_horizon["training_iteration"] < 7).all()
     config = build_config(read_config_file(DATA / "tune-planner" / "best_config.yaml"))
     assert config.effective_action.horizon == 4
+
+
+def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # README "Figure 8 at ten seeds under the corrected evaluation": the first batch so far.
+    runs = ResultStore(DATA / "fig8-10").read("runs")
+    planned = {
+        c.run_id(): c
+        for name in ("fig8_10seeds_a.yaml", "fig8_10seeds_b.yaml")
+        for c in load_sweep(SWEEPS / name).configs
+    }
+    assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
+    assert {planned[r].learner.eval_timing for r in runs["run_id"]} == {"after-update"}
+    out = _report("fig8-10", tmp_path_factory)
+    claims = pd.read_csv(out / "claims.csv")
+    cells = {
+        (row["where"], row["claim (paper)"]): f"{row['effect [95% CI]']} {row['verdict']}"
+        for _, row in claims.iterrows()
+    }
+    where, trpo = "Fig. 8", "TRPO (pothole)"
+    assert cells[where, f"MB-TRPO has a jumpstart over {trpo}"] == (
+        "-3026.7 [-5493.5, -559.9] undecided"
+    )
+    assert cells[where, f"MB-TRPO has better asymptotic performance than {trpo}"] == (
+        "32.7 [20.6, 44.9] supported"
+    )
+    equal = "MB-TRPO has better asymptotic performance than TRPO, at equal real samples (pothole)"
+    assert cells[where, equal] == "32.0 [19.7, 44.3] supported"
+    curves = ResultStore(DATA / "fig8-10").read("curves")
+    points = sorted(set(curves.loc[curves["stage"] == "learner", "learner_samples"]))
+    assert points == [0, *range(10_240, 100_000, 10_240), 100_352]
