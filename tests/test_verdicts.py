@@ -6,11 +6,11 @@ at that number of repetitions. A percentile bootstrap over 3 seeds calls identic
 different about 19% of the time: it fails the first test by far.
 """
 
-import gc
 import math
 
 import numpy as np
 import pytest
+from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestIndPower
 
 from mbtrpo.report.verdicts import (
@@ -22,16 +22,18 @@ from mbtrpo.report.verdicts import (
     UNDECIDED,
     compare,
     decide,
+    holm,
     seeds_for_power,
     verdict_of,
 )
 
 
-@pytest.fixture(autouse=True)
-def _no_full_collections(monkeypatch: pytest.MonkeyPatch) -> None:
-    # statsmodels' Holm step calls gc.collect() on every call (0.1 s each here); the
-    # simulation makes hundreds of families.
-    monkeypatch.setattr(gc, "collect", lambda *args: 0)
+def test_holm_is_statsmodels_holm() -> None:
+    rng = np.random.default_rng(5)
+    for size in (1, 2, 7, 40):
+        p = rng.uniform(0, 0.2, size)
+        p[: size // 3] = p[0]  # ties
+        np.testing.assert_allclose(holm(p), multipletests(p, alpha=ALPHA, method="holm")[1])
 
 
 def _tolerance(rate: float, repetitions: int) -> float:

@@ -96,7 +96,7 @@ def verdict_method(claims: list[Claim]) -> str:
         "standard deviation at the family's Bonferroni level α / m (m tests; Holm's threshold is "
         "never lower, so that many suffice); `too few seeds`: "
         f"fewer than {MIN_SEEDS} runs in a group. Computed with statsmodels (`ttest_ind`, "
-        "`ttost_ind`, `TTestIndPower`, `multipletests`); `claims.csv` has n, raw and "
+        "`ttost_ind`, `TTestIndPower`; Holm as `multipletests`); `claims.csv` has n, raw and "
         f"adjusted p per claim. Margins: {margins}. Below the paper's seed count (3 per planner "
         f"artefact, 10 agents in Figures 8 and 9): {', '.join(below) or 'none'}."
     )

@@ -11,7 +11,8 @@ difference of their means (first minus second). For every comparison (statsmodel
   largest difference that does not matter for the claim (stated beside each claim with its
   reason). A rejection is ``equivalent``: the data exclude any effect as large as the margin.
 - **Multiplicity**: the p-values of both tests of every comparison in one table (one *family*)
-  are adjusted together by Holm–Bonferroni (``multipletests(method="holm")``); a test rejects
+  are adjusted together by Holm–Bonferroni (:func:`holm`, equal to statsmodels'
+  ``multipletests(method="holm")``); a test rejects
   when its adjusted p is below α = 0.05. The family-wise error rate of the table is then at
   most α.
 - Neither rejects: ``undecided``, with the seeds per group that Welch's test would need for 80%
@@ -33,7 +34,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestIndPower
 from statsmodels.stats.weightstats import CompareMeans, DescrStatsW, ttest_ind, ttost_ind
 
@@ -212,6 +212,18 @@ def seeds_for_power(difference: float, pooled_std: float, alpha: float = ALPHA) 
     return int(seeds[enough[0]]) if len(enough) else MAX_SEEDS_SHOWN + 1
 
 
+def holm(p_values: Sequence[float]) -> Array:
+    """Holm–Bonferroni adjusted p-values: what statsmodels' ``multipletests(method="holm")``
+    returns (``tests/test_verdicts.py`` compares the two), written out because statsmodels'
+    version calls ``gc.collect()`` on every call, 0.1 s to seconds in a large process."""
+    p = np.asarray(p_values, dtype=float)
+    order = np.argsort(p, kind="stable")
+    stepped = np.maximum.accumulate((len(p) - np.arange(len(p))) * p[order])
+    adjusted: Array = np.empty(len(p))
+    adjusted[order] = np.minimum(stepped, 1.0)
+    return adjusted
+
+
 def decide(comparisons: Sequence[Comparison | None]) -> list[Comparison | None]:
     """The comparisons of one table (one family) with Holm–Bonferroni-adjusted p-values: the
     difference test and the equivalence test of every tested comparison, adjusted together
@@ -226,7 +238,7 @@ def decide(comparisons: Sequence[Comparison | None]) -> list[Comparison | None]:
         if math.isfinite(comparison.p_equivalence):
             slots.append((i, "equivalence"))
             raw.append(comparison.p_equivalence)
-    adjusted = multipletests(raw, alpha=ALPHA, method="holm")[1] if raw else []
+    adjusted: list[float] = [float(p) for p in holm(raw)] if raw else []
     decided = list(comparisons)
     for (i, test), p in zip(slots, adjusted, strict=True):
         current = decided[i]
