@@ -43,7 +43,8 @@ def _labels(runs: pd.DataFrame) -> list[str]:
     ]
 
 
-def _mean_std(values: np.ndarray) -> str:
+def mean_std_text(values: np.ndarray) -> str:
+    """``12.3 ± 4.5`` over ``values`` (sample std), the value alone for one, ``–`` for none."""
     if len(values) == 0:
         return "–"
     if len(values) == 1:
@@ -102,16 +103,16 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
                 "variant": variant,
                 "seeds": len(ids),
                 "epochs": int(run_curves["step"].max()) if len(run_curves) else 0,
-                "goals per run": _mean_std(goals_per_run),
+                "goals per run": mean_std_text(goals_per_run),
                 "goals (all runs)": int(goals_per_run.sum()),
-                "steps to goal": _mean_std(to_goal.to_numpy(float)),
-                "collisions per epoch": _mean_std(collisions.to_numpy(float)),
-                "reward per epoch": _mean_std(
+                "steps to goal": mean_std_text(to_goal.to_numpy(float)),
+                "collisions per epoch": mean_std_text(collisions.to_numpy(float)),
+                "reward per epoch": mean_std_text(
                     run_curves.groupby("run_id", observed=True)["reward"].mean().to_numpy(float)
                 ),
-                "final learner return": _mean_std(last["eval_return_mean"].to_numpy(float)),
+                "final learner return": mean_std_text(last["eval_return_mean"].to_numpy(float)),
                 "learner steps": int(last["learner_samples"].max()) if len(last) else 0,
-                "wall time per run (s)": _mean_std(group["wall_time_s"].to_numpy(float)),
+                "wall time per run (s)": mean_std_text(group["wall_time_s"].to_numpy(float)),
             }
         )
     return pd.DataFrame(rows)

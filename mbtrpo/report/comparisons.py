@@ -32,6 +32,7 @@ from mbtrpo.report.load import ReportData, Selection, one_setting
 from mbtrpo.report.series import align, band, learner_curves, teacher_metric
 from mbtrpo.report.verdicts import Comparison, compare, decide, verdict_of
 from mbtrpo.results import ResultsError
+from mbtrpo.summary import mean_std_text
 
 DEFAULT_BASELINES = ("trpo", "rs-planner")
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
@@ -104,14 +105,6 @@ def _teacher_measures(data: ReportData, selections: dict[str, Selection]) -> lis
     ]
 
 
-def _spread(values: np.ndarray) -> str:
-    if len(values) == 0:
-        return "–"
-    if len(values) == 1:
-        return f"{values[0]:.1f}"
-    return f"{values.mean():.1f} ± {values.std(ddof=1):.1f}"
-
-
 def _cell(comparison: Comparison | None) -> str:
     if comparison is None:
         return "no data"
@@ -135,7 +128,7 @@ def _table(measures: list[Measure], baseline: str, labels: list[str]) -> pd.Data
     for label in labels:
         row = {"variant": label, "seeds": str(len(measures[0].values[label]))}
         for m in measures:
-            row[m.name] = _spread(m.values[label])
+            row[m.name] = mean_std_text(m.values[label])
             against = f"{m.name}, − {baseline}"
             row[against] = "baseline" if label == baseline else _cell(decided[label, m.name])
         rows.append(row)
@@ -178,10 +171,10 @@ def _baseline(labels: list[str], asked: str | None) -> str:
 
 def compare_variants(data: ReportData, out: Path, baseline: str | None) -> list[TaskComparison]:
     """Every task's learners and teachers, each kind against its baseline; figures into
-    ``out``. Raises :class:`ResultsError` when ``baseline`` names no variant of the store."""
+    ``out``. ``baseline`` has been checked (:func:`check_baseline`) before anything was written;
+    one that names no variant of a task's kind falls back to that kind's default."""
     for stale in [*out.glob(f"{PREFIX}*.png"), *out.glob(f"{PREFIX}*.svg")]:
         stale.unlink()
-    check_baseline(data, baseline)
     results = []
     for task in sorted(set(data.runs["task"])):
         selections = variants_of(data, task)
