@@ -4,7 +4,8 @@
 
 The ``runs``, ``curves`` and ``episodes`` files and the format marker are copied; the runs'
 artefacts (models, policies) and Ray Tune's state stay behind, and each ``runs`` row's
-``artifacts`` column is cleared so that ``mbtrpo check DST`` finds nothing missing. Only finished
+``artifacts`` and ``artifacts_sha256`` columns are cleared (a sealed row is sealed again) so that
+``mbtrpo check DST`` finds nothing missing. Only finished
 (``ok``) runs are copied, with their curves and episodes. DST is replaced.
 """
 
@@ -17,7 +18,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mbtrpo.results.schema import MARKER_FILE, TABLES
+from mbtrpo.results.schema import MARKER_FILE, ROWS_DIGEST_KEY, TABLES, rows_digest
 from mbtrpo.results.store import atomic_write_table
 
 
@@ -32,10 +33,15 @@ def ship(source: Path, target: Path) -> int:
         table = pq.read_table(path, partitioning=None)
         if table.column("status").to_pylist() != ["ok"]:
             continue
-        index = table.schema.get_field_index("artifacts")
-        if index >= 0:
-            empty = pa.nulls(len(table), table.schema.field(index).type)
-            table = table.set_column(index, table.schema.field(index), empty)
+        for column in ("artifacts", "artifacts_sha256"):  # no models shipped, none listed
+            index = table.schema.get_field_index(column)
+            if index >= 0:
+                empty = pa.nulls(len(table), table.schema.field(index).type)
+                table = table.set_column(index, table.schema.field(index), empty)
+        metadata = table.schema.metadata or {}
+        if ROWS_DIGEST_KEY in metadata:  # a sealed row: sealed again, as it is now
+            digest = rows_digest(table).encode()
+            table = table.replace_schema_metadata({**metadata, ROWS_DIGEST_KEY: digest})
         atomic_write_table(table, target / path.relative_to(source))
         finished.add(path.stem)
     for name in TABLES[1:]:

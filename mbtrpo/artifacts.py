@@ -55,8 +55,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.core.dynamics import DeltaDynamicsModel
-from mbtrpo.core.learner import NORMALISER_FILE, POLICY_FILE, load_policy, save_policy
 from mbtrpo.core.planning_model import PlanningModel, Precision
+from mbtrpo.core.policy_files import NORMALISER_FILE, POLICY_FILE, load_policy, save_policy
 from mbtrpo.core.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 from mbtrpo.errors import error_line
 from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of, task_of

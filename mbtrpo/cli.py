@@ -244,9 +244,10 @@ def _sweep(args: argparse.Namespace) -> int:
         )
     except (SweepFileError, SweepError, ResultsError) as error:
         fail(str(error))
-    except KeyboardInterrupt:  # Ctrl-C: the runs under way wrote nothing, the finished are kept
+    except KeyboardInterrupt:  # Ctrl-C: runs under way wrote no rows (their checkpoints stay)
         print(
-            "mbtrpo: sweep interrupted; its finished runs are kept: run it again with --resume",
+            "mbtrpo: sweep interrupted; finished runs are kept and runs under way go on from their "
+            "checkpoints: run it again with --resume",
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
@@ -294,13 +295,12 @@ def _tune(args: argparse.Namespace) -> int:
 
 def _summary(args: argparse.Namespace) -> int:
     from mbtrpo.report.summary import format_summary, summary_table
-    from mbtrpo.results.check import verify_store
+    from mbtrpo.results.check import read_verified
     from mbtrpo.results.store import ResultsError, ResultStore
 
     try:
         store = ResultStore.open(args.results, create=False)
-        verify_store(store.root)
-        table = summary_table(store)
+        table = summary_table(store, read_verified(store.root))
     except ResultsError as error:
         fail(str(error))
     print(format_summary(table))
@@ -336,6 +336,7 @@ def _upgrade(root: Location, damaged: bool, named: str) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from mbtrpo.results.artifact_check import checkpoint_folders
     from mbtrpo.results.check import check_store
     from mbtrpo.results.repair import quarantine
     from mbtrpo.results.store import ResultsError, ResultStore
@@ -348,6 +349,13 @@ def _check(args: argparse.Namespace) -> int:
     for problem in problems:
         kind = "damaged" if problem.damage else "leftover"
         print(f"{kind}: {problem.line()}")
+    leftover = {p.path for p in problems}
+    continuable = [f for f in checkpoint_folders(store.root) if f not in leftover]
+    if continuable:
+        print(
+            f"{len(continuable)} interrupted runs have checkpoints: running them again "
+            "(mbtrpo run, mbtrpo sweep --resume) continues them"
+        )
     if args.upgrade:
         return _upgrade(store.root, any(p.damage for p in problems), args.results)
     if not problems:

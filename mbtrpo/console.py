@@ -26,7 +26,7 @@ from mbtrpo.errors import EXIT_OK, EXIT_RUN_FAILED, fail, printable
 if TYPE_CHECKING:
     from mbtrpo.artifacts import LoadedRun
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
     from mbtrpo.pipeline import RunResult
     from mbtrpo.results.store import ResultStore
     from mbtrpo.tasks import Task
@@ -71,6 +71,7 @@ def run_command(args: argparse.Namespace) -> int:
             bar.on_evaluation,
             str(board.directory) if board is not None else None,
             bar.on_pretrain_epoch,
+            bar.on_notice,
         )
         summary = run_experiment(config, store, progress, force=args.force)
         ok = summary.status == "ok"
@@ -94,12 +95,27 @@ def run_command(args: argparse.Namespace) -> int:
 def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultStore]:
     """The configuration and the store of ``mbtrpo run``, every input checked before any write
     (bad input ends the command with one line and exit code 2)."""
-    from mbtrpo.results.check import verify_store
-    from mbtrpo.results.storage import ResultsError, is_remote
-    from mbtrpo.results.store import ResultStore, probe_writable
     from mbtrpo.sweep.files import import_tasks_or_fail
 
     import_tasks_or_fail(args.imports)
+    overrides: dict[str, Any] = {}
+    for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
+        if value is not None:
+            overrides[key] = value
+    if args.epochs is not None:
+        overrides["teacher.epochs"] = args.epochs
+    if args.no_aggregation:
+        overrides["teacher.aggregation"] = False
+    try:  # the configuration first: refusing it needs neither pandas nor torch (well under 1 s)
+        file_values = read_config_file(args.config) if args.config else {}
+        assignments = [parse_assignment(text) for text in args.assignments]
+        config = build_config(file_values, overrides, assignments)
+    except ConfigError as error:
+        fail(str(error))
+    from mbtrpo.results.check import verify_store
+    from mbtrpo.results.storage import ResultsError, is_remote
+    from mbtrpo.results.store import ResultStore, probe_writable
+
     if args.tensorboard or args.trackers:
         from mbtrpo.sweep.tracking import check_available, mlflow_store_problem
 
@@ -109,23 +125,9 @@ def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultS
         )
         if problem is not None:
             fail(problem.replace("tracking: ", "--track ", 1))
-    if args.tensorboard:
-        try:
-            probe_writable(Path(args.tensorboard), "--tensorboard")
-        except ResultsError as error:
-            fail(str(error))
-    overrides: dict[str, Any] = {}
-    for key, value in (("task", args.task), ("method", args.method), ("seed", args.seed)):
-        if value is not None:
-            overrides[key] = value
-    if args.epochs is not None:
-        overrides["teacher.epochs"] = args.epochs
-    if args.no_aggregation:
-        overrides["teacher.aggregation"] = False
     try:
-        file_values = read_config_file(args.config) if args.config else {}
-        assignments = [parse_assignment(text) for text in args.assignments]
-        config = build_config(file_values, overrides, assignments)
+        if args.tensorboard:
+            probe_writable(Path(args.tensorboard), "--tensorboard")
         from mbtrpo.methods import device_of  # torch: only once the configuration is valid
 
         device_of(config)  # a device this machine lacks is bad input, before any write
@@ -173,9 +175,10 @@ class _ProgressBar:
         self.task = task
         self.listeners = listeners
         self.pretrain_epochs = config.dynamics.pretrain_epochs
+        self.label = _label(config)
         self.bar = tqdm(
             total=progress_total(config),
-            desc=_label(config),
+            desc=self.label,
             unit="stage",
             disable=disable,
             leave=False,
@@ -205,6 +208,12 @@ class _ProgressBar:
         self.bar.set_postfix(
             model_pretraining=f"{epoch}/{self.pretrain_epochs}", loss=f"{loss:.3f}"
         )
+
+    def on_notice(self, text: str) -> None:
+        """A line about the run itself (it continues from a checkpoint), above the bar."""
+        from tqdm import tqdm
+
+        tqdm.write(f"{self.label}: {text}", file=sys.stderr)
 
     def close(self) -> None:
         self.bar.close()

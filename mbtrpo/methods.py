@@ -23,8 +23,10 @@ import torch
 from sb3_contrib import TRPO
 from torch import Tensor
 
+from mbtrpo.checkpoints import RunCheckpoints, resume_line
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.method_table import PlannerKind
+from mbtrpo.core.checkpoint import StageCheckpoints
 from mbtrpo.core.devices import resolve_device
 from mbtrpo.core.dynamics import DeltaDynamicsModel as DynamicsModel
 from mbtrpo.core.learner import (
@@ -44,11 +46,11 @@ from mbtrpo.core.planning_model import (
     time_hidden_layers,
 )
 from mbtrpo.core.teacher import (
-    EpochMetrics,
     TeacherResult,
     TeacherSeeds,
     run_teacher,
 )
+from mbtrpo.core.teacher_state import EpochMetrics
 from mbtrpo.core.transfer import ClonedPolicy, clone_behaviour
 from mbtrpo.progress import Progress
 from mbtrpo.results.records import CurveRow, EpisodeRow, Stage
@@ -192,10 +194,12 @@ def teacher_of(
     device: torch.device | None = None,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
     on_pretrain_epoch: Callable[[int, float], None] | None = None,
+    checkpoints: StageCheckpoints | None = None,
 ) -> TeacherResult:
     """Run ``config.method``'s teacher on ``task`` (the method must have one); ``device``
     defaults to :func:`device_of` ``config``; ``planning_precision: auto`` is resolved here
-    unless the caller resolved it (:func:`planning_precision_of`, :func:`with_precision`)."""
+    unless the caller resolved it (:func:`planning_precision_of`, :func:`with_precision`).
+    ``checkpoints``: see :func:`~mbtrpo.core.teacher.run_teacher`."""
     kind = config.method_record.planner
     if kind is None:
         raise ValueError(f"method {config.method!r} has no teacher")
@@ -218,6 +222,7 @@ def teacher_of(
         seeds.teacher(),
         on_epoch,
         on_pretrain_epoch,
+        checkpoints,
     )
 
 
@@ -358,19 +363,43 @@ def run_method(
     config: ExperimentConfig,
     device: torch.device,
     progress: Progress | None = None,
+    checkpoints: RunCheckpoints | None = None,
 ) -> MethodRows:
     """Run every stage of ``config.method`` on ``task`` and return the rows.
 
     ``device`` is where the model trains and the planners run (:func:`device_of`); the TRPO
-    learner always runs on the CPU.
+    learner always runs on the CPU. With ``checkpoints``, the teacher and the learner save
+    their state as ``config.checkpoints`` says and continue from a saved one: the rows are the
+    uninterrupted run's. Behaviour cloning and critic pre-training are not saved but done
+    again from the teacher's last state (seconds, and deterministic).
     """
     progress = progress or Progress()
     method = config.method_record
     seeds = Seeds.of(config.seed)
+    teacher_checkpoints = learner_checkpoints = None
+    if checkpoints is not None:
+        every = config.checkpoints
+        teacher_checkpoints = checkpoints.stage("teacher", every.teacher_epochs)
+        learner_checkpoints = checkpoints.stage("learner", every.learner_updates)
+        saved_teacher = teacher_checkpoints.resume
+        if method.planner is not None and (
+            saved_teacher is None or len(saved_teacher["epochs"]) < config.teacher.epochs
+        ):
+            learner_checkpoints.resume = None  # a learner needs its teacher's whole state
+        line = resume_line(teacher_checkpoints.resume, learner_checkpoints.resume)
+        if line is not None and progress.on_notice is not None:
+            progress.on_notice(line)
     teacher = None
     rows = MethodRows()
     if method.planner is not None:
-        teacher = teacher_of(task, config, device, progress.on_epoch, progress.on_pretrain_epoch)
+        teacher = teacher_of(
+            task,
+            config,
+            device,
+            progress.on_epoch,
+            progress.on_pretrain_epoch,
+            teacher_checkpoints,
+        )
         rows = teacher_rows(teacher)
         rows.trained.model = teacher.model
     if not method.learner:
@@ -389,6 +418,8 @@ def run_method(
         seeds.evaluation,
         progress.on_evaluation,
         progress.tensorboard_dir,
+        learner_checkpoints,
+        spent,
     )
     learner_rows(result, spent, rows)
     rows.trained.trpo = model

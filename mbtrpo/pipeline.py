@@ -27,10 +27,13 @@ import pandas as pd
 import torch
 
 from mbtrpo.artifacts import write_artifacts
+from mbtrpo.checkpoints import RunCheckpoints
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.sections import ConfigError
+from mbtrpo.core.checkpoint import ResumeError
 from mbtrpo.core.devices import device_label
 from mbtrpo.methods import (
+    MethodRows,
     device_of,
     planning_precision_of,
     run_method,
@@ -270,6 +273,9 @@ def run_experiment(
     store.initialise()
     if force:  # the run is unfinished from here on: a kill leaves nothing counted as finished
         store.unfinish(config.task, config.method, run_id)
+    checkpoints = _checkpoints(config, store, run_id, progress)
+    if force and checkpoints is not None:
+        checkpoints.delete()
     torch.set_num_threads(config.threads)
     device, label = _device(config)
     run_row = _run_row(config, run_id, label, dt.datetime.now(dt.UTC))
@@ -277,14 +283,19 @@ def run_experiment(
     try:
         if isinstance(device, ConfigError):
             raise device
-        # `auto` is measured once, here, with the run's threads; the run then computes what a
-        # run configured with the outcome computes, and its row says which precision ran.
-        choice = planning_precision_of(config, device)
+        # `auto` is measured once, here, with the run's threads (or taken from the checkpoint
+        # the run continues from); the run then computes what a run configured with the
+        # outcome computes, and its row says which precision ran.
+        saved = checkpoints.saved_precision() if checkpoints is not None else None
+        choice = planning_precision_of(config, device) if saved is None else None
         run_config = config
-        if choice is not None:
-            run_row["planning_precision"] = choice.precision
-            run_config = with_precision(config, choice.precision)
-        rows = run_method(task_of(config), run_config, device, progress)
+        precision = saved or (choice.precision if choice is not None else None)
+        if precision is not None:
+            run_row["planning_precision"] = precision
+            run_config = with_precision(config, precision)
+            if checkpoints is not None:
+                checkpoints.planning_precision = precision
+        rows = _run_method(run_config, device, progress, checkpoints)
         # Artefacts before the runs row: a run is finished only once everything is written.
         if config.artifacts:
             written = write_artifacts(store.root, config, run_id, rows.trained)
@@ -311,4 +322,35 @@ def run_experiment(
     store.write_run(
         run_row, [row.as_row() for row in rows.curves], [row.as_row() for row in rows.episodes]
     )
+    if checkpoints is not None:  # finished: its rows and artefacts are what is kept
+        checkpoints.delete()
     return run_result(store, config, run_id)
+
+
+def _checkpoints(
+    config: ExperimentConfig, store: ResultStore, run_id: str, progress: Progress | None
+) -> RunCheckpoints | None:
+    """The run's checkpoints in ``store`` (None when ``checkpoints.enabled`` is off)."""
+    if not config.checkpoints.enabled:
+        return None
+    notice = progress.on_notice if progress is not None else None
+    return RunCheckpoints(store.root, config.task, config.method, run_id, code_version(), notice)
+
+
+def _run_method(
+    config: ExperimentConfig,
+    device: torch.device,
+    progress: Progress | None,
+    checkpoints: RunCheckpoints | None,
+) -> MethodRows:
+    """:func:`run_method`, continued from ``checkpoints``; once more from the beginning when
+    they cannot be continued exactly (an environment that replays differently)."""
+    try:
+        return run_method(task_of(config), config, device, progress, checkpoints)
+    except ResumeError as error:
+        if checkpoints is None or not checkpoints.exists():
+            raise
+        if progress is not None and progress.on_notice is not None:
+            progress.on_notice(f"its checkpoint cannot be continued ({error}); starting again")
+        checkpoints.delete()
+        return run_method(task_of(config), config, device, progress, checkpoints)

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
 
 
 @dataclass
@@ -26,3 +26,5 @@ class Progress:
     """Where sb3 writes the learner's TensorBoard logs (None: nowhere)."""
     on_pretrain_epoch: Callable[[int, float], None] | None = None
     """Called with (pass, loss) after each pass of the dynamics model's pretraining."""
+    on_notice: Callable[[str], None] | None = None
+    """Called with one line about the run itself (it continues from a checkpoint, or cannot)."""

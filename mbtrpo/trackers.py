@@ -31,7 +31,7 @@ from mbtrpo.sweep.tracking import TEACHER_SCALARS
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
 
 RunTrackerName = Literal["mlflow", "wandb"]
 MAX_PARAMETER_LENGTH = 6000
@@ -64,21 +64,6 @@ class RunTracker(Protocol):
     def on_evaluation(self, evaluation: Evaluation) -> None: ...
 
     def close(self, ok: bool) -> None: ...
-
-
-class _RealSamples:
-    """Real samples spent so far: the teacher's (random and planner samples) once an epoch
-    reports them, then the learner's steps on top."""
-
-    def __init__(self) -> None:
-        self.teacher = 0
-
-    def of_epoch(self, metrics: EpochMetrics) -> int:
-        self.teacher = metrics.real_samples
-        return self.teacher
-
-    def of_evaluation(self, evaluation: Evaluation) -> int:
-        return self.teacher + evaluation.learner_samples
 
 
 def _teacher_values(metrics: EpochMetrics) -> dict[str, float]:
@@ -124,7 +109,6 @@ class MLflowRun:
         ]
         for start in range(0, len(params), 100):  # MLflow takes at most 100 per batch
             self.client.log_batch(self.run_id, params=params[start : start + 100])
-        self.samples = _RealSamples()
 
     def _log(self, values: dict[str, float], step: int) -> None:
         from mlflow.entities import Metric
@@ -134,10 +118,10 @@ class MLflowRun:
         self.client.log_batch(self.run_id, metrics=metrics)
 
     def on_epoch(self, metrics: EpochMetrics) -> None:
-        self._log(_teacher_values(metrics), self.samples.of_epoch(metrics))
+        self._log(_teacher_values(metrics), metrics.real_samples)
 
     def on_evaluation(self, evaluation: Evaluation) -> None:
-        self._log(_learner_values(evaluation), self.samples.of_evaluation(evaluation))
+        self._log(_learner_values(evaluation), evaluation.real_samples)
 
     def close(self, ok: bool) -> None:
         self.client.set_terminated(self.run_id, "FINISHED" if ok else "FAILED")
@@ -158,13 +142,12 @@ class WandbRun:
             dir=str(directory) if directory is not None else None,
             reinit="create_new",
         )
-        self.samples = _RealSamples()
 
     def on_epoch(self, metrics: EpochMetrics) -> None:
-        self.run.log(_finite(_teacher_values(metrics)), step=self.samples.of_epoch(metrics))
+        self.run.log(_finite(_teacher_values(metrics)), step=metrics.real_samples)
 
     def on_evaluation(self, evaluation: Evaluation) -> None:
-        step = self.samples.of_evaluation(evaluation)
+        step = evaluation.real_samples
         self.run.log(_finite(_learner_values(evaluation)), step=step)
 
     def close(self, ok: bool) -> None:

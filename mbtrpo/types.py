@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:  # torch only where it runs: validating a config needs none of it
+    import torch
     from torch import Tensor
 
 BatchedReward = Callable[["Tensor", "Tensor", "Tensor"], "Tensor"]
@@ -43,6 +44,9 @@ class Plan:
 
 class Planner(Protocol):
     """A planner maps the current real state (shape [S]) to a :class:`Plan`."""
+
+    generator: torch.Generator
+    """Its random stream (its state is saved in a run's checkpoints)."""
 
     def plan(self, state: Tensor) -> Plan: ...
 

@@ -1,6 +1,7 @@
 """Bad input found by a probe: each gets one line ``mbtrpo: error: ...`` and exit code 2, before
 any work, with nothing written; and valid input that used to be refused now works."""
 
+import contextlib
 import errno
 import os
 import subprocess
@@ -613,3 +614,51 @@ def test_the_shipped_tune_files_pass_the_stricter_checks(name: str) -> None:
 def test_the_shipped_smoke_sweep_passes_the_stricter_checks(tmp_path: Path) -> None:
     assert len(load_sweep(REPO / "sweeps" / "smoke.yaml").configs) > 1
     assert len(load_sweep(write_sweep(tmp_path / "p.yaml", [{**PLANNERS, "seeds": [0]}])).configs)
+
+
+@pytest.fixture
+def silent_endpoint() -> Any:
+    """An address on 127.0.0.1 that accepts connections and never answers."""
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(16)
+    accepted: list[socket.socket] = []
+
+    def accept() -> None:
+        with contextlib.suppress(OSError):
+            while True:
+                accepted.append(listener.accept()[0])
+
+    threading.Thread(target=accept, daemon=True).start()
+    yield f"http://127.0.0.1:{listener.getsockname()[1]}"
+    listener.close()
+    for connection in accepted:
+        connection.close()
+
+
+@pytest.mark.parametrize(
+    ("variables", "uri", "what"),
+    [
+        ({"AWS_ENDPOINT_URL": "{address}"}, "s3://bucket/x", "the S3 endpoint"),
+        ({"STORAGE_EMULATOR_HOST": "{address}"}, "gs://bucket/x", "the GCS emulator"),
+    ],
+)
+def test_an_endpoint_that_never_answers_is_one_line_after_its_first_request(
+    silent_endpoint: str,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    variables: dict[str, str],
+    uri: str,
+    what: str,
+) -> None:
+    """One request waits FIRST_ANSWER_S (5 s), not every retry its full timeout (97 s before)."""
+    for name, value in variables.items():
+        monkeypatch.setenv(name, value.format(address=silent_endpoint))
+    monkeypatch.setenv("AWS_ACCESS_KEY_ID", "key")
+    monkeypatch.setenv("AWS_SECRET_ACCESS_KEY", "secret")
+    monkeypatch.setenv("AWS_REGION", "us-east-1")
+    message = _refused(["summary", uri], capsys)
+    assert f"{what} {silent_endpoint} accepted the connection but did not answer" in message

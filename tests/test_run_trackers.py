@@ -10,7 +10,7 @@ import pytest
 
 from mbtrpo.config import build_config
 from mbtrpo.core.learner import Evaluation
-from mbtrpo.core.teacher import EpochMetrics
+from mbtrpo.core.teacher_state import EpochMetrics
 from mbtrpo.trackers import flat_parameters, open_trackers
 
 CONFIG = build_config(
@@ -35,7 +35,7 @@ def _epoch(epoch: int, real_samples: int, goals: int) -> EpochMetrics:
 
 
 def _evaluation(learner_samples: int, value: float) -> Evaluation:
-    return Evaluation(learner_samples, value, 1.0, 2, 0.5, value - 1.0, 2.0)
+    return Evaluation(learner_samples, value, 1.0, 2, 0.5, value - 1.0, 2.0, 4024 + learner_samples)
 
 
 def _feed(trackers) -> None:
@@ -77,6 +77,30 @@ def test_mlflow_run_has_flat_parameters_and_metrics_at_real_samples(tmp_path, mo
     assert [(m.step, m.value) for m in learner] == [(4024, -40.0), (4024 + 10_240, 25.0)]
 
 
+def offline_run(file: Path) -> tuple[dict, dict[int, dict]]:
+    """An offline W&B run file's config and its history by step, once W&B's service process
+    has written its exit record (the last one it writes)."""
+    deadline = time.monotonic() + 120
+    while "exit" not in {r.WhichOneof("record_type") for r in _offline_records(file)}:
+        assert time.monotonic() < deadline, "the offline run file never got its exit record"
+        time.sleep(0.5)
+    config: dict = {}
+    history: dict[int, dict] = {}
+    for record in _offline_records(file):
+        kind = record.WhichOneof("record_type")
+        if kind == "run":
+            config |= {i.key: json.loads(i.value_json) for i in record.run.config.update}
+        elif kind == "config":
+            config |= {i.key: json.loads(i.value_json) for i in record.config.update}
+        elif kind == "history":
+            items = {
+                i.key or "/".join(i.nested_key): json.loads(i.value_json)
+                for i in record.history.item
+            }
+            history.setdefault(items["_step"], {}).update(items)
+    return config, history
+
+
 def _offline_records(path: Path) -> list:
     """The records of an offline W&B run file (``run-ID.wandb``): LevelDB-style blocks of 32 KiB,
     each record a 7-byte header (CRC, length, kind: 1 full, 2 first, 3 middle, 4 last) and a
@@ -111,23 +135,7 @@ def test_wandb_offline_run_has_flat_config_and_steps_in_real_samples(tmp_path, m
     _feed(open_trackers(["wandb"], CONFIG, None))
     files = sorted((tmp_path / "wandb").glob("offline-run-*/run-*.wandb"))
     assert len(files) == 1
-    # W&B's service process writes the file; its exit record is the last one it writes.
-    deadline = time.monotonic() + 120
-    while "exit" not in {r.WhichOneof("record_type") for r in _offline_records(files[0])}:
-        assert time.monotonic() < deadline, "the offline run file never got its exit record"
-        time.sleep(0.5)
-    config: dict = {}
-    history: dict[int, dict] = {}
-    for record in _offline_records(files[0]):
-        kind = record.WhichOneof("record_type")
-        if kind == "run":
-            config |= {i.key: json.loads(i.value_json) for i in record.run.config.update}
-        elif kind == "history":
-            items = {
-                i.key or "/".join(i.nested_key): json.loads(i.value_json)
-                for i in record.history.item
-            }
-            history.setdefault(items["_step"], {}).update(items)
+    config, history = offline_run(files[0])
     assert config["teacher.epochs"] == 2 and config["seed"] == 3
     assert config["learner.eval_every"] == CONFIG.learner.eval_every
     assert sorted(history) == [3512, 4024, 4024 + 10_240]

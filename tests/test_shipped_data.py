@@ -298,7 +298,7 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
     # docs/findings/pothole-transfer.md "Figure 8 at ten seeds under the corrected evaluation":
-    # the first piece (seeds 0-4 of every variant) so far.
+    # seeds 0-9 of MB-TRPO and TRPO, 0-8 of MB-MF, 0-4 of the other two variants so far.
     runs = ResultStore(DATA / "fig8-10").read("runs")
     planned = {
         c.run_id(): c
@@ -315,23 +315,23 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     }
     where, trpo = "Fig. 8", "TRPO (pothole)"
     assert cells[where, f"MB-TRPO has a jumpstart over {trpo}"] == (
-        "-3026.7 [-5493.5, -559.9] undecided"
+        "-3216.1 [-4698.0, -1734.3] opposite"
     )
     assert cells[where, f"MB-TRPO has better asymptotic performance than {trpo}"] == (
-        "32.7 [20.6, 44.9] supported"
+        "18.4 [-0.2, 37.0] undecided"
     )
     equal = "MB-TRPO has better asymptotic performance than TRPO, at equal real samples (pothole)"
-    assert cells[where, equal] == "32.0 [19.7, 44.3] supported"
+    assert cells[where, equal] == "18.3 [0.0, 36.5] undecided"
     curves = ResultStore(DATA / "fig8-10").read("curves")
     points = sorted(set(curves.loc[curves["stage"] == "learner", "learner_samples"]))
     assert points == [0, *range(10_240, 100_000, 10_240), 100_352]
     report = (out / "report.md").read_text()  # every variant against TRPO: the page's table
     for row in (
-        "| mbmf (critic pre-training) | 5 | 37.6 ± 21.8 | 19.2 [-7.8, 46.2] undecided (20 seeds "
-        "needed) | 35.0 ± 21.0 | 17.5 [-8.5, 43.6] undecided (23 seeds needed) |",
-        "| mbtrpo (critic pre-training) | 5 | 42.5 ± 22.7 | 24.1 [-4.1, 52.3] undecided (15 seeds "
-        "needed) | 41.8 ± 22.8 | 24.2 [-4.0, 52.5] undecided (15 seeds needed) |",
-        "| trpo (log std 0) | 5 | 15.8 ± 1.5 | -2.5 [-4.9, -0.1] undecided (14 seeds needed) | "
-        "15.7 ± 1.8 | -1.9 [-4.8, 1.1] undecided (35 seeds needed) |",
+        "| mbmf (critic pre-training) | 9 | 43.3 ± 17.5 | 24.0 [9.0, 39.0] supported | 43.0 ± 17.7 "
+        "| 24.1 [8.9, 39.3] supported |",
+        "| mbtrpo | 10 | 37.1 ± 24.6 | 17.8 [-1.0, 36.6] undecided (36 seeds needed) | 37.3 ± 24.3 "
+        "| 18.4 [-0.2, 37.0] undecided (33 seeds needed) |",
+        "| trpo (log std 0) | 5 | 15.8 ± 1.5 | -3.5 [-12.4, 5.4] undecided (> 100 seeds needed) | "
+        "15.7 ± 1.8 | -3.2 [-12.3, 5.9] undecided (> 100 seeds needed) |",
     ):
         assert row in report, row

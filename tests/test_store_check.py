@@ -177,3 +177,26 @@ def test_check_of_a_sound_store_and_of_no_store(store: Path, tmp_path: Path, cap
     with pytest.raises(SystemExit) as exit_info:
         main(["check", str(tmp_path / "nothing")])
     assert exit_info.value.code == 2
+
+
+@pytest.mark.parametrize("shipped", ["data/readings", "data/fig8-10", "data/cheetah-fig9"])
+def test_the_verified_read_gives_the_readers_frames_from_one_read(shipped: str) -> None:
+    """summary and report read each file once: the check's bytes, kept (not read again)."""
+    from mbtrpo.results.check import read_verified
+    from mbtrpo.results.store import ResultStore
+
+    root = Path(__file__).resolve().parent.parent / shipped
+    verified = read_verified(root)
+    for table, frame in verified.items():
+        assert len(frame) > 0
+        pd.testing.assert_frame_equal(frame, ResultStore(root).read(table))
+
+
+def test_the_verified_read_refuses_a_damaged_store(store: Path) -> None:
+    from mbtrpo.results.check import read_verified
+    from mbtrpo.results.store import ResultsError
+
+    (file,) = list((store / "curves").rglob("*.parquet"))[:1]
+    file.write_bytes(file.read_bytes()[:-20])
+    with pytest.raises(ResultsError, match=r"damaged results: .*unreadable Parquet"):
+        read_verified(store)

@@ -143,7 +143,8 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     driver = _start(path, out)
     try:
         lines = _Lines(driver)
-        assert lines.seen(": epoch 1: reward", timeout=240), lines.text[-2000:]
+        # Epoch 2 under way: epoch 1's checkpoint is written (it is saved before epoch 2 runs).
+        assert lines.seen(": epoch 2: reward", timeout=240), lines.text[-2000:]
         victims = _workers(driver.pid)
         assert len(victims) == min(2, usable_cpus()), victims  # a worker per run under way
         # What a one-CPU Ray trial gets, in the environment the worker started with (before
@@ -159,6 +160,20 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     assert driver.returncode == 0, lines.text[-3000:]
     assert "worker failed (worker died, exit code -9); retrying" in lines.text
     assert_complete(out, 2, epochs=epochs)
+    # The retried run went on from its checkpoint, to the rows of a run never killed.
+    (resumed,) = [line for line in lines.text.splitlines() if "continuing from its" in line]
+    assert "checkpoint after teacher epoch" in resumed, resumed
+    (config,) = [c for c in load_sweep(path).configs if f"/{c.method}/seed" in resumed]
+    run_experiment(config, ResultStore.open(tmp_path / "whole"))
+    for table in ("curves", "episodes"):
+        killed = ResultStore(out).read_run(table, config.task, config.method, config.run_id())
+        whole = ResultStore(tmp_path / "whole").read_run(
+            table, config.task, config.method, config.run_id()
+        )
+        pd.testing.assert_frame_equal(
+            killed.drop(columns="wall_time_s", errors="ignore"),
+            whole.drop(columns="wall_time_s", errors="ignore"),
+        )
 
 
 def test_a_run_whose_worker_keeps_dying_is_recorded_failed_and_the_others_go_on(
@@ -266,7 +281,8 @@ def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) 
     assert driver.returncode == 130, lines.text[-3000:]
     assert "Traceback" not in lines.text and "KeyboardInterrupt" not in lines.text, lines.text
     assert lines.lines[-1] == (
-        "mbtrpo: sweep interrupted; its finished runs are kept: run it again with --resume\n"
+        "mbtrpo: sweep interrupted; finished runs are kept and runs under way go on from their "
+        "checkpoints: run it again with --resume\n"
     )
     assert not (out / "runs").exists() or not list((out / "runs").rglob("*.parquet"))
     resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")

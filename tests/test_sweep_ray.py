@@ -4,6 +4,7 @@ These start real Ray processes (a local Ray per sweep; a head and a second node,
 process group and temp dir, for the cluster tests: tests/ray_cluster.py) and stop exactly those.
 """
 
+import json
 import os
 import signal
 import subprocess
@@ -76,6 +77,11 @@ def test_local_sweep_runs_every_trial_once_on_loopback_only(tmp_path: Path) -> N
     assert (runs["artifacts"].notna()).all()
     tune_files = {file.name.split(".")[0] for file in (out / "_tune").rglob("*") if file.is_file()}
     assert "result" in tune_files  # Tune's JSON logger, which its result grid reads back
+    # Each trial's last result carries its run's headline numbers (what get_best_result reads).
+    for results in (out / "_tune").rglob("result.json"):
+        last = json.loads(results.read_text().splitlines()[-1])
+        assert last["status"] == "ok" and last["goals_total"] >= 0, last
+        assert last["real_samples"] == 300 + 2 * 64, last  # smoke: D_rand and 2 epochs
     assert not tune_files & {"progress", "events"}  # its CSV and TensorBoard ones are off
     assert "WARNING" not in output, output[-3000:]  # e.g. Tune's "Failed to fetch metrics"
 

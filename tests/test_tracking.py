@@ -8,6 +8,7 @@ from pathlib import Path
 from mbtrpo.cli import main
 from tests.conftest import TINY_CLI_FLAGS
 from tests.sweep_helpers import REPO, write_sweep
+from tests.test_run_trackers import offline_run
 
 
 def test_a_run_logs_teacher_epochs_evaluations_and_sb3_updates(tmp_path: Path) -> None:
@@ -26,16 +27,20 @@ def test_a_run_logs_teacher_epochs_evaluations_and_sb3_updates(tmp_path: Path) -
     assert any(tag.startswith("train/") for tag in sb3.Tags()["scalars"])
 
 
-def test_a_sweep_with_mlflow_leaves_one_mlflow_run_per_trial(tmp_path: Path) -> None:
+def test_a_sweep_with_mlflow_and_wandb_leaves_one_run_per_trial_with_flat_parameters(
+    tmp_path: Path,
+) -> None:
     grid = {"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0, 1]}
     uri = (tmp_path / "mlruns").as_uri()
     path = write_sweep(
         tmp_path / "tracked.yaml",
         [grid],
-        tracking=["mlflow", "tensorboard"],
+        tracking=["mlflow", "tensorboard", "wandb"],
         mlflow_tracking_uri=uri,
     )
-    env = {**os.environ, "MLFLOW_ALLOW_FILE_STORE": "true"}
+    env = {**os.environ, "MLFLOW_ALLOW_FILE_STORE": "true", "WANDB_MODE": "offline"}
+    env |= {"WANDB_SILENT": "true"}
+    env.pop("WANDB_DIR", None)
     finished = subprocess.run(
         [sys.executable, "-m", "mbtrpo", "sweep", str(path), "--out", str(tmp_path / "out")],
         capture_output=True,
@@ -58,6 +63,19 @@ def test_a_sweep_with_mlflow_leaves_one_mlflow_run_per_trial(tmp_path: Path) -> 
     assert names[0].startswith("pothole/rs-planner/seed0/")
     assert names[1].startswith("pothole/rs-planner/seed1/")
     assert all("goals" in run.data.metrics for run in runs)
+    # Flat parameters (filterable) and metrics against real samples: smoke.yaml's 300 random
+    # samples, then 64 planner steps per epoch.
+    (seed1,) = client.search_runs([experiment.experiment_id], "params.seed = '1'")
+    assert seed1.data.params["teacher.epochs"] == "2"
+    steps = [m.step for m in client.get_metric_history(seed1.info.run_id, "reward")]
+    assert steps == [364, 428]
+    # W&B, offline: a run per trial with the same flat config and steps.
+    files = sorted((tmp_path / "out" / "wandb").glob("wandb/offline-run-*/run-*.wandb"))
+    assert len(files) == 2, list((tmp_path / "out").rglob("*.wandb"))
+    for file in files:
+        config, history = offline_run(file)
+        assert config["teacher.epochs"] == 2 and config["method"] == "rs-planner"
+        assert [step for step in sorted(history) if "reward" in history[step]] == [364, 428]
     # tensorboard: Tune's own TensorBoard logger, one event file per trial (Tune's default
     # loggers are off, so these come from the tracker alone)
     assert len(list((tmp_path / "out" / "_tune").rglob("events.out.tfevents.*"))) == 2

@@ -59,7 +59,16 @@ def test_search_writes_best_config_trials_and_study_and_resumes(tmp_path: Path) 
         ),
     )
     assert len(study.trials) == 3
-    assert len(pd.read_parquet(out / "runs")) >= 1  # finished trials are runs in the store
+    runs = pd.read_parquet(out / "runs")
+    assert len(runs) >= 1  # finished trials are runs in the store
+    # A trial ASHA stopped is pruned in the study (its partial objective is not a result), one
+    # that ran to its end is complete and is a finished run: the two counts agree.
+    states = [trial.state for trial in study.trials]
+    assert set(states) <= {optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED}
+    assert states.count(optuna.trial.TrialState.COMPLETE) == (runs["status"] == "ok").sum()
+    assert sorted(trials["state"]) == sorted(
+        "TERMINATED" if s == optuna.trial.TrialState.COMPLETE else "PRUNED" for s in states
+    )
 
     again = _tune(str(path), "--out", str(out))
     assert again.returncode == 2 and "pass --resume" in again.stderr
@@ -95,3 +104,28 @@ def test_bad_tune_files(change: dict, message: str, tmp_path: Path) -> None:
     with pytest.raises(SweepFileError) as error:
         load_tune_file(path)
     assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_a_trial_a_scheduler_stopped_is_pruned_in_the_study_one_that_finished_complete() -> None:
+    from ray.tune.search.optuna import OptunaSearch
+
+    from mbtrpo.sweep.tune import FINISHED, pruning_search
+
+    study = "pruning"
+    storage = optuna.storages.InMemoryStorage()
+    space = {"x": optuna.distributions.FloatDistribution(0.0, 1.0)}
+    searcher = pruning_search(OptunaSearch)(
+        space, metric="objective", mode="max", study_name=study, storage=storage, seed=0
+    )
+    for trial_id in ("stopped", "finished", "failed"):
+        assert searcher.suggest(trial_id) is not None
+        searcher.on_trial_result(trial_id, {"objective": 1.0, "training_iteration": 1})
+    searcher.on_trial_complete("stopped", {"objective": 5.0, "training_iteration": 1})
+    searcher.on_trial_complete("finished", {"objective": 2.0, FINISHED: True})
+    searcher.on_trial_complete("failed", None, error=True)
+    states = [t.state for t in optuna.load_study(study_name=study, storage=storage).trials]
+    assert states == [
+        optuna.trial.TrialState.PRUNED,
+        optuna.trial.TrialState.COMPLETE,
+        optuna.trial.TrialState.FAIL,
+    ]

@@ -29,6 +29,7 @@ from mbtrpo.config.sections import (
     MAX_THREADS,
     SEED_LIMIT,
     STORED,
+    CheckpointConfig,
     ConfigError,
     DynamicsConfig,
     EffectiveActionConfig,
@@ -69,6 +70,8 @@ class ExperimentConfig(StrictModel):
     artifacts: Bool = True
     """Keep what the run trained (model, cloned policy, TRPO policy) beside its rows
     (:mod:`mbtrpo.artifacts`). Not part of the run id: it changes what is kept, not the run."""
+    checkpoints: CheckpointConfig = CheckpointConfig()
+    """When the run saves the state an interrupted run continues from. Not part of the run id."""
     dynamics: DynamicsConfig = DynamicsConfig()
     random_shooting: RandomShootingConfig = RandomShootingConfig()
     effective_action: EffectiveActionConfig = EffectiveActionConfig()
@@ -218,6 +221,7 @@ class ExperimentConfig(StrictModel):
         }
         used.pop("device")  # where a run executes, not what it computes
         used.pop("artifacts")  # what is kept, not what is computed
+        used.pop("checkpoints")  # a continued run computes what an uninterrupted one does
         if not used["task_options"]:  # added after results were first stored
             del used["task_options"]
         for section, key, default in _HASHED_WHEN_CHANGED:

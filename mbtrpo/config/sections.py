@@ -114,6 +114,19 @@ class EffectiveActionConfig(StrictModel):
         return (y + 1) * k + v * y * (y + 1) // 2
 
 
+class CheckpointConfig(StrictModel):
+    """When a run saves the state it can be continued from after an interruption
+    (:mod:`mbtrpo.checkpoints`). Not part of the run id: a continued run computes what an
+    uninterrupted one does."""
+
+    enabled: Bool = True
+    """Save checkpoints into the result store (deleted once the run is finished)."""
+    teacher_epochs: Int = Field(1, gt=0, le=MAX_EPOCHS)
+    """Save the teacher's state after every this many epochs (and after its last)."""
+    learner_updates: Int = Field(10, gt=0, le=1_000_000)
+    """Save the learner's state after every this many TRPO updates."""
+
+
 class TeacherConfig(StrictModel):
     """The model-based teacher loop."""
 

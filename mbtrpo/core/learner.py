@@ -10,19 +10,16 @@
 - :func:`train` runs ``learn()`` with a callback that evaluates the policy every ``eval_every``
   learner steps (before the first update, after the update that passes each multiple, and
   after the last update: ``learner.eval_timing``) and records training episodes.
-- :func:`save_policy` and :func:`load_policy` keep the trained policy without pickles: its
-  weights as a torch state_dict (read back with ``weights_only=True``) and its normaliser's
-  statistics as plain arrays (``.npz``, read back with ``allow_pickle=False``). Loading
-  rebuilds the policy with :func:`build_trpo` from the run's own configuration.
+- :mod:`mbtrpo.core.policy_files` keeps the trained policy on disk without pickles.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -37,6 +34,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 from torch import Tensor, nn
 
 from mbtrpo.config.sections import LearnerConfig
+from mbtrpo.core.checkpoint import EpisodeRecorder, StageCheckpoints, State
+from mbtrpo.core.learner_state import learner_checkpoint, restore_learner
 from mbtrpo.core.minibatches import minibatch_epochs
 from mbtrpo.core.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
 from mbtrpo.tasks.base import Task
@@ -46,7 +45,8 @@ def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float
     """TRPO (sb3-contrib) on ``task``'s environment with ``config``'s settings."""
 
     def make_env() -> gym.Env[Any, Any]:
-        return Monitor(task.make_env())
+        # The recorder outside the Monitor: replaying an episode rebuilds the Monitor's sums.
+        return EpisodeRecorder(Monitor(task.make_env()))
 
     env: VecEnv = DummyVecEnv([make_env] * config.n_envs)
     if config.normalize_observations or config.normalize_rewards:
@@ -162,6 +162,9 @@ class Evaluation:
     stochastic_return_mean: float = math.nan
     """Mean return of as many episodes with actions drawn from the policy."""
     stochastic_return_std: float = math.nan
+    real_samples: int = 0
+    """Every real step the method had spent: those before TRPO (``train``'s
+    ``samples_before``: random data and planner steps) plus ``learner_samples``."""
 
 
 @dataclass(frozen=True)
@@ -249,8 +252,15 @@ class _Progress(BaseCallback):
         eval_seed: int,
         result: LearnerResult,
         on_evaluation: Callable[[Evaluation], None] | None,
+        checkpoints: StageCheckpoints | None,
+        resumed: State | None,
+        samples_before: int,
     ) -> None:
         super().__init__()
+        self.samples_before = samples_before
+        self.checkpoints = checkpoints
+        self.resumed = resumed
+        """The progress a resumed run continues from (None: a run from its start)."""
         self.on_evaluation = on_evaluation
         self.config = config
         self.after_update = config.eval_timing == "after-update"
@@ -276,6 +286,7 @@ class _Progress(BaseCallback):
             wall_time_s=time.perf_counter() - self.started,
             stochastic_return_mean=drawn_mean,
             stochastic_return_std=drawn_std,
+            real_samples=self.samples_before + self.num_timesteps,
         )
         self.result.evaluations.append(evaluation)
         if self.on_evaluation is not None:
@@ -291,12 +302,37 @@ class _Progress(BaseCallback):
 
     def _on_training_start(self) -> None:
         self.started = time.perf_counter()
-        if self.eval_env is not None:
+        if self.resumed is not None:  # its evaluation at the start was made before the stop
+            self._restore(self.resumed)
+        elif self.eval_env is not None:
             self._evaluate()
 
     def _on_rollout_start(self) -> None:
         if self.after_update and self._due():
             self._evaluate()
+        rollouts = self.num_timesteps // (self.config.n_steps * self.config.n_envs)
+        if self.checkpoints is None or rollouts == 0 or rollouts % self.checkpoints.every:
+            return
+        if self.resumed is not None and self.num_timesteps == self.resumed["num_timesteps"]:
+            return  # the checkpoint this run resumed from
+        assert isinstance(self.model, TRPO)
+        self.checkpoints.save(learner_checkpoint(self.model, self._progress()))
+
+    def _progress(self) -> State:
+        """What this callback has gathered, as plain values (for a checkpoint)."""
+        return {
+            "num_timesteps": self.num_timesteps,
+            "next_eval": self.next_eval,
+            "elapsed_s": time.perf_counter() - self.started,
+            "evaluations": [dataclasses.asdict(e) for e in self.result.evaluations],
+            "episodes": [dataclasses.asdict(e) for e in self.result.episodes],
+        }
+
+    def _restore(self, progress: State) -> None:
+        self.next_eval = int(progress["next_eval"])
+        self.started -= float(progress["elapsed_s"])  # wall times count from the first start
+        self.result.evaluations = [Evaluation(**e) for e in progress["evaluations"]]
+        self.result.episodes = [TrainingEpisode(**e) for e in progress["episodes"]]
 
     def _on_step(self) -> bool:
         for info in self.locals["infos"]:
@@ -328,112 +364,38 @@ def train(
     eval_seed: int,
     on_evaluation: Callable[[Evaluation], None] | None = None,
     tensorboard_dir: str | None = None,
+    checkpoints: StageCheckpoints | None = None,
+    samples_before: int = 0,
 ) -> LearnerResult:
     """Run TRPO for ``config.timesteps`` learner steps, evaluating along the way.
 
     Every evaluation's episodes start from the same resets (``eval_seed``, ``eval_seed + 1``,
-    ...), so that evaluations differ only by the policy. With ``tensorboard_dir``, sb3 logs
-    its training statistics there (``learner_1/``).
+    ...), so that evaluations differ only by the policy. ``samples_before``: the real steps the
+    method spent before TRPO (each evaluation's ``real_samples`` adds TRPO's). With
+    ``tensorboard_dir``, sb3 logs its training statistics there (``learner_1/``).
 
     sb3 collects whole rollouts, so the learner's final counter is ``timesteps`` rounded up to
     a multiple of ``n_steps × n_envs``.
+
+    With ``checkpoints``, the training state is saved at the start of every ``every``-th
+    rollout (right after an update; :mod:`mbtrpo.core.learner_state`), and a ``resume`` state
+    is continued from: ``model`` must then be built as the saved run built it, and the result
+    equals the uninterrupted run's.
     """
     result = LearnerResult()
-    callback = _Progress(task, config, eval_seed, result, on_evaluation)
+    resumed = None
+    if checkpoints is not None and checkpoints.resume is not None:
+        progress = restore_learner(model, checkpoints.resume)
+        resumed = progress | {"num_timesteps": model.num_timesteps}
+    callback = _Progress(
+        task, config, eval_seed, result, on_evaluation, checkpoints, resumed, samples_before
+    )
     if tensorboard_dir is not None:  # sb3's own TensorBoard logging (it draws no random numbers)
         model.tensorboard_log = tensorboard_dir
-    model.learn(total_timesteps=config.timesteps, callback=callback, tb_log_name="learner")
-    return result
-
-
-POLICY_FILE = "trpo_policy.pt"
-"""The TRPO policy's weights: ``{"state_dict": ...}`` of tensors only (``torch.save``)."""
-NORMALISER_FILE = "vecnormalize.npz"
-"""The VecNormalize statistics and constants as arrays (``numpy.savez``, no object arrays)."""
-
-
-def save_policy(model: TRPO, folder: Path) -> list[str]:
-    """Write ``model``'s policy weights and, when it has one, its VecNormalize statistics into
-    the existing ``folder``; returns the names written.
-
-    Nothing written needs a pickle to be read back: tensors in a torch file, arrays in an
-    ``.npz`` (sb3's own ``save`` pickles classes and functions, which run code when loaded).
-    """
-    torch.save({"state_dict": model.policy.state_dict()}, folder / POLICY_FILE)
-    env = model.get_env()
-    if not isinstance(env, VecNormalize):
-        return [POLICY_FILE]
-    observations, returns = env.obs_rms, env.ret_rms
-    if not isinstance(observations, RunningMeanStd):  # a Dict space: MlpPolicy never has one
-        raise TypeError("VecNormalize over a Dict observation space cannot be saved")
-    np.savez(
-        folder / NORMALISER_FILE,
-        obs_mean=np.asarray(observations.mean, dtype=np.float64),  # [S]
-        obs_var=np.asarray(observations.var, dtype=np.float64),  # [S]
-        obs_count=np.float64(observations.count),
-        ret_mean=np.asarray(returns.mean, dtype=np.float64),  # [] (one return per env step)
-        ret_var=np.asarray(returns.var, dtype=np.float64),
-        ret_count=np.float64(returns.count),
-        clip_obs=np.float64(env.clip_obs),
-        clip_reward=np.float64(env.clip_reward),
-        epsilon=np.float64(env.epsilon),
-        gamma=np.float64(env.gamma),
-        norm_obs=np.bool_(env.norm_obs),
-        norm_reward=np.bool_(env.norm_reward),
+    model.learn(
+        total_timesteps=config.timesteps - model.num_timesteps,
+        callback=callback,
+        tb_log_name="learner",
+        reset_num_timesteps=resumed is None,
     )
-    return [POLICY_FILE, NORMALISER_FILE]
-
-
-def load_policy(
-    folder: Path, task: Task, config: LearnerConfig, seed: int, log_std_init: float
-) -> TRPO:
-    """The policy :func:`save_policy` wrote into ``folder``, rebuilt by :func:`build_trpo` with
-    the run's settings (``seed``, ``log_std_init``: as the run built it) and its weights and
-    normaliser statistics loaded; the normaliser's statistics are frozen (``training`` off).
-
-    Building seeds Python's, numpy's and torch's global streams with ``seed``, as sb3's
-    ``TRPO.load`` of the run's ``trpo.zip`` did. Raises ``ValueError`` when the files do not
-    fit the configuration (another architecture, a normaliser where the run had none, or none
-    where it had one), and torch's or numpy's own errors for a file that is not one of theirs.
-    """
-    saved = torch.load(folder / POLICY_FILE, weights_only=True, map_location="cpu")
-    if not isinstance(saved, dict) or not isinstance(saved.get("state_dict"), dict):
-        raise ValueError(f"{POLICY_FILE} holds no state_dict")
-    model = build_trpo(task, config, seed, log_std_init)
-    model.policy.load_state_dict(saved["state_dict"])  # strict: every tensor, every shape
-    env = model.get_env()
-    stored = (folder / NORMALISER_FILE).exists()
-    if isinstance(env, VecNormalize) != stored:
-        having = "has" if stored else "lacks"
-        raise ValueError(f"the run {having} a {NORMALISER_FILE}; its configuration disagrees")
-    if isinstance(env, VecNormalize):
-        _load_normaliser(env, folder / NORMALISER_FILE)
-    return model
-
-
-def _load_normaliser(env: VecNormalize, path: Path) -> None:
-    """Set ``env``'s statistics and constants from :data:`NORMALISER_FILE` and freeze them."""
-    with np.load(path, allow_pickle=False) as arrays:
-        values = {name: arrays[name] for name in arrays.files}
-    observations, returns = env.obs_rms, env.ret_rms
-    assert isinstance(observations, RunningMeanStd)
-    if values["obs_mean"].shape != observations.mean.shape or values["obs_var"].shape != (
-        observations.var.shape
-    ):
-        raise ValueError(
-            f"{path.name}: statistics of shape {values['obs_mean'].shape}, "
-            f"observations of shape {observations.mean.shape}"
-        )
-    observations.mean = values["obs_mean"].astype(np.float64)
-    observations.var = values["obs_var"].astype(np.float64)
-    observations.count = float(values["obs_count"])
-    returns.mean = values["ret_mean"].astype(np.float64).reshape(returns.mean.shape)
-    returns.var = values["ret_var"].astype(np.float64).reshape(returns.var.shape)
-    returns.count = float(values["ret_count"])
-    env.clip_obs = float(values["clip_obs"])
-    env.clip_reward = float(values["clip_reward"])
-    env.epsilon = float(values["epsilon"])
-    env.gamma = float(values["gamma"])
-    env.norm_obs = bool(values["norm_obs"])
-    env.norm_reward = bool(values["norm_reward"])
-    env.training = False
+    return result

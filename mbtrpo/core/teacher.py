@@ -21,55 +21,26 @@ import torch
 from torch import Tensor
 
 from mbtrpo.config.sections import DynamicsConfig, TeacherConfig
+from mbtrpo.core.checkpoint import (
+    EpisodeRecorder,
+    StageCheckpoints,
+    replay,
+    set_generator_state,
+    set_global_random_state,
+)
 from mbtrpo.core.data import Transitions, collect_random
 from mbtrpo.core.dynamics import DeltaDynamicsModel, FitResult, fit, prediction_error
 from mbtrpo.core.planning_model import PlanningModel
+from mbtrpo.core.teacher_state import (
+    EpisodeRecord,
+    EpochMetrics,
+    EpochSteps,
+    TeacherLoop,
+    restored_loop,
+    teacher_checkpoint,
+)
 from mbtrpo.tasks.base import Task
 from mbtrpo.types import Planner, PlannerFactory
-
-
-@dataclass(frozen=True)
-class EpochMetrics:
-    """What one planning epoch did (one row of the ``curves`` table, stage ``teacher``)."""
-
-    epoch: int
-    """1-based epoch number."""
-    real_samples: int
-    """Real environment steps so far, D_rand included."""
-    reward: float
-    """Sum of the real rewards of this epoch's steps."""
-    collisions: int
-    """Real steps with a collision (Pothole: wall contact or pothole entry)."""
-    goals: int
-    """Episodes that reached the goal and ended in this epoch."""
-    steps_to_goal_mean: float
-    """Mean length (steps) of those episodes; NaN when there were none."""
-    replans: int
-    """Re-plans summed over the epoch's steps."""
-    effective_fraction: float
-    """Fraction of executed actions whose predicted reward was > 0 (Equation 5 met)."""
-    model_error: float
-    """Mean next-state prediction error (state units) on this epoch's real transitions, measured
-    before fine-tuning on them: how well the model knew what the planner ran into."""
-    model_loss: float
-    """Final training loss of the fine-tuning after this epoch (normalised MSE)."""
-    wall_time_s: float
-    """Seconds of wall time for the epoch: planning, stepping and fine-tuning."""
-
-
-@dataclass(frozen=True)
-class EpisodeRecord:
-    """One finished real episode of the teacher (one row of the ``episodes`` table)."""
-
-    index: int
-    epoch: int
-    real_samples: int
-    """Real environment steps (D_rand included) when the episode ended."""
-    episode_return: float
-    length: int
-    reached_goal: bool
-    collisions: int
-    truncated: bool
 
 
 @dataclass
@@ -157,36 +128,16 @@ def _pretrained_model(
     return model, model.fit(random_data, config.pretrain_epochs, on_pretrain_epoch)
 
 
-@dataclass
-class _EpochSteps:
-    """The real steps of one epoch, in order."""
-
-    states: list[np.ndarray[Any, Any]] = field(default_factory=list)
-    actions: list[np.ndarray[Any, Any]] = field(default_factory=list)
-    next_states: list[np.ndarray[Any, Any]] = field(default_factory=list)
-    rewards: list[float] = field(default_factory=list)
-    ended: list[bool] = field(default_factory=list)
-    """The step ended its episode (terminated or truncated)."""
-    truncated: list[bool] = field(default_factory=list)
-    """The step ended its episode by the time limit only."""
-    replans: list[int] = field(default_factory=list)
-    effective: int = 0
-    """Executed actions whose predicted reward was > 0."""
-
-    def transitions(self) -> Transitions:
-        return Transitions.from_arrays(self.states, self.actions, self.next_states)
-
-
 def _step_epoch(
     env: gym.Env[Any, Any],
     planner: Planner,
     observation: Any,
     steps: int,
     device: torch.device,
-) -> tuple[_EpochSteps, Any]:
+) -> tuple[EpochSteps, Any]:
     """Plan and execute ``steps`` real MPC steps from ``observation``; episodes reset as they
     end. Returns the steps and the observation the next epoch starts from."""
-    epoch = _EpochSteps()
+    epoch = EpochSteps()
     for _ in range(steps):
         plan = planner.plan(torch.as_tensor(observation, dtype=torch.float32, device=device))
         # A copy: the action is a view of the planner's whole pool, which the epoch's list
@@ -208,52 +159,6 @@ def _step_epoch(
     return epoch, observation
 
 
-@dataclass
-class _EpisodeBook:
-    """Episode bookkeeping across epochs: episodes run on over epoch boundaries."""
-
-    episodes: list[EpisodeRecord] = field(default_factory=list)
-    index: int = 0
-    episode_return: float = 0.0
-    length: int = 0
-    collisions: int = 0
-
-    def record(
-        self,
-        epoch: int,
-        steps: _EpochSteps,
-        collided: np.ndarray[Any, np.dtype[np.bool_]],
-        reached: np.ndarray[Any, np.dtype[np.bool_]],
-        real_samples_before: int,
-    ) -> list[int]:
-        """Add an epoch's steps; returns the lengths of the episodes that reached the goal."""
-        goal_lengths = []
-        for step, ended in enumerate(steps.ended):
-            self.episode_return += steps.rewards[step]
-            self.length += 1
-            self.collisions += int(collided[step])
-            if not ended:
-                continue
-            reached_goal = bool(reached[step])
-            self.episodes.append(
-                EpisodeRecord(
-                    index=self.index,
-                    epoch=epoch,
-                    real_samples=real_samples_before + step + 1,
-                    episode_return=self.episode_return,
-                    length=self.length,
-                    reached_goal=reached_goal,
-                    collisions=self.collisions,
-                    truncated=steps.truncated[step],
-                )
-            )
-            if reached_goal:
-                goal_lengths.append(self.length)
-            self.index += 1
-            self.episode_return, self.length, self.collisions = 0.0, 0, 0
-        return goal_lengths
-
-
 def run_teacher(
     task: Task,
     settings: TeacherConfig,
@@ -264,6 +169,7 @@ def run_teacher(
     seeds: TeacherSeeds,
     on_epoch: Callable[[EpochMetrics], None] | None = None,
     on_pretrain_epoch: Callable[[int, float], None] | None = None,
+    checkpoints: StageCheckpoints | None = None,
 ) -> TeacherResult:
     """Run the model-based teacher on ``task``; deterministic per seeds.
 
@@ -277,6 +183,9 @@ def run_teacher(
         seeds: the random streams.
         on_epoch: called with each epoch's metrics as it ends.
         on_pretrain_epoch: called with (pass, loss) after each pass of the model's pretraining.
+        checkpoints: the state to continue from (an earlier run's, saved after one of its
+            epochs) and where to save the state after every ``every`` epochs. A continued run
+            gives the uninterrupted run's result exactly.
     """
     precision = dynamics.planning_precision
     if precision == "auto":
@@ -284,26 +193,33 @@ def run_teacher(
             "dynamics.planning_precision auto is resolved before the teacher runs "
             "(mbtrpo.methods.teacher_of does it)"
         )
-    env = task.make_env()
+    env = EpisodeRecorder(task.make_env())
     action_low, action_high = _box_bounds(env)
-    random_data = collect_random(env, pretrain_samples, seeds.random_data)
-    model, pretrain = _pretrained_model(
-        random_data, action_low.shape[0], dynamics, device, seeds, on_pretrain_epoch
-    )
+    resume = checkpoints.resume if checkpoints is not None else None
+    if resume is None:
+        random_data = collect_random(env, pretrain_samples, seeds.random_data)
+        model, pretrain = _pretrained_model(
+            random_data, action_low.shape[0], dynamics, device, seeds, on_pretrain_epoch
+        )
+        empty = Transitions.empty(random_data.states.shape[1], action_low.shape[0])
+        loop = TeacherLoop(random_data, pretrain, empty)
+    else:  # a model of the same shape, then the checkpoint's weights, statistics and state
+        saved = Transitions(**resume["random_data"])
+        model, _ = _pretrained_model(
+            saved.last(0), action_low.shape[0], dynamics, device, seeds, None
+        )
+        loop = restored_loop(resume, model.network, model.optimizer, model.generator)
     # The planners call the model's planning form, re-derived after every fit.
     planning_model = PlanningModel(model.network, precision)
     planner = make_planner(planning_model, action_low.to(device), action_high.to(device))
+    if resume is None:
+        observation, _ = env.reset(seed=seeds.environment)
+    else:
+        set_generator_state(planner.generator, resume["planner_stream"])
+        observation = replay(env, resume["environment"])
+        set_global_random_state(resume["global_streams"])
 
-    planner_data = Transitions.empty(random_data.states.shape[1], action_low.shape[0])
-    all_rewards: list[float] = []
-    all_ends: list[bool] = []
-    epochs: list[EpochMetrics] = []
-    book = _EpisodeBook()
-    replans_per_step: list[int] = []
-    observation, _ = env.reset(seed=seeds.environment)
-    real_samples = len(random_data)
-
-    for epoch in range(1, settings.epochs + 1):
+    for epoch in range(len(loop.epochs) + 1, settings.epochs + 1):
         started = time.perf_counter()
         steps, observation = _step_epoch(
             env, planner, observation, settings.steps_per_epoch, device
@@ -311,22 +227,25 @@ def run_teacher(
         epoch_data = steps.transitions()
         collided = _predicate(task.collision, epoch_data)
         reached = _predicate(task.goal, epoch_data)
-        goal_lengths = book.record(epoch, steps, collided, reached, real_samples)
-        all_rewards += steps.rewards
-        all_ends += steps.ended
-        replans_per_step += steps.replans
+        goal_lengths = loop.book.record(epoch, steps, collided, reached, loop.real_samples)
+        loop.rewards += steps.rewards
+        loop.ends += steps.ended
+        loop.replans_per_step += steps.replans
 
         # Measured before fine-tuning: how well the model knew what the planner ran into.
         model_error = prediction_error(model.network, epoch_data)
-        planner_data = planner_data.concat(epoch_data)
-        real_samples += len(epoch_data)
-        finetune_data = random_data.concat(planner_data) if settings.aggregation else planner_data
+        loop.planner_data = loop.planner_data.concat(epoch_data)
+        finetune_data = (
+            loop.random_data.concat(loop.planner_data)
+            if settings.aggregation
+            else loop.planner_data
+        )
         finetune = model.fit(finetune_data, dynamics.finetune_epochs)
         planning_model.refresh()
 
         metrics = EpochMetrics(
             epoch=epoch,
-            real_samples=real_samples,
+            real_samples=loop.real_samples,
             reward=float(sum(steps.rewards)),
             collisions=int(collided.sum()),
             goals=len(goal_lengths),
@@ -337,22 +256,28 @@ def run_teacher(
             model_loss=finetune.final_loss,
             wall_time_s=time.perf_counter() - started,
         )
-        epochs.append(metrics)
+        loop.epochs.append(metrics)
         if on_epoch is not None:
             on_epoch(metrics)
+        if checkpoints is not None and (epoch % checkpoints.every == 0 or epoch == settings.epochs):
+            checkpoints.save(
+                teacher_checkpoint(
+                    loop, model.network, model.optimizer, model.generator, planner, env
+                )
+            )
 
     env.close()
     return TeacherResult(
-        pretrain=pretrain,
-        pretrain_samples=len(random_data),
-        epochs=epochs,
-        episodes=book.episodes,
-        random_data=random_data,
-        planner_data=planner_data,
-        planner_rewards=torch.tensor(all_rewards, dtype=torch.float32),
-        planner_episode_ends=torch.tensor(all_ends, dtype=torch.bool),
+        pretrain=loop.pretrain,
+        pretrain_samples=len(loop.random_data),
+        epochs=loop.epochs,
+        episodes=loop.book.episodes,
+        random_data=loop.random_data,
+        planner_data=loop.planner_data,
+        planner_rewards=torch.tensor(loop.rewards, dtype=torch.float32),
+        planner_episode_ends=torch.tensor(loop.ends, dtype=torch.bool),
         model=model.network,
-        replans_per_step=replans_per_step,
+        replans_per_step=loop.replans_per_step,
     )
 
 

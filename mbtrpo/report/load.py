@@ -9,6 +9,7 @@ of one setting differ only by seed, and only such runs are averaged together.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,10 +22,10 @@ from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.method_table import MBMF, MBTRPO, METHODS, TRPO
 from mbtrpo.config.sections import ConfigError
 from mbtrpo.errors import error_line
-from mbtrpo.report.transfer_metrics import Protocol
+from mbtrpo.report.transfer_metrics import PROTOCOL_COLUMNS, LearningCurve, Protocol
 from mbtrpo.report.variants import Variant, setting_id
-from mbtrpo.results.check import verify_store
-from mbtrpo.results.schema import TABLES
+from mbtrpo.results.check import read_verified
+from mbtrpo.results.records import Stage
 from mbtrpo.results.store import ResultsError, ResultStore
 
 LABELS = {name: method.label for name, method in METHODS.items()}
@@ -50,6 +51,35 @@ class ReportData:
     protocol: Protocol = "deterministic"
     """Which evaluation episodes the learner measures read
     (:mod:`mbtrpo.report.transfer_metrics`)."""
+
+    @functools.cached_property
+    def learner_curve_rows(self) -> dict[str, pd.DataFrame]:
+        """Each run's learner rows of ``curves``, by run id, grouped once: the report reads
+        them per run many times, and a scan of the whole table each time grows as runs²."""
+        return _by_run(self.curves)
+
+    @functools.cached_property
+    def learning_curves(self) -> dict[str, LearningCurve]:
+        """Each run's learner curve under :attr:`protocol`, for the runs that have one (built
+        once: many artefacts of a report read the same runs' curves)."""
+        column = PROTOCOL_COLUMNS[self.protocol]
+        if column not in self.curves:
+            return {}
+        return {
+            run_id: LearningCurve.from_curves(rows, run_id, self.protocol)
+            for run_id, rows in self.learner_curve_rows.items()
+            if rows[column].notna().any()
+        }
+
+    @functools.cached_property
+    def learner_episode_rows(self) -> dict[str, pd.DataFrame]:
+        """Each run's learner rows of ``episodes``, by run id (as :attr:`learner_curve_rows`)."""
+        return _by_run(self.episodes)
+
+
+def _by_run(table: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    learner = table[table["stage"] == Stage.LEARNER]
+    return {str(run_id): rows for run_id, rows in learner.groupby("run_id", sort=False)}
 
 
 def _stored(run_id: Any, text: Any) -> ExperimentConfig:
@@ -90,15 +120,10 @@ def _derived(runs: pd.DataFrame) -> pd.DataFrame:
 def load(results_dir: str | Path) -> ReportData:
     """Read ``results_dir``; :class:`ResultsError` (one line) if it is unusable or holds no runs."""
     store = ResultStore.open(results_dir, create=False)
-    verify_store(store.root)
-    tables: dict[str, pd.DataFrame] = {}
-    for name in TABLES:
-        try:
-            tables[name] = store.read(name)
-        except (pa.ArrowException, OSError) as error:
-            raise ResultsError(
-                f"{results_dir}: table {name} is unreadable: {error_line(error)}"
-            ) from None
+    try:  # each file read once, checked, and its rows kept
+        tables = read_verified(store.root)
+    except (pa.ArrowException, OSError) as error:
+        raise ResultsError(f"{results_dir}: unreadable: {error_line(error)}") from None
     runs = tables["runs"]
     if runs.empty:
         raise ResultsError(f"{results_dir} holds no runs")

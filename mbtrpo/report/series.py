@@ -19,7 +19,7 @@ import pandas as pd
 
 from mbtrpo.report.load import ReportData, Selection
 from mbtrpo.report.stats import Array, mean_band
-from mbtrpo.report.transfer_metrics import PROTOCOL_COLUMNS, LearningCurve
+from mbtrpo.report.transfer_metrics import LearningCurve
 from mbtrpo.results.records import Stage
 
 
@@ -74,10 +74,9 @@ def learner_reward_per_epoch(
 ) -> pd.DataFrame:
     """:func:`reward_per_epoch_from_episodes` of each run: rows epochs, columns run ids."""
     columns = {}
+    empty = data.episodes.iloc[:0]
     for run_id in selection.run_ids:
-        rows = data.episodes[
-            (data.episodes["run_id"] == run_id) & (data.episodes["stage"] == Stage.LEARNER)
-        ]
+        rows = data.learner_episode_rows.get(run_id, empty)
         series = reward_per_epoch_from_episodes(rows, steps_per_epoch)
         if not series.empty:
             columns[run_id] = series
@@ -86,16 +85,8 @@ def learner_reward_per_epoch(
 
 def learner_curves(data: ReportData, selection: Selection) -> dict[str, LearningCurve]:
     """The evaluation curve of each selected run that has one under ``data.protocol``."""
-    column = PROTOCOL_COLUMNS[data.protocol]
-    learner = data.curves[data.curves["stage"] == Stage.LEARNER]
-    if column not in learner:
-        return {}
-    has_curve = set(learner.loc[learner[column].notna(), "run_id"])
-    return {
-        run_id: LearningCurve.from_curves(data.curves, run_id, data.protocol)
-        for run_id in selection.run_ids
-        if run_id in has_curve
-    }
+    curves = data.learning_curves
+    return {run_id: curves[run_id] for run_id in selection.run_ids if run_id in curves}
 
 
 def align(curves: dict[str, tuple[Array, Array]]) -> pd.DataFrame:

@@ -9,6 +9,8 @@ table and figures with bootstrap intervals are the analysis scripts' job.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import pandas as pd
 
@@ -53,7 +55,9 @@ def mean_std_text(values: np.ndarray) -> str:
     return f"{values.mean():.1f} ± {values.std(ddof=1):.1f}"
 
 
-def summary_table(store: ResultStore) -> pd.DataFrame:
+def summary_table(
+    store: ResultStore, tables: Mapping[str, pd.DataFrame] | None = None
+) -> pd.DataFrame:
     """Per (experiment, task, variant): seeds, goals, steps to goal, collisions, the learner's
     final return, wall time.
 
@@ -62,19 +66,24 @@ def summary_table(store: ResultStore) -> pd.DataFrame:
     paper's Table I. ``final learner return`` is mean ± std over runs of each run's last
     deterministic evaluation (its ``eval_episodes`` episodes' mean return) and ``learner
     steps`` the most TRPO steps behind one; "–" and 0 for methods without a learner. Only runs
-    with status ``ok`` count.
+    with status ``ok`` count. ``tables``: the store's tables if already read (e.g. by
+    :func:`mbtrpo.results.check.read_verified`), else read here.
     """
-    runs = store.read("runs")
+
+    def read(name: str) -> pd.DataFrame:
+        return tables[name] if tables is not None else store.read(name)
+
+    runs = read("runs")
     runs = runs[runs["status"] == "ok"].copy()
     if runs.empty:
         return pd.DataFrame()
     runs["variant"] = _labels(runs)
-    all_curves = store.read("curves")
+    all_curves = read("curves")
     curves = all_curves[all_curves["stage"] == Stage.TEACHER]
     evaluations = all_curves[
         (all_curves["stage"] == Stage.LEARNER) & all_curves["eval_return_mean"].notna()
     ]
-    episodes = store.read("episodes")
+    episodes = read("episodes")
     rows = []
     for (experiment, task, variant), group in runs.groupby(
         ["experiment", "task", "variant"], observed=True, sort=True

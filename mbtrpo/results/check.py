@@ -39,33 +39,48 @@ uploaded by a killed run: an artefact folder whose run has no ``runs`` row is a 
 from __future__ import annotations
 
 import json
-import re
 from collections import defaultdict
-from dataclasses import dataclass, field
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mbtrpo.config.method_table import METHODS
-from mbtrpo.errors import error_line, printable
+from mbtrpo.errors import error_line
+from mbtrpo.results.artifact_check import (
+    artifact_leftovers,
+    artifact_problems,
+    checkpoint_folders,
+)
+from mbtrpo.results.problems import (
+    QUARANTINE,
+    RUN_ID,
+    FileContent,
+    Problem,
+    RunFile,
+    link_problem,
+    shown,
+)
 from mbtrpo.results.schema import (
     ARTIFACTS,
+    CHECKPOINTS,
     FIRST_COLUMNS,
+    PARTITION_SCHEMA,
     ROWS_DIGEST_KEY,
     SCHEMA_VERSION,
     SCHEMAS,
     SEALED_TABLES,
     TABLES,
-    artifacts_folder,
     file_digest,
-    parse_manifest,
     rows_digest,
 )
 from mbtrpo.results.storage import Location
+
+if TYPE_CHECKING:  # pandas only where a table is turned into a frame (not for `--help`)
+    import pandas as pd
 from mbtrpo.results.store import ResultsError
 
-QUARANTINE = "_quarantine"
 _KEY_COLUMNS = {
     "runs": {"run_id", "status", "config"},
     "curves": {"run_id", "stage", "step", "real_samples"},
@@ -74,54 +89,9 @@ _KEY_COLUMNS = {
 """Columns that tell the tables apart (a curves file in a runs file's place, say)."""
 _ROW_KEYS = {"curves": ("stage", "step"), "episodes": ("stage", "episode")}
 """What names a row within a run's file: two rows with the same key are one row twice."""
-RUN_ID = re.compile(r"[0-9a-f]{16}")
-_POLICY_FILES = ("trpo_policy.pt", "trpo.zip")
-"""A learner's policy: as written now, or as an earlier mbtrpo wrote it (sb3's pickles)."""
 
 
-@dataclass(frozen=True)
-class Problem:
-    """One file of a store that is damaged (``damage``) or left over by an interrupted run."""
-
-    path: Location
-    what: str
-    damage: bool
-
-    def line(self) -> str:
-        return f"{self.path}: {self.what}"
-
-
-@dataclass(frozen=True)
-class _RunFile:
-    table: str
-    task: str
-    method: str
-    run_id: str
-    path: Location
-
-
-@dataclass
-class _Content:
-    """What a readable run file holds that the store-wide checks need."""
-
-    sealed: tuple[int, str]
-    """Its own size and SHA-256 (compared with the seal in its run's runs row)."""
-    status: str = ""
-    """runs: the row's status."""
-    folder: str | None = None
-    """runs: the ``artifacts`` column (None: no artefacts kept)."""
-    manifest: str | None = None
-    """runs: the ``artifacts_sha256`` column (None: written before it)."""
-    seals: dict[str, tuple[int | None, str]] = field(default_factory=dict)
-    """runs: ``{table: (bytes, sha256)}`` of the curves and episodes files it commits."""
-
-
-def _shown(name: str) -> str:
-    """A name as a line may print it (control characters escaped), at most 60 characters."""
-    return printable(name)[:60]
-
-
-def _shape(root: Location, table: str, path: Location) -> _RunFile | Problem:
+def _shape(root: Location, table: str, path: Location) -> RunFile | Problem:
     """The run a file belongs to by its place in the tree, or why it does not belong there."""
     parts = path.parts_below(root / table)
     if path.local is not None and path.local.is_symlink():
@@ -138,11 +108,11 @@ def _shape(root: Location, table: str, path: Location) -> _RunFile | Problem:
     run_id = name.removesuffix(".parquet")
     if not (task.startswith("task=") and method.startswith("method=") and RUN_ID.fullmatch(run_id)):
         return Problem(path, f"not a file of the store ({expected})", damage=True)
-    return _RunFile(table, task.removeprefix("task="), method.removeprefix("method="), run_id, path)
+    return RunFile(table, task.removeprefix("task="), method.removeprefix("method="), run_id, path)
 
 
-def _content(file: _RunFile) -> _Content | Problem:
-    """What a run file holds, or the problem with its content."""
+def _content(file: RunFile, keep: bool = False) -> FileContent | Problem:
+    """What a run file holds (its rows too, if ``keep``), or the problem with its content."""
     try:
         data = file.path.read_bytes()
         table = pq.ParquetFile(pa.BufferReader(data), page_checksum_verification=True).read()
@@ -155,7 +125,7 @@ def _content(file: _RunFile) -> _Content | Problem:
         problem = _rows_problem(file, table)
     if problem is not None:
         return Problem(file.path, problem, damage=True)
-    content = _Content(sealed=file_digest(data))
+    content = FileContent(sealed=file_digest(data), table=table if keep else None)
     if file.table == "runs":
         problem = _runs_row_problem(file, table, content)
         if problem is not None:
@@ -163,7 +133,7 @@ def _content(file: _RunFile) -> _Content | Problem:
     return content
 
 
-def _columns_problem(file: _RunFile, table: pa.Table) -> str | None:
+def _columns_problem(file: RunFile, table: pa.Table) -> str | None:
     """What is wrong with a file's columns: a file holds its table's columns of schema version
     1, each of its type; those added since may be absent (a file written before them), and a
     column of no schema is damage (a renamed column would otherwise read as null)."""
@@ -177,8 +147,8 @@ def _columns_problem(file: _RunFile, table: pa.Table) -> str | None:
         return f"holds {found}, not {file.table} columns"
     unknown = [name for name in names if name not in schema.names]
     if unknown:
-        shown = ", ".join(_shown(name) for name in unknown)
-        return f"column {shown} is not of the {file.table} schema (renamed? a newer mbtrpo's?)"
+        names = ", ".join(shown(name) for name in unknown)
+        return f"column {names} is not of the {file.table} schema (renamed? a newer mbtrpo's?)"
     missing = [name for name in FIRST_COLUMNS[file.table] if name not in names]
     if missing:
         return f"lacks the column {', '.join(missing)}"
@@ -189,12 +159,12 @@ def _columns_problem(file: _RunFile, table: pa.Table) -> str | None:
     return None
 
 
-def _rows_problem(file: _RunFile, table: pa.Table) -> str | None:
+def _rows_problem(file: RunFile, table: pa.Table) -> str | None:
     """What is wrong with a file's rows: only rows of its own run, each once."""
     ids = set(table.column("run_id").to_pylist())
     if ids - {file.run_id}:
         others = ", ".join(sorted(str(i) for i in ids - {file.run_id}))[:60]
-        return f"holds rows of run {_shown(others)}, not of {file.run_id} (a copy?)"
+        return f"holds rows of run {shown(others)}, not of {file.run_id} (a copy?)"
     keys = _ROW_KEYS.get(file.table)
     if keys is not None:
         rows = list(zip(*(table.column(key).to_pylist() for key in keys), strict=True))
@@ -204,13 +174,13 @@ def _rows_problem(file: _RunFile, table: pa.Table) -> str | None:
     return None
 
 
-def _runs_row_problem(file: _RunFile, table: pa.Table, content: _Content) -> str | None:
+def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> str | None:
     """What is wrong with a runs file's one row; fills ``content`` from it when nothing is."""
     if table.num_rows != 1:
         return f"{table.num_rows} runs rows; a run has one"
     row = table.to_pylist()[0]
     if row["status"] not in ("ok", "failed"):
-        return f"status {_shown(str(row['status']))!r} is neither ok nor failed"
+        return f"status {shown(str(row['status']))!r} is neither ok nor failed"
     if row["schema_version"] != SCHEMA_VERSION:
         return f"schema_version {row['schema_version']}, not {SCHEMA_VERSION}"
     try:
@@ -221,7 +191,7 @@ def _runs_row_problem(file: _RunFile, table: pa.Table, content: _Content) -> str
         return "its config is not a JSON object"
     for key, place in (("task", file.task), ("method", file.method)):
         if config.get(key) != place:
-            said = _shown(str(config.get(key)))
+            said = shown(str(config.get(key)))
             return f"its config has {key} {said}, but the file lies under {key}={place} (moved?)"
     if config.get("seed") != row["seed"]:
         return f"its config has seed {config.get('seed')}, its row seed {row['seed']}"
@@ -243,86 +213,44 @@ def _runs_row_problem(file: _RunFile, table: pa.Table, content: _Content) -> str
     return None
 
 
-def link_problem(root: Location, path: Location) -> Problem | None:
-    """A symbolic link at ``path`` or in a folder between ``root`` and it (locally)."""
-    if root.local is None or path.local is None:
-        return None
-    parts = path.parts_below(root)
-    for depth in range(1, len(parts) + 1):
-        step = root.local.joinpath(*parts[:depth])
-        if step.is_symlink():
-            what = "a symbolic link, not a folder of the store (never followed)"
-            return Problem(Location(local=step), what, damage=True)
-    return None
+READ_THREADS = 8
+"""Files read at once: pyarrow and hashlib release the GIL while they read and hash, and on
+object storage each file is a request whose latency the others overlap."""
 
 
-def _artifact_problems(
-    root: Location, file: _RunFile, content: _Content, hashes: bool
+KeptRows = dict[str, list[tuple[RunFile, pa.Table]]]
+"""A check's reading kept: per table, each readable run file with its rows."""
+
+
+def _read(
+    root: Location, table: str, path: Location, keep: bool
+) -> Problem | tuple[RunFile, FileContent | Problem]:
+    """One table file: its place in the tree, and what it holds (with its rows if ``keep``)."""
+    shaped = _shape(root, table, path)
+    if isinstance(shaped, Problem):
+        return shaped
+    return shaped, _content(shaped, keep)
+
+
+def check_store(
+    root: str | Path | Location,
+    artifact_hashes: bool = True,
+    tables: KeptRows | None = None,
 ) -> list[Problem]:
-    """What is wrong with an ``ok`` run's artefact folder (nothing: an empty list). A row that
-    names any folder but its own place is damage of the row itself: nothing outside the store
-    is looked at (or quarantined). With ``hashes``, each file's size and SHA-256 is compared
-    with the row's ``artifacts_sha256`` (without, only the names)."""
-    folder = content.folder
-    assert folder is not None
-    expected = artifacts_folder(file.task, file.method, file.run_id)
-    if folder != expected:
-        shown = folder if folder.isprintable() else repr(folder)
-        problem = f"names artefacts at {shown[:80]}, not its own place {expected}"
-        return [Problem(file.path, problem, damage=True)]
-    path = root / folder
-    link = link_problem(root, path)
-    if link is not None:
-        return [link]
-    if not path.is_dir():
-        return [Problem(path, f"run {file.run_id}'s artefacts are missing", damage=True)]
-    entries = path.children()
-    links = [e for e in entries if e.local is not None and e.local.is_symlink()]
-    if links:
-        return [Problem(links[0], "a symbolic link, not an artefact (never followed)", True)]
-    present = {e.name for e in entries if not e.name.startswith(".")}
-    method = METHODS.get(file.method)
-    wanted = ["config.json"]
-    if method is not None and method.planner is not None:
-        wanted.append("dynamics.pt")
-    if method is not None and method.transfers:
-        wanted.append("cloned_policy.pt")
-    missing = [name for name in wanted if name not in present]
-    if method is not None and method.learner and not present & set(_POLICY_FILES):
-        missing.append(_POLICY_FILES[0])
-    if missing:
-        return [Problem(path, f"artefacts without {', '.join(missing)}", damage=True)]
-    if content.manifest is None:  # written before artifacts_sha256: names only
-        return []
-    try:
-        manifest = parse_manifest(content.manifest)
-    except ValueError as error:
-        return [Problem(file.path, f"its artifacts_sha256 is damaged ({error})", damage=True)]
-    if present != set(manifest):
-        odd = sorted(present ^ set(manifest))
-        shown = ", ".join(_shown(name) for name in odd)
-        return [Problem(path, f"artefacts not as recorded in its runs row ({shown})", True)]
-    if hashes:
-        for name in sorted(present):
-            if file_digest((path / name).read_bytes()) != manifest[name]:
-                what = f"artefact {name} is not as written (its size or SHA-256 differs)"
-                return [Problem(path, what, damage=True)]
-    return []
-
-
-def check_store(root: str | Path | Location, artifact_hashes: bool = True) -> list[Problem]:
     """Every damaged file and leftover of the store at ``root`` (empty: the store is sound).
 
     ``artifact_hashes``: also hash every artefact against its runs row (``mbtrpo check`` does;
-    the check before a table is read skips it: reading tables opens no artefact)."""
+    the check before a table is read skips it: reading tables opens no artefact). ``tables``:
+    filled with every readable run file's rows, by table, as the check read them (each file is
+    read once, :data:`READ_THREADS` at a time)."""
     root = Location.of(root)
     problems: list[Problem] = []
-    files: dict[str, dict[str, list[_RunFile]]] = {table: defaultdict(list) for table in TABLES}
-    contents: dict[Location, _Content] = {}
-    runs: dict[tuple[str, str, str], tuple[_RunFile, _Content]] = {}
+    files: dict[str, dict[str, list[RunFile]]] = {table: defaultdict(list) for table in TABLES}
+    contents: dict[Location, FileContent] = {}
+    runs: dict[tuple[str, str, str], tuple[RunFile, FileContent]] = {}
     # Files in a run's place, readable or not (a damaged one is named once, not also missing).
     placed: dict[str, set[tuple[str, str, str]]] = {table: set() for table in TABLES}
-    for name in (*TABLES, ARTIFACTS, QUARANTINE):
+    for name in (*TABLES, ARTIFACTS, CHECKPOINTS, QUARANTINE):
         link = link_problem(root, root / name)
         if link is not None:
             problems.append(link)
@@ -331,16 +259,22 @@ def check_store(root: str | Path | Location, artifact_hashes: bool = True) -> li
         directory = root / table
         if table in linked or not directory.is_dir():
             continue
-        for path in directory.files():
-            shaped = _shape(root, table, path)
-            if isinstance(shaped, Problem):
-                problems.append(shaped)
+        paths = directory.files()
+        keep = [tables is not None] * len(paths)
+        with ThreadPoolExecutor(min(READ_THREADS, max(1, len(paths)))) as pool:
+            read = list(pool.map(_read, [root] * len(paths), [table] * len(paths), paths, keep))
+        for outcome in read:
+            if isinstance(outcome, Problem):
+                problems.append(outcome)
                 continue
+            shaped, content = outcome
             placed[table].add((shaped.task, shaped.method, shaped.run_id))
-            content = _content(shaped)
             if isinstance(content, Problem):
                 problems.append(content)
                 continue
+            if tables is not None and content.table is not None:
+                tables.setdefault(table, []).append((shaped, content.table))
+                content.table = None
             files[table][shaped.run_id].append(shaped)
             contents[shaped.path] = content
             if table == "runs":
@@ -367,7 +301,7 @@ def check_store(root: str | Path | Location, artifact_hashes: bool = True) -> li
                 what = "not as written: its size or SHA-256 is not what its runs row recorded"
                 problems.append(Problem(sealed, what, damage=True))
         if content.status == "ok" and content.folder is not None and ARTIFACTS not in linked:
-            problems += _artifact_problems(root, run_file, content, artifact_hashes)
+            problems += artifact_problems(root, run_file, content, artifact_hashes)
     for table in SEALED_TABLES:
         for copies in files[table].values():
             for f in copies:
@@ -376,29 +310,14 @@ def check_store(root: str | Path | Location, artifact_hashes: bool = True) -> li
                         Problem(f.path, "no runs row: rows of an interrupted run", damage=False)
                     )
     if ARTIFACTS not in linked:
-        problems += _artifact_leftovers(root, {run_id for (_, _, run_id) in runs})
-    return problems
-
-
-def _artifact_leftovers(root: Location, committed: set[str]) -> list[Problem]:
-    """Artefact folders of unfinished writes: hidden staging folders (local), and on object
-    storage folders of runs without a ``runs`` row (an upload a kill cut short)."""
-    problems = []
-    for tasks in (root / ARTIFACTS).children():
-        if not tasks.name.startswith("task=") or link_problem(root, tasks) is not None:
-            continue
-        for partition in (p for p in tasks.children() if p.name.startswith("method=")):
-            if link_problem(root, partition) is not None:
-                continue
-            for entry in partition.children():
-                if entry.name.startswith(".") and entry.name.endswith((".tmp", ".old")):
-                    problems.append(
-                        Problem(entry, "artefacts of an unfinished write", damage=False)
-                    )
-                elif root.remote and entry.name not in committed:
-                    problems.append(
-                        Problem(entry, "artefacts of a run without a runs row", damage=False)
-                    )
+        problems += artifact_leftovers(root, {run_id for (_, _, run_id) in runs})
+    if CHECKPOINTS not in linked:
+        finished = {key[2] for key, (_, content) in runs.items() if content.status == "ok"}
+        problems += [
+            Problem(folder, "checkpoints of a finished run", damage=False)
+            for folder in checkpoint_folders(root)
+            if folder.name in finished
+        ]
     return problems
 
 
@@ -407,9 +326,41 @@ def verify_store(root: str | Path | Location) -> None:
 
     The artefacts' contents are not hashed here (their reader, :func:`mbtrpo.artifacts.load_run`,
     does before loading them, and ``mbtrpo check`` does)."""
-    damaged = [p for p in check_store(root, artifact_hashes=False) if p.damage]
+    _refuse_damage(root, check_store(root, artifact_hashes=False))
+
+
+def _refuse_damage(root: str | Path | Location, problems: list[Problem]) -> None:
+    damaged = [p for p in problems if p.damage]
     if not damaged:
         return
     lines = [f"damaged results: {p.line()}" for p in damaged]
     lines[-1] += f" (`mbtrpo check {root} --repair` moves damaged files aside)"
     raise ResultsError("\n".join(lines))
+
+
+def read_verified(root: str | Path | Location) -> dict[str, pd.DataFrame]:
+    """The store's three tables, as :func:`mbtrpo.results.store.read_table` reads them, from the
+    very bytes :func:`verify_store`'s check read and verified (one read of each file, not two;
+    :class:`ResultsError` naming each damaged file, as there)."""
+    kept: KeptRows = {}
+    _refuse_damage(root, check_store(root, artifact_hashes=False, tables=kept))
+    return {table: _frame(table, kept.get(table, [])) for table in TABLES}
+
+
+def _frame(table: str, files: list[tuple[RunFile, pa.Table]]) -> pd.DataFrame:
+    """One table's files' rows, in its full schema (columns a file predates as nulls) with the
+    partition columns, in the order the files were listed."""
+    schema = pa.schema(list(SCHEMAS[table]) + list(PARTITION_SCHEMA))
+    pieces = []
+    for file, rows in files:
+        count, present = rows.num_rows, set(rows.column_names)
+        columns = [
+            rows.column(f.name) if f.name in present else pa.nulls(count, f.type)
+            for f in SCHEMAS[table]
+        ]
+        columns += [pa.array([file.task] * count, pa.string())]
+        columns += [pa.array([file.method] * count, pa.string())]
+        pieces.append(pa.Table.from_arrays(columns, schema=schema))
+    whole = pa.concat_tables(pieces) if pieces else schema.empty_table()
+    frame: pd.DataFrame = whole.to_pandas()  # pandas, imported by pyarrow here
+    return frame

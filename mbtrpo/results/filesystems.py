@@ -9,6 +9,8 @@ from __future__ import annotations
 import configparser
 import datetime as dt
 import os
+import urllib.error
+import urllib.request
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -20,6 +22,10 @@ from mbtrpo.errors import ResultsError, error_line
 CONNECT_TIMEOUT_S = 5.0
 REQUEST_TIMEOUT_S = 30.0
 MAX_ATTEMPTS = 3
+FIRST_ANSWER_S = 5.0
+"""How long the first request to an endpoint may wait for an answer, once, before any other:
+an endpoint that accepts connections and never answers would otherwise cost every retry of
+every request its full timeout (about 90 s before the first error)."""
 
 
 def _env(*names: str) -> str | None:
@@ -76,13 +82,46 @@ def _s3(bucket: str) -> pafs.FileSystem:
         except (OSError, pa.ArrowException) as error:
             raise ResultsError(f"s3://{bucket}: cannot find its region ({error_line(error)}); "
                                "set AWS_REGION") from None  # fmt: skip
-    return pafs.S3FileSystem(
-        region=region,
-        endpoint_override=endpoint,
-        connect_timeout=CONNECT_TIMEOUT_S,
-        request_timeout=REQUEST_TIMEOUT_S,
-        retry_strategy=pafs.AwsStandardS3RetryStrategy(max_attempts=MAX_ATTEMPTS),
-    )
+
+    def s3(timeout: float, attempts: int) -> pafs.FileSystem:
+        return pafs.S3FileSystem(
+            region=region,
+            endpoint_override=endpoint,
+            connect_timeout=CONNECT_TIMEOUT_S,
+            request_timeout=timeout,
+            retry_strategy=pafs.AwsStandardS3RetryStrategy(max_attempts=attempts),
+        )
+
+    _answers(s3(FIRST_ANSWER_S, 1), bucket, f"the S3 endpoint {endpoint or 'of AWS'}")
+    return s3(REQUEST_TIMEOUT_S, MAX_ATTEMPTS)
+
+
+def _answers(filesystem: pafs.FileSystem, bucket: str, endpoint: str) -> None:
+    """Raise :class:`ResultsError` when ``filesystem`` (built with a short request timeout and
+    one attempt) gets no answer about ``bucket`` in time (other errors are left to the request
+    that meets them again: their messages name the cause, e.g. refused credentials)."""
+    try:
+        filesystem.get_file_info(bucket)
+    except (OSError, pa.ArrowException) as error:
+        if "Timeout was reached" in str(error):
+            raise ResultsError(_silent(endpoint)) from None
+
+
+def _http_answers(url: str, endpoint: str) -> None:
+    """The same for an HTTP endpoint pyarrow gives no request timeout for (the GCS emulator):
+    any HTTP answer, an error status included, is an answer."""
+    try:
+        with urllib.request.urlopen(url, timeout=FIRST_ANSWER_S):
+            pass
+    except urllib.error.HTTPError:
+        pass
+    except (TimeoutError, urllib.error.URLError) as error:
+        if isinstance(error, TimeoutError) or isinstance(error.reason, TimeoutError):
+            raise ResultsError(_silent(endpoint)) from None
+
+
+def _silent(endpoint: str) -> str:
+    return f"{endpoint} accepted the connection but did not answer within {FIRST_ANSWER_S:g} s"
 
 
 def _gcs() -> pafs.FileSystem:
@@ -96,9 +135,17 @@ def _gcs() -> pafs.FileSystem:
         raise ResultsError(
             f"STORAGE_EMULATOR_HOST={emulator}: not an emulator's address (http://HOST:PORT)"
         )
-    return pafs.GcsFileSystem(
-        anonymous=True, endpoint_override=parts.netloc, scheme=parts.scheme, retry_time_limit=retry
-    )
+
+    def gcs(limit: dt.timedelta) -> pafs.FileSystem:
+        return pafs.GcsFileSystem(
+            anonymous=True,
+            endpoint_override=parts.netloc,
+            scheme=parts.scheme,
+            retry_time_limit=limit,
+        )
+
+    _http_answers(f"{parts.scheme}://{parts.netloc}/storage/v1/b", f"the GCS emulator {emulator}")
+    return gcs(retry)
 
 
 def _filesystem(scheme: str, bucket: str) -> pafs.FileSystem:

@@ -9,7 +9,7 @@ import datetime as dt
 import os
 from pathlib import Path
 
-from mbtrpo.results.check import QUARANTINE, RUN_ID, Problem, link_problem
+from mbtrpo.results.problems import QUARANTINE, RUN_ID, Problem, link_problem
 from mbtrpo.results.schema import ARTIFACTS, TABLES
 from mbtrpo.results.storage import Location
 

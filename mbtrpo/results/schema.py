@@ -23,6 +23,9 @@ MARKER_FORMAT = "mbtrpo-results"
 TABLES = ("runs", "curves", "episodes")
 ARTIFACTS = "artifacts"
 """The folder of the runs' artefacts (:mod:`mbtrpo.artifacts`), beside the tables."""
+CHECKPOINTS = "checkpoints"
+"""The folder of unfinished runs' checkpoints (:mod:`mbtrpo.checkpoints`), deleted as each run
+finishes."""
 
 
 def artifacts_folder(task: str, method: str, run_id: str) -> str:

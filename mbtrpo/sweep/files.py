@@ -16,7 +16,7 @@ A sweep file looks like::
     cpus_per_trial: 1
     gpus_per_trial: 0               # e.g. 0.25: four trials share a GPU (with device auto/cuda)
     max_failures: 2                 # retries of a trial whose worker dies
-    tracking: [mlflow]              # live tracking: tensorboard, mlflow (Ray Tune's callbacks)
+    tracking: [mlflow]              # live tracking: tensorboard, mlflow, wandb (Tune's callbacks)
 
 Every problem — a missing or unreadable file, bad YAML, an unknown key, a bad value, a config
 value that the experiment configuration rejects — raises :class:`SweepFileError` with a one-line
@@ -79,7 +79,7 @@ class TrialsSpec(StrictModel):
     gpus_per_trial: Float = Field(0.0, ge=0)
     """GPUs (or fractions) Ray gives each trial; a trial with none sees no GPU."""
     tracking: list[Tracker] = Field(default_factory=list)
-    """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``."""
+    """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``, ``wandb``."""
     mlflow_tracking_uri: str | None = None
     """MLflow's tracking URI; default ``MLFLOW_TRACKING_URI``, else a file store in OUT/mlruns."""
 

@@ -200,6 +200,13 @@ def _trial(params: dict[str, Any]) -> None:
     tune.report(run_sweep_trial(params["imports"], params["config"], params["out"], tune.report))
 
 
+def _flat_parameters(trial: Any) -> dict[str, Any]:
+    """The trial's experiment settings under their dotted names (what trackers filter on)."""
+    from mbtrpo.trackers import flat_parameters
+
+    return flat_parameters(_config_of(trial))
+
+
 def _trial_name(trial: Any) -> str:
     """``task/method/seedN`` (and the run id): what a tracker shows for the trial."""
     config = _config_of(trial)
@@ -302,7 +309,13 @@ def fit(
             verbose=0,
             callbacks=[
                 _progress_callback(len(todo)),
-                *tune_callbacks(sweep.tracking, local_out, sweep.name, sweep.mlflow_tracking_uri),
+                *tune_callbacks(
+                    sweep.tracking,
+                    local_out,
+                    sweep.name,
+                    sweep.mlflow_tracking_uri,
+                    _flat_parameters,
+                ),
             ],
         ),
     )

@@ -21,10 +21,13 @@ from mbtrpo.results.records import Stage
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
     from mbtrpo.pipeline import RunResult
 
 Report = dict[str, Any]
+STEP = "timesteps_total"
+"""Every report's real samples spent so far, under the key Tune's callbacks (TensorBoard, MLflow,
+W&B) take as their step."""
 DONE = "done"
 """The ``stage`` of a trial's last report: its run's rows are written."""
 
@@ -33,6 +36,7 @@ def epoch_report(metrics: EpochMetrics) -> Report:
     """After each teacher epoch."""
     return {
         "stage": str(Stage.TEACHER),
+        STEP: metrics.real_samples,
         "epoch": metrics.epoch,
         "reward": metrics.reward,
         "goals": metrics.goals,
@@ -44,19 +48,38 @@ def evaluation_report(evaluation: Evaluation) -> Report:
     """After each evaluation of the learner."""
     return {
         "stage": str(Stage.LEARNER),
+        STEP: evaluation.real_samples,
         "learner_samples": evaluation.learner_samples,
         "eval_return": evaluation.return_mean,
         "eval_stochastic_return": evaluation.stochastic_return_mean,
     }
 
 
+NOTICE = "notice"
+"""The ``stage`` of a line about the run itself (it continues from a checkpoint)."""
+
+
+def notice_report(text: str) -> Report:
+    """One line about the run itself (:attr:`mbtrpo.progress.Progress.on_notice`)."""
+    return {"stage": NOTICE, "text": text}
+
+
 def done_report(summary: RunResult) -> Report:
-    """Once the run's rows are in the store (``status`` ok or failed)."""
+    """Once the run's rows are in the store (``status`` ok or failed), with its headline
+    numbers: a Tune trial's last result, so that ``ResultGrid.get_best_result(metric=...)``
+    finds them without ``scope="all"`` (NaN where the method has no such number)."""
+    nan = float("nan")
     return {
         "stage": DONE,
         "status": summary.status,
         "skipped": summary.skipped,
+        STEP: summary.real_samples,
         "goals_total": summary.goals,
+        "steps_to_goal_mean": summary.steps_to_goal_mean,
+        "collisions_total": summary.collisions,
+        "real_samples": summary.real_samples,
+        "eval_return_first": summary.eval_first if summary.eval_first is not None else nan,
+        "eval_return_last": summary.eval_last if summary.eval_last is not None else nan,
         "error": summary.error or "",
     }
 
@@ -66,6 +89,7 @@ def reporting_progress(report: Callable[[Report], None]) -> Progress:
     return Progress(
         lambda metrics: report(epoch_report(metrics)),
         lambda evaluation: report(evaluation_report(evaluation)),
+        on_notice=lambda text: report(notice_report(text)),
     )
 
 
@@ -102,6 +126,8 @@ class SweepLines:
                 config,
                 f"{report['learner_samples']} TRPO steps: eval return {report['eval_return']:.1f}",
             )
+        elif report.get("stage") == NOTICE:
+            self.say(config, str(report["text"]))
 
     def retrying(self, config: ExperimentConfig, why: str = "") -> None:
         """The trial failed (its worker died, ``why``) and runs again."""

@@ -3,9 +3,13 @@
 - ``mbtrpo run --tensorboard DIR``: the teacher's metrics after every epoch and the learner's
   evaluations (torch's ``SummaryWriter``), and sb3's own TensorBoard logs of TRPO's updates;
   ``tensorboard --logdir DIR`` shows them live.
-- Sweep and tune files take ``tracking: [tensorboard, mlflow]``: Ray Tune's own callbacks
-  (``TBXLoggerCallback``; ``MLflowLoggerCallback``, one MLflow run per trial, named
-  ``task/method/seedN``). MLflow's tracking URI is ``mlflow_tracking_uri`` of the file, else
+- Sweep and tune files take ``tracking: [tensorboard, mlflow, wandb]``: Ray Tune's own
+  callbacks (``TBXLoggerCallback``; ``MLflowLoggerCallback`` and ``WandbLoggerCallback``, one
+  run per trial, named ``task/method/seedN``, with a sweep's settings as flat parameters and
+  real samples as the step: :mod:`mbtrpo.sweep.tune_trackers`). W&B's project is
+  ``WANDB_PROJECT``, else ``mbtrpo``, its group the sweep's name, its files under ``WANDB_DIR``,
+  else ``OUT/wandb`` (``WANDB_MODE=offline`` keeps them there). MLflow's tracking URI is
+  ``mlflow_tracking_uri`` of the file, else
   ``MLFLOW_TRACKING_URI``, else a file store in ``OUT/mlruns`` (MLflow 3 asks for
   ``MLFLOW_ALLOW_FILE_STORE=true`` before it writes a file store; mbtrpo sets it for its own
   default only). Credentials come from MLflow's own environment variables, never from the file.
@@ -16,6 +20,7 @@ The packages come with ``pip install 'mbtrpo[tracking]'`` (tensorboard, mlflow-s
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 from urllib.parse import urlsplit
@@ -24,9 +29,9 @@ from mbtrpo.errors import printable
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
 
-Tracker = Literal["tensorboard", "mlflow"]
+Tracker = Literal["tensorboard", "mlflow", "wandb"]
 TEACHER_SCALARS = (
     "reward",
     "goals",
@@ -66,8 +71,15 @@ class RunBoard:
         self.writer.close()
 
 
-def tune_callbacks(trackers: list[str], out: Path | None, name: str, uri: str | None) -> list[Any]:
-    """Ray Tune's own logger callbacks for ``trackers`` (experiment ``name``).
+def tune_callbacks(
+    trackers: list[str],
+    out: Path | None,
+    name: str,
+    uri: str | None,
+    parameters_of: Callable[[Any], dict[str, Any]] | None = None,
+) -> list[Any]:
+    """Ray Tune's own logger callbacks for ``trackers`` (experiment ``name``); MLflow's and
+    W&B's log ``parameters_of(trial)`` as a trial's parameters (default: Tune's trial config).
 
     In place of Tune's default loggers (CSV, JSON and TensorBoard files for every trial;
     ``TUNE_DISABLE_AUTO_CALLBACK_LOGGERS``, read when the Tuner runs) only the JSON one, which
@@ -83,9 +95,23 @@ def tune_callbacks(trackers: list[str], out: Path | None, name: str, uri: str | 
         from ray.tune.logger import TBXLoggerCallback
 
         callbacks.append(TBXLoggerCallback())  # type: ignore[no-untyped-call]
+    if "mlflow" in trackers or "wandb" in trackers:
+        from mbtrpo.sweep.tune_trackers import FlatMLflowCallback, FlatWandbCallback
+    if "wandb" in trackers:
+        where = (
+            {"dir": str(out / "wandb")} if out is not None and "WANDB_DIR" not in os.environ else {}
+        )
+        if where:
+            (out / "wandb").mkdir(parents=True, exist_ok=True)  # type: ignore[operator]
+        callbacks.append(
+            FlatWandbCallback(
+                parameters_of,
+                project=os.environ.get("WANDB_PROJECT", "mbtrpo"),
+                group=name,
+                **where,
+            )
+        )
     if "mlflow" in trackers:
-        from ray.air.integrations.mlflow import MLflowLoggerCallback
-
         uri = uri or os.environ.get("MLFLOW_TRACKING_URI")
         if uri is None:
             if out is None:  # refused before anything started (mlflow_store_problem)
@@ -93,7 +119,9 @@ def tune_callbacks(trackers: list[str], out: Path | None, name: str, uri: str | 
             uri = (out / "mlruns").absolute().as_uri()
             os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
         callbacks.append(
-            MLflowLoggerCallback(tracking_uri=uri, experiment_name=name, save_artifact=False)
+            FlatMLflowCallback(
+                parameters_of, tracking_uri=uri, experiment_name=name, save_artifact=False
+            )
         )
     return callbacks
 

@@ -64,7 +64,7 @@ from mbtrpo.sweep.tune_journal import MirrorJournal, fetch_journal, journal_back
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
-    from mbtrpo.core.teacher import EpochMetrics
+    from mbtrpo.core.teacher_state import EpochMetrics
 
 TEACHER_METRICS = ("teacher_goals", "teacher_reward")
 LEARNER_METRICS = ("eval_return", "eval_return_mean")
@@ -209,9 +209,9 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
     }
     last: dict[str, float] = {}
 
-    def report(objective: float) -> None:
+    def report(objective: float, **final: float | bool) -> None:
         last["objective"] = objective
-        tune.report({"objective": objective})
+        tune.report({"objective": objective, **final})
 
     def on_epoch(metrics: EpochMetrics) -> None:
         state["goals"] += metrics.goals
@@ -233,8 +233,40 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
     summary = run_trial(imports, config_of, out, Progress(on_epoch, on_evaluation))
     if summary.status != "ok":
         raise RuntimeError(f"run failed: {summary.error}")
-    # A last report once the run's rows are written (the scheduler's max_t counts it).
-    report(last.get("objective", math.nan))
+    # A last report once the run's rows are written (the scheduler's max_t counts it), with
+    # the run's headline numbers, so that Tune's ResultGrid finds them in each trial's last
+    # result; FINISHED marks a trial that ran to its end (not one a scheduler stopped).
+    report(
+        last.get("objective", math.nan),
+        **{FINISHED: True},
+        goals=summary.goals,
+        real_samples=summary.real_samples,
+        eval_return_last=summary.eval_last if summary.eval_last is not None else math.nan,
+    )
+
+
+FINISHED = "run_finished"
+"""The key of a trial's last report, true once its run's rows are written."""
+
+
+def pruning_search(base: type[Any]) -> type[Any]:
+    """Ray's ``OptunaSearch`` telling Optuna that a trial a scheduler stopped (ASHA, the median
+    rule) was **pruned**: Ray's own tells Optuna it completed with its partial objective, which
+    Optuna's samplers then learn from as if final. ``base`` is the class (imported late: Ray)."""
+    import optuna
+
+    class PruningOptunaSearch(base):  # type: ignore[misc]
+        def on_trial_complete(
+            self, trial_id: str, result: dict[str, Any] | None = None, error: bool = False
+        ) -> None:
+            stopped = result is not None and not error and not result.get(FINISHED, False)
+            if not stopped or trial_id in self._completed_trials:
+                super().on_trial_complete(trial_id, result, error)
+                return
+            self._ot_study.tell(self._ot_trials[trial_id], state=optuna.trial.TrialState.PRUNED)
+            self._completed_trials.add(trial_id)
+
+    return PruningOptunaSearch
 
 
 def run_tune(
@@ -279,7 +311,7 @@ def run_tune(
     store.initialise()
     storage = optuna.storages.JournalStorage(journal_backend(root))
     searcher = ConcurrencyLimiter(
-        OptunaSearch(
+        pruning_search(OptunaSearch)(
             space,
             metric="objective",
             mode=spec.objective.mode,
@@ -364,6 +396,13 @@ def run_tune(
     return root
 
 
+def _state(result: Any) -> str:
+    """ERROR (it raised), PRUNED (a scheduler stopped it) or TERMINATED (it ran to its end)."""
+    if result.error:
+        return "ERROR"
+    return "TERMINATED" if (result.metrics or {}).get(FINISHED, False) else "PRUNED"
+
+
 def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     frame = grid.get_dataframe()
     keep = [
@@ -375,10 +414,12 @@ def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     trials = frame[keep].rename(columns=lambda c: c.removeprefix("config/"))
     if "objective" not in trials:  # no trial reported (each failed before its first epoch)
         trials["objective"] = math.nan
-    trials["state"] = ["ERROR" if grid[i].error else "TERMINATED" for i in range(len(grid))]
+    trials["state"] = [_state(grid[i]) for i in range(len(grid))]
     trials = trials.astype({c: "string" for c in trials.columns if trials[c].dtype == object})
     write_table(pa.Table.from_pandas(trials, preserve_index=False), root / "trials.parquet")
     finite = trials[pd.to_numeric(trials["objective"], errors="coerce").notna()]
+    if (finite["state"] == "TERMINATED").any():  # a stopped trial's objective is partial
+        finite = finite[finite["state"] == "TERMINATED"]
     if finite.empty:
         return
     best_row = finite.sort_values("objective", ascending=spec.objective.mode == "min").iloc[0]

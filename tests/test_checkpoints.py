@@ -1,0 +1,288 @@
+"""Checkpoints within a run: an interrupted run continues from its last checkpoint and ends with
+the rows and the policy an uninterrupted run gives (mbtrpo.checkpoints, mbtrpo.core.checkpoint).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pytest
+import torch
+
+import mbtrpo.checkpoints as checkpoints_module
+from mbtrpo.checkpoints import FORMAT, RunCheckpoints
+from mbtrpo.config.experiment import ExperimentConfig
+from mbtrpo.core.checkpoint import State
+from mbtrpo.pipeline import code_version, run_experiment
+from mbtrpo.progress import Progress
+from mbtrpo.results.check import check_store
+from mbtrpo.results.store import ResultStore
+from tests.conftest import TINY, tiny_config
+
+RESUMABLE = {
+    "teacher.epochs": 4,
+    "learner.timesteps": 2048,
+    "learner.eval_every": 512,
+    "checkpoints.learner_updates": 2,
+}
+
+
+def _frames(root: Path) -> dict[str, pd.DataFrame]:
+    """Curves and episodes of a store, without wall times (which no two runs share)."""
+    store = ResultStore.open(root, create=False)
+    frames = {}
+    for table in ("curves", "episodes"):
+        frame = store.read(table).drop(columns=["wall_time_s"], errors="ignore")
+        frames[table] = frame.sort_values(["stage", "run_id", *frame.columns[2:4]]).reset_index(
+            drop=True
+        )
+    return frames
+
+
+def _policy(root: Path) -> dict[str, torch.Tensor]:
+    (file,) = root.glob("artifacts/*/*/*/trpo_policy.pt")
+    state: dict[str, torch.Tensor] = torch.load(file, weights_only=True)["state_dict"]
+    return state
+
+
+def _assert_same_run(expected: Path, got: Path) -> None:
+    want, have = _frames(expected), _frames(got)
+    for table in want:
+        assert len(want[table]) > 0
+        pd.testing.assert_frame_equal(want[table], have[table])
+    first, second = _policy(expected), _policy(got)
+    assert first.keys() == second.keys()
+    for name in first:
+        assert torch.equal(first[name], second[name]), name
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Callable[[ExperimentConfig], Path]:
+    """The store of ``config``'s uninterrupted run, made once per configuration."""
+    made: dict[str, Path] = {}
+
+    def store_of(config: ExperimentConfig) -> Path:
+        key = f"{config.task}-{config.method}-{config.run_id()}"
+        if key not in made:
+            made[key] = tmp_path_factory.mktemp(key)
+            run_experiment(config, ResultStore.open(made[key]))
+        return made[key]
+
+    return store_of
+
+
+class _Stop(BaseException):
+    """Stands for a kill right after a checkpoint was written."""
+
+
+def _stopping_saver(stage: str, after: int) -> Callable[..., Callable[[State], None]]:
+    original = RunCheckpoints.saver
+    saved = {"count": 0}
+
+    def saver(self: RunCheckpoints, name: str) -> Callable[[State], None]:
+        save = original(self, name)
+
+        def stopping(state: State) -> None:
+            save(state)
+            if name == stage:
+                saved["count"] += 1
+                if saved["count"] == after:
+                    raise _Stop
+
+        return stopping
+
+    return saver
+
+
+@pytest.mark.parametrize(
+    ("method", "stage", "after"),
+    [("mbtrpo", "teacher", 2), ("mbtrpo", "learner", 1), ("trpo", "learner", 2)],
+)
+def test_a_run_stopped_after_a_checkpoint_continues_to_the_uninterrupted_rows(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    uninterrupted: Callable[[ExperimentConfig], Path],
+    method: str,
+    stage: str,
+    after: int,
+) -> None:
+    config = tiny_config(method=method, **RESUMABLE)
+
+    stopped = tmp_path / "stopped"
+    with monkeypatch.context() as patch:
+        patch.setattr(RunCheckpoints, "saver", _stopping_saver(stage, after))
+        with pytest.raises(_Stop):
+            run_experiment(config, ResultStore.open(stopped))
+    assert not ResultStore(stopped).is_finished(config.task, method, config.run_id())
+    assert list(stopped.glob(f"checkpoints/*/*/*/{stage}.pt"))
+
+    lines: list[str] = []
+    result = run_experiment(config, ResultStore.open(stopped), Progress(on_notice=lines.append))
+    assert result.status == "ok"
+    where = "after teacher epoch 2" if stage == "teacher" else "at learner step"
+    assert len(lines) == 1 and where in lines[0], lines
+    _assert_same_run(uninterrupted(config), stopped)
+    assert not (stopped / "checkpoints").exists()  # a finished run keeps none
+    assert check_store(stopped) == []
+
+
+def test_halfcheetah_continues_mid_episode_to_the_same_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """MuJoCo's simulator is rebuilt by replaying the episode's actions (1000-step episodes:
+    the stop lands inside one)."""
+    config = tiny_config(task="halfcheetah", method="mbtrpo", **RESUMABLE)
+    run_experiment(config, ResultStore.open(tmp_path / "whole"))
+    with monkeypatch.context() as patch:
+        patch.setattr(RunCheckpoints, "saver", _stopping_saver("learner", 1))
+        with pytest.raises(_Stop):
+            run_experiment(config, ResultStore.open(tmp_path / "stopped"))
+    run_experiment(config, ResultStore.open(tmp_path / "stopped"))
+    _assert_same_run(tmp_path / "whole", tmp_path / "stopped")
+
+
+def _stopped_teacher(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> ExperimentConfig:
+    config = tiny_config(method="mbtrpo", **RESUMABLE)
+    with monkeypatch.context() as patch:
+        patch.setattr(RunCheckpoints, "saver", _stopping_saver("teacher", 1))
+        with pytest.raises(_Stop):
+            run_experiment(config, ResultStore.open(tmp_path))
+    return config
+
+
+def _rewrite(file: Path, change: Callable[[dict[str, Any]], None]) -> None:
+    saved = torch.load(file, weights_only=True)
+    change(saved)
+    buffer = io.BytesIO()
+    torch.save(saved, buffer)
+    file.write_bytes(buffer.getvalue())
+
+
+@pytest.mark.parametrize(
+    ("damage", "said"),
+    [
+        (lambda file: file.write_bytes(b"not a torch file"), "is unreadable"),
+        (
+            lambda file: _rewrite(file, lambda s: s.update(code_version="v0")),
+            "written by mbtrpo v0",
+        ),
+        (lambda file: _rewrite(file, lambda s: s.update(format="x")), "not an mbtrpo checkpoint"),
+        (lambda file: _rewrite(file, lambda s: s.update(run_id="0" * 16)), "belongs to run"),
+    ],
+)
+def test_a_checkpoint_that_does_not_fit_is_named_and_the_run_starts_over(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    uninterrupted: Callable[[ExperimentConfig], Path],
+    damage: Callable[[Path], None],
+    said: str,
+) -> None:
+    config = _stopped_teacher(tmp_path / "stopped", monkeypatch)
+    (file,) = (tmp_path / "stopped").glob("checkpoints/*/*/*/teacher.pt")
+    damage(file)
+    lines: list[str] = []
+    progress = Progress(on_notice=lines.append)
+    assert run_experiment(config, ResultStore.open(tmp_path / "stopped"), progress).status == "ok"
+    assert len(lines) == 1 and said in lines[0], lines
+    _assert_same_run(uninterrupted(config), tmp_path / "stopped")
+
+
+def test_a_checkpoint_holds_plain_values_only_and_names_its_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = _stopped_teacher(tmp_path, monkeypatch)
+    (file,) = tmp_path.glob("checkpoints/*/*/*/teacher.pt")
+    saved = torch.load(file, weights_only=True)  # would raise for any pickled class
+    assert saved["format"] == FORMAT and saved["run_id"] == config.run_id()
+    assert saved["code_version"] == code_version()
+    assert len(saved["state"]["epochs"]) == 1
+
+
+def test_check_names_checkpoints_of_a_finished_run_as_leftover(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = tiny_config(method="trpo", **RESUMABLE)
+    store = ResultStore.open(tmp_path)
+    monkeypatch.setattr(checkpoints_module.RunCheckpoints, "delete", lambda self: None)
+    run_experiment(config, store)
+    (problem,) = check_store(tmp_path)
+    assert not problem.damage and "checkpoints of a finished run" in problem.line()
+
+
+def test_checkpoint_settings_leave_the_run_id_alone_and_off_writes_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    config = tiny_config(method="trpo", **{**RESUMABLE, "checkpoints.enabled": False})
+    other = tiny_config(method="trpo", **{**RESUMABLE, "checkpoints.learner_updates": 7})
+    assert config.run_id() == other.run_id() == tiny_config(method="trpo", **RESUMABLE).run_id()
+    monkeypatch.setattr(RunCheckpoints, "saver", _stopping_saver("learner", 1))
+    assert run_experiment(config, ResultStore.open(tmp_path)).status == "ok"  # never stopped
+    assert not (tmp_path / "checkpoints").exists()
+
+
+def _wait_for(out: Path, pattern: str, process: subprocess.Popen[str]) -> None:
+    deadline = time.monotonic() + 240
+    while not list(out.glob(pattern)):
+        assert process.poll() is None, "the run ended before its checkpoint was seen"
+        assert time.monotonic() < deadline, "no checkpoint within 240 s"
+        time.sleep(0.02)
+
+
+def _run_command(out: Path, settings: dict[str, Any]) -> list[str]:
+    flags = [arg for key, value in settings.items() for arg in ("--set", f"{key}={value}")]
+    return [
+        sys.executable,
+        "-m",
+        "mbtrpo",
+        "run",
+        "--method",
+        "mbtrpo",
+        "--out",
+        str(out),
+        "--quiet",
+        *flags,
+    ]
+
+
+def test_mbtrpo_run_killed_in_the_teacher_and_in_the_learner_ends_with_the_uninterrupted_rows(
+    tmp_path: Path,
+) -> None:
+    """SIGKILL, as a preempted machine: once in the teacher, once in the learner."""
+    settings = {
+        **TINY,
+        **RESUMABLE,
+        "teacher.epochs": 8,
+        "learner.timesteps": 4096,
+        "checkpoints.learner_updates": 1,
+    }
+    config = tiny_config(method="mbtrpo", **settings)
+    run_experiment(config, ResultStore.open(tmp_path / "whole"))
+
+    out = tmp_path / "killed"
+    command = _run_command(out, settings)
+    said = []
+    for stage in ("teacher", "learner"):
+        process = subprocess.Popen(
+            command, text=True, stderr=subprocess.PIPE, start_new_session=True
+        )
+        try:
+            _wait_for(out, f"checkpoints/*/*/*/{stage}.pt", process)
+        finally:
+            os.killpg(process.pid, signal.SIGKILL)
+            _, stderr = process.communicate(timeout=60)
+        said.append(stderr)
+    finished = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr
+    assert "continuing from its checkpoint after teacher epoch" in said[1], said[1][-2000:]
+    assert "continuing from its checkpoint at learner step" in finished.stderr, finished.stderr
+    _assert_same_run(tmp_path / "whole", out)
+    assert not (out / "checkpoints").exists()
