@@ -10,8 +10,11 @@
 # Replace REGISTRY and BUCKET. Every pod gets the S3 credentials (and endpoint, for S3-compatible
 # stores) from the secret, as environment variables: never from the sweep file or the store.
 # A sweep run again with the same --out and --resume runs only what is not there yet.
-# Security: token authentication (authOptions) and the dashboard on the head's loopback; the
-# submitter reaches it inside the cluster through the head service KubeRay creates.
+# Security: token authentication (authOptions) on every Ray API, the dashboard's job API included.
+# The head's dashboard port (8265) stays open on the pod network because KubeRay's submitter pod
+# submits the entrypoint through it (the head Service KubeRay creates, ClusterIP: reachable
+# inside the cluster only); binding it to 127.0.0.1 would leave the submitter nothing to reach.
+# Do not expose that Service outside the cluster (no LoadBalancer / Ingress) without the token.
 # Checked offline by tests/test_deploy.py (its structure and the command); not run on Kubernetes.
 apiVersion: ray.io/v1
 kind: RayJob

@@ -135,6 +135,7 @@ def test_a_run_stopped_after_a_checkpoint_continues_to_the_uninterrupted_rows(
     assert check_store(stopped) == []
 
 
+@pytest.mark.slow  # MuJoCo teacher and learner twice: ~40 s
 def test_halfcheetah_continues_mid_episode_to_the_same_rows(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

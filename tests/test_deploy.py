@@ -75,6 +75,9 @@ def test_the_rayjob_cluster_matches_the_image_and_is_authenticated() -> None:
     base = re.search(r"^FROM rayproject/ray:(\S+)-py311-cpu$", dockerfile, re.MULTILINE)
     assert base is not None and base.group(1) == ray.__version__
     assert spec["authOptions"] == {"mode": "token"}
+    # The dashboard's job API stays inside the cluster: the head Service is KubeRay's default
+    # ClusterIP (its submitter pod needs port 8265 there), never a LoadBalancer or NodePort.
+    assert spec["headGroupSpec"].get("serviceType", "ClusterIP") == "ClusterIP"
     groups = [spec["headGroupSpec"], *spec["workerGroupSpecs"]]
     for group in groups:
         for container in group["template"]["spec"]["containers"]:

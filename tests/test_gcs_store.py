@@ -82,7 +82,10 @@ def test_a_run_writes_to_gs_and_a_second_run_finds_it_done(
     assert main(["evaluate", uri, run_id, "--teacher", "--episodes", "1"]) == 0  # artefacts back
 
 
-@pytest.mark.parametrize("executor", ["processes", "ray"])
+@pytest.mark.parametrize(
+    "executor",
+    ["processes", pytest.param("ray", marks=pytest.mark.slow)],  # Ray: ~30 s more
+)
 def test_a_sweep_writes_to_gs_and_resumes(
     emulator: str, bucket: str, tmp_path: Path, executor: str
 ) -> None:

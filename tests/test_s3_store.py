@@ -322,6 +322,7 @@ def test_unreachable_endpoint_and_missing_credentials(
     assert _keys(endpoint, bucket) == []  # nothing written by either
 
 
+@pytest.mark.slow  # ~1 min; make test resumes a local search
 def test_a_search_writes_to_s3_and_resumes_from_the_mirrored_journal(
     endpoint: str, bucket: str, tmp_path: Path
 ) -> None:

@@ -90,11 +90,11 @@ def _damaged(root: Path) -> bool:
     return any(problem.damage for problem in check_store(root))
 
 
-@pytest.mark.parametrize("stride", [pytest.param(1, marks=pytest.mark.slow), 7])
+@pytest.mark.parametrize("stride", [pytest.param(1, marks=pytest.mark.slow), 31])
 def test_no_changed_byte_of_a_store_is_taken_with_changed_values(
     tmp_path: Path, stride: int
 ) -> None:
-    # stride 1 flips every byte (make test-slow); 7 every seventh, offset so that each file's
+    # stride 1 flips every byte (make test-slow); 31 every 31st, offset so that each file's
     # last byte (Parquet's magic) and first are among them.
     root = tmp_path / "r"
     store = _tiny_store(root)

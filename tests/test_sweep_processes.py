@@ -260,6 +260,7 @@ def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path:
     assert_complete(out, 6)
 
 
+@pytest.mark.slow  # ~1.3 min, and its 60 s deadline is load-sensitive
 def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) -> None:
     epochs = 40
     path = long_planner_sweep(tmp_path / "interrupt.yaml", epochs)

@@ -119,6 +119,7 @@ def _job(cluster: LoopbackCluster, *sweep_args: str, timeout: float = 600) -> tu
     return finish(cluster.submit(REPO, PYTHON, "-m", "mbtrpo", "sweep", *sweep_args), timeout)
 
 
+@pytest.mark.slow  # a two-node cluster and `ray job submit`: ~1.5 min
 def test_job_submit_to_two_nodes_runs_trials_on_both(
     two_nodes: LoopbackCluster, tmp_path: Path
 ) -> None:
@@ -144,6 +145,7 @@ def test_job_submit_to_two_nodes_runs_trials_on_both(
     assert set(runs["node_id"]) == {head, second}  # trials ran on both nodes
 
 
+@pytest.mark.slow  # a second node started and killed: ~1.3 min
 def test_a_node_killed_mid_sweep_loses_and_duplicates_nothing(
     two_nodes: LoopbackCluster, tmp_path: Path
 ) -> None:
@@ -199,6 +201,7 @@ def _trial_workers(driver_pid: int) -> list[psutil.Process]:
         return []
 
 
+@pytest.mark.slow  # ~1 min; make test kills a process executor's worker
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
     # Long enough (about 13 s a trial here) that the kill lands well inside a run: the tiny
     # planner runs one epoch in a third of a second.
@@ -231,6 +234,7 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     assert_complete(out, 2, epochs=base_epochs)
 
 
+@pytest.mark.slow  # ~1 min; make test kills a process executor's driver
 def test_a_killed_driver_is_finished_by_resume(tmp_path: Path) -> None:
     path = write_sweep(tmp_path / "driver.yaml", [{**PLANNERS, "seeds": [0, 1, 2]}])
     out = tmp_path / "out"
