@@ -8,7 +8,6 @@ with data), and the marker :data:`REPORT_MARKER` that says the folder is a repor
 
 from __future__ import annotations
 
-import dataclasses
 import datetime as dt
 from collections.abc import Mapping
 from pathlib import Path
@@ -163,7 +162,7 @@ def build_report(
     ]
     # The learners under both evaluation protocols: the figures and sections use the
     # deterministic one (the policy's mean action), the checklist says both.
-    stochastic = dataclasses.replace(data, protocol="stochastic")
+    stochastic = data.restricted(data.runs, "stochastic")
     for key, task in LEARNER_FIGURES.items():
         artefact = f"Fig. {key.removeprefix('fig')}"
         learned = learners[key]

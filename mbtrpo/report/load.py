@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pyarrow as pa
 
@@ -34,6 +35,51 @@ VARIANT = "-critic"
 """Suffix of the keys of learner variants run with critic pre-training (off by default)."""
 
 
+class PerRun:
+    """The tables' rows grouped by run, each grouping made once, on first use, over the tables
+    as loaded. Every view of the same data (:meth:`ReportData.restricted`) shares it: a view
+    drops runs but never changes a run's rows, and the report looks runs up by id only, so one
+    grouping serves them all (grouping again per reading grows as readings × runs)."""
+
+    def __init__(self, curves: pd.DataFrame, episodes: pd.DataFrame) -> None:
+        self.curves = curves
+        self.episodes = episodes
+        self._learning_curves: dict[Protocol, dict[str, LearningCurve]] = {}
+
+    @functools.cached_property
+    def learner_curve_rows(self) -> dict[str, pd.DataFrame]:
+        return _by_run(self.curves)
+
+    @functools.cached_property
+    def learner_episode_rows(self) -> dict[str, pd.DataFrame]:
+        return _by_run(self.episodes)
+
+    @functools.cached_property
+    def teacher_goal_lengths(self) -> dict[str, np.ndarray]:
+        episodes = self.episodes
+        reached = episodes[
+            (episodes["stage"] == Stage.TEACHER) & episodes["reached_goal"].fillna(False)
+        ]
+        return {
+            str(run_id): rows["length"].to_numpy(float)
+            for run_id, rows in reached.groupby("run_id", sort=False)
+        }
+
+    def learning_curves(self, protocol: Protocol) -> dict[str, LearningCurve]:
+        if protocol not in self._learning_curves:
+            column = PROTOCOL_COLUMNS[protocol]
+            self._learning_curves[protocol] = (
+                {
+                    run_id: LearningCurve.from_curves(rows, run_id, protocol)
+                    for run_id, rows in self.learner_curve_rows.items()
+                    if rows[column].notna().any()
+                }
+                if column in self.curves
+                else {}
+            )
+        return self._learning_curves[protocol]
+
+
 @dataclass(frozen=True)
 class ReportData:
     """The tables of a results directory, reduced to finished runs."""
@@ -51,30 +97,52 @@ class ReportData:
     protocol: Protocol = "deterministic"
     """Which evaluation episodes the learner measures read
     (:mod:`mbtrpo.report.transfer_metrics`)."""
+    per_run: PerRun | None = dataclasses.field(default=None, compare=False, repr=False)
+    """The rows grouped by run (made from ``curves`` and ``episodes`` when not given)."""
 
-    @functools.cached_property
+    def __post_init__(self) -> None:
+        if self.per_run is None:  # a frozen dataclass sets its own fields this way
+            object.__setattr__(self, "per_run", PerRun(self.curves, self.episodes))
+
+    @property
+    def _grouped(self) -> PerRun:
+        assert self.per_run is not None  # set by __post_init__
+        return self.per_run
+
+    @property
     def learner_curve_rows(self) -> dict[str, pd.DataFrame]:
-        """Each run's learner rows of ``curves``, by run id, grouped once: the report reads
-        them per run many times, and a scan of the whole table each time grows as runs²."""
-        return _by_run(self.curves)
+        """Each run's learner rows of ``curves``, by run id (:class:`PerRun`; look runs up by
+        id: the mapping may hold runs this view left out)."""
+        return self._grouped.learner_curve_rows
 
-    @functools.cached_property
-    def learning_curves(self) -> dict[str, LearningCurve]:
-        """Each run's learner curve under :attr:`protocol`, for the runs that have one (built
-        once: many artefacts of a report read the same runs' curves)."""
-        column = PROTOCOL_COLUMNS[self.protocol]
-        if column not in self.curves:
-            return {}
-        return {
-            run_id: LearningCurve.from_curves(rows, run_id, self.protocol)
-            for run_id, rows in self.learner_curve_rows.items()
-            if rows[column].notna().any()
-        }
-
-    @functools.cached_property
+    @property
     def learner_episode_rows(self) -> dict[str, pd.DataFrame]:
         """Each run's learner rows of ``episodes``, by run id (as :attr:`learner_curve_rows`)."""
-        return _by_run(self.episodes)
+        return self._grouped.learner_episode_rows
+
+    @property
+    def teacher_goal_lengths(self) -> dict[str, np.ndarray]:
+        """Each run's lengths (steps) of its goal-reaching teacher episodes, in episode order,
+        by run id; runs with none are absent (as :attr:`learner_curve_rows`)."""
+        return self._grouped.teacher_goal_lengths
+
+    @property
+    def learning_curves(self) -> dict[str, LearningCurve]:
+        """Each run's learner curve under :attr:`protocol`, for the runs that have one, by run
+        id (as :attr:`learner_curve_rows`)."""
+        return self._grouped.learning_curves(self.protocol)
+
+    def restricted(self, runs: pd.DataFrame, protocol: Protocol) -> ReportData:
+        """A view of these data: only ``runs`` (rows of :attr:`runs`, possibly relabelled),
+        under ``protocol``, sharing :attr:`per_run` (the readings table makes one per reading)."""
+        ids = set(runs["run_id"])
+        return dataclasses.replace(
+            self,
+            runs=runs.reset_index(drop=True),
+            curves=self.curves[self.curves["run_id"].isin(ids)].reset_index(drop=True),
+            episodes=self.episodes[self.episodes["run_id"].isin(ids)].reset_index(drop=True),
+            protocol=protocol,
+        )
 
 
 def _by_run(table: pd.DataFrame) -> dict[str, pd.DataFrame]:

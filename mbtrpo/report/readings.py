@@ -93,14 +93,7 @@ def under(data: ReportData, reading: Reading) -> ReportData:
         index=kept.index,
         dtype=object,
     )
-    ids = set(kept["run_id"])
-    return dataclasses.replace(
-        data,
-        runs=kept.reset_index(drop=True),
-        curves=data.curves[data.curves["run_id"].isin(ids)].reset_index(drop=True),
-        episodes=data.episodes[data.episodes["run_id"].isin(ids)].reset_index(drop=True),
-        protocol=reading.protocol,
-    )
+    return data.restricted(kept, reading.protocol)
 
 
 def claims_under(data: ReportData) -> list[Claim]:

@@ -29,7 +29,6 @@ from mbtrpo.report.stats import (
     mean,
     ratio_of_means,
 )
-from mbtrpo.results.records import Stage
 
 TASK = "pothole"
 PAPER = {
@@ -54,14 +53,13 @@ class Table1:
         return self.display.empty
 
 
+NO_LENGTHS = np.array([], dtype=float)
+"""A run that reached no goal."""
+
+
 def goal_lengths(data: ReportData, selection: Selection) -> list[Array]:
     """Per selected run: the lengths (steps) of its goal-reaching teacher episodes."""
-    episodes = data.episodes[data.episodes["stage"] == Stage.TEACHER]
-    lengths = []
-    for run_id in selection.run_ids:
-        rows = episodes[(episodes["run_id"] == run_id) & episodes["reached_goal"].fillna(False)]
-        lengths.append(rows["length"].to_numpy(float))
-    return lengths
+    return [data.teacher_goal_lengths.get(run_id, NO_LENGTHS) for run_id in selection.run_ids]
 
 
 def _pooled(statistic: Callable[[Array], float]) -> Callable[[list[Array]], float]:
