@@ -1,9 +1,11 @@
 """The claims under each reading of the paper's open choices (readings.md), on synthetic runs
 written through the real store: each reading is judged on its own runs."""
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -75,6 +77,33 @@ def test_a_reading_keeps_its_runs_and_the_methods_without_its_switch(results: Pa
     assert all(v.replanning == "pool" for v in fresh.runs["variant"] if v.replanning)
     offset = under(data, Reading(task_options='{"layout": "offset"}'))
     assert offset.runs.groupby("method").size().to_dict() == {"eff-planner": 3, "rs-planner": 3}
+
+
+def test_a_readings_view_shares_the_groupings_and_reads_what_its_own_rows_give(
+    results: Path,
+) -> None:
+    data = load(results)
+    for reading in readings_in(data):
+        view = under(data, reading)
+        assert view.per_run is data.per_run  # grouped once for every reading
+        # The same data grouped from the view's own rows only (a fresh grouping).
+        own = dataclasses.replace(view, per_run=None)
+        assert own.per_run is not data.per_run
+        for run_id in view.runs["run_id"]:
+            for name in ("teacher_goal_lengths", "learner_curve_rows", "learner_episode_rows"):
+                shared, fresh = getattr(view, name).get(run_id), getattr(own, name).get(run_id)
+                assert (shared is None) == (fresh is None), (name, run_id)
+                if isinstance(shared, pd.DataFrame):
+                    pd.testing.assert_frame_equal(
+                        shared.reset_index(drop=True), fresh.reset_index(drop=True)
+                    )
+                elif shared is not None:
+                    assert np.array_equal(shared, fresh), (name, run_id)
+            assert (run_id in view.learning_curves) == (run_id in own.learning_curves)
+            if run_id in own.learning_curves:
+                a, b = view.learning_curves[run_id], own.learning_curves[run_id]
+                assert np.array_equal(a.real_samples, b.real_samples)
+                assert np.array_equal(a.returns, b.returns)
 
 
 def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None:
