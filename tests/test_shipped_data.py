@@ -298,14 +298,14 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:
     # docs/findings/pothole-transfer.md "Figure 8 at ten seeds under the corrected evaluation":
-    # seeds 0-9 of MB-TRPO and TRPO, 0-8 of MB-MF, 0-4 of the other two variants so far.
+    # seeds 0-9 of each of the five variants, 50 runs.
     runs = ResultStore(DATA / "fig8-10").read("runs")
     planned = {
         c.run_id(): c
         for name in ("fig8_10seeds_a.yaml", "fig8_10seeds_b.yaml")
         for c in load_sweep(SWEEPS / name).configs
     }
-    assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
+    assert set(runs["run_id"]) == set(planned) and (runs["status"] == "ok").all()
     assert {planned[r].learner.eval_timing for r in runs["run_id"]} == {"after-update"}
     out = _report("fig8-10", tmp_path_factory)
     claims = pd.read_csv(out / "claims.csv")
@@ -326,12 +326,14 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     points = sorted(set(curves.loc[curves["stage"] == "learner", "learner_samples"]))
     assert points == [0, *range(10_240, 100_000, 10_240), 100_352]
     report = (out / "report.md").read_text()  # every variant against TRPO: the page's table
-    for row in (
-        "| mbmf (critic pre-training) | 9 | 43.3 ± 17.5 | 24.0 [9.0, 39.0] supported | 43.0 ± 17.7 "
-        "| 24.1 [8.9, 39.3] supported |",
+    for row in (  # each row's first six cells
+        "| mbmf (critic pre-training) | 10 | 44.2 ± 16.7 | 24.8 [11.0, 38.7] supported "
+        "| 43.9 ± 16.9 | 25.0 [10.9, 39.1] supported |",
         "| mbtrpo | 10 | 37.1 ± 24.6 | 17.8 [-1.0, 36.6] undecided (36 seeds needed) | 37.3 ± 24.3 "
         "| 18.4 [-0.2, 37.0] undecided (33 seeds needed) |",
-        "| trpo (log std 0) | 5 | 15.8 ± 1.5 | -3.5 [-12.4, 5.4] undecided (> 100 seeds needed) | "
-        "15.7 ± 1.8 | -3.2 [-12.3, 5.9] undecided (> 100 seeds needed) |",
+        "| mbtrpo (critic pre-training) | 10 | 48.4 ± 16.4 | 29.1 [15.4, 42.8] supported "
+        "| -602.1 ± 2053.8 | -620.9 [-2090.2, 848.3] undecided (> 100 seeds needed) |",
+        "| trpo (log std 0) | 10 | 15.5 ± 1.2 | -3.8 [-12.7, 5.0] undecided (> 100 seeds needed) | "
+        "15.2 ± 1.5 | -3.7 [-12.7, 5.4] undecided (> 100 seeds needed) |",
     ):
         assert row in report, row
