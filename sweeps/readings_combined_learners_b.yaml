@@ -6,8 +6,11 @@
 # re-plan draws a new set of K + i·v sequences, so the teacher re-plans far more than either
 # switch alone (measured on the Table I planner under load: about 4 minutes per 512-step epoch
 # on one core, against under 1 for the pool). mbtrpo sweep FILE --dry-run says the estimate.
-#   mbtrpo sweep sweeps/readings_combined_learners_a.yaml --out data/readings --resume
-#   mbtrpo sweep sweeps/readings_combined_learners_b.yaml --out data/readings --resume
+# Into a store of their own, data/readings-10, so that a batch ships as soon as it is done
+# without switching the README's readings table (data/readings, the earlier evaluation at
+# 3 seeds) to fewer after-update seeds; the README cites data/readings-10 once it is whole.
+#   mbtrpo sweep sweeps/readings_combined_learners_a.yaml --out data/readings-10 --resume
+#   mbtrpo sweep sweeps/readings_combined_learners_b.yaml --out data/readings-10 --resume
 name: readings
 description: MB-TRPO under the timed reward with fresh re-planning, seeds 5-9 of 10
 base:

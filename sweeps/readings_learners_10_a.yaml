@@ -7,8 +7,11 @@
 # The readings one at a time around the defaults: re-planning (pool | fresh: MB-TRPO's teacher
 # only), pothole contact, the reward, the layout. The combination timed + fresh is
 # readings_combined_learners_*.yaml. 55 runs; mbtrpo sweep FILE --dry-run says the estimate.
-#   mbtrpo sweep sweeps/readings_learners_10_a.yaml --out data/readings --resume
-#   mbtrpo sweep sweeps/readings_learners_10_b.yaml --out data/readings --resume
+# Into a store of their own, data/readings-10, so that a batch ships as soon as it is done
+# without switching the README's readings table (data/readings, the earlier evaluation at
+# 3 seeds) to fewer after-update seeds; the README cites data/readings-10 once it is whole.
+#   mbtrpo sweep sweeps/readings_learners_10_a.yaml --out data/readings-10 --resume
+#   mbtrpo sweep sweeps/readings_learners_10_b.yaml --out data/readings-10 --resume
 name: readings
 description: The readings' learner claims, Pothole transfer, seeds 0-4 of 10 (after-update)
 base:
