@@ -63,10 +63,11 @@ class _Lines(threading.Thread):
         for line in self.driver.stdout:
             self.lines.append(line)
 
-    def seen(self, text: str, timeout: float) -> bool:
+    def seen(self, text: str, timeout: float, times: int = 1) -> bool:
+        """Whether ``times`` lines containing ``text`` came within ``timeout`` seconds."""
         deadline = time.time() + timeout
         while time.time() < deadline:
-            if any(text in line for line in self.lines):
+            if sum(text in line for line in self.lines) >= times:
                 return True
             time.sleep(0.1)
         return False
@@ -143,10 +144,13 @@ def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path:
     driver = _start(path, out)
     try:
         lines = _Lines(driver)
-        # Epoch 2 under way: epoch 1's checkpoint is written (it is saved before epoch 2 runs).
-        assert lines.seen(": epoch 2: reward", timeout=240), lines.text[-2000:]
+        # Every run under way is past epoch 2, so each has a checkpoint (saved after every
+        # epoch) whichever worker is killed: one of them can lag the other by an epoch or more.
+        runs_under_way = min(2, usable_cpus())
+        both_past_epoch_2 = lines.seen(": epoch 2: reward", timeout=240, times=runs_under_way)
+        assert both_past_epoch_2, lines.text[-2000:]
         victims = _workers(driver.pid)
-        assert len(victims) == min(2, usable_cpus()), victims  # a worker per run under way
+        assert len(victims) == runs_under_way, victims  # a worker per run under way
         # What a one-CPU Ray trial gets, in the environment the worker started with (before
         # numpy or torch sized a thread pool): one OpenMP thread, no GPU in sight.
         started_with = victims[0].environ()
