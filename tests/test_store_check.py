@@ -179,7 +179,9 @@ def test_check_of_a_sound_store_and_of_no_store(store: Path, tmp_path: Path, cap
     assert exit_info.value.code == 2
 
 
-@pytest.mark.parametrize("shipped", ["data/readings", "data/fig8-10", "data/cheetah-fig9"])
+@pytest.mark.parametrize(
+    "shipped", ["data/readings", "data/readings-10", "data/fig8-10", "data/cheetah-fig9"]
+)
 def test_the_verified_read_gives_the_readers_frames_from_one_read(shipped: str) -> None:
     """summary and report read each file once: the check's bytes, kept (not read again)."""
     from mbtrpo.results.check import read_verified
