@@ -336,7 +336,7 @@ def learner_rows(result: LearnerResult, spent: int, rows: MethodRows) -> None:
             CurveRow(
                 Stage.LEARNER,
                 step=index,
-                real_samples=spent + evaluation.learner_samples,
+                real_samples=evaluation.real_samples,  # spent + its learner samples
                 learner_samples=evaluation.learner_samples,
                 eval_return_mean=evaluation.return_mean,
                 eval_return_std=evaluation.return_std,
