@@ -7,7 +7,8 @@
                  [--executor auto|ray|processes] [--dry-run]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo summary RESULTS_DIR
-    mbtrpo check RESULTS_DIR [--repair]
+    mbtrpo check RESULTS_DIR [--repair | --upgrade]
+    mbtrpo compact RESULTS_DIR
     mbtrpo evaluate RESULTS_DIR RUN_ID [--episodes N] [--teacher] [--stochastic] [--seed N]
     mbtrpo render RESULTS_DIR RUN_ID --out FILE.gif [--teacher] [--stochastic] [--seed N]
     mbtrpo report RESULTS_DIR [--out DIR]
@@ -17,9 +18,9 @@ unusable results directory) prints one line naming the problem and exits with co
 anything is written.
 
 Every results directory (``--out`` of run, sweep and tune; RESULTS_DIR of summary, check,
-evaluate, render and report) may also be an object-storage URI, ``s3://bucket/prefix`` or
-``gs://bucket/prefix`` (:mod:`mbtrpo.results.storage`; credentials and endpoint from the
-environment).
+compact, evaluate, render and report) may also be an object-storage URI,
+``s3://bucket/prefix`` or ``gs://bucket/prefix`` (:mod:`mbtrpo.results.storage`; credentials
+and endpoint from the environment).
 """
 
 from __future__ import annotations
@@ -44,7 +45,6 @@ from mbtrpo.errors import (
 # use them, so that `mbtrpo --help` and bad-input errors come back at once.
 if TYPE_CHECKING:
     from mbtrpo.config.experiment import ExperimentConfig
-    from mbtrpo.results.storage import Location
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -191,6 +191,12 @@ def _parser() -> argparse.ArgumentParser:
         help="rewrite files that lack columns added since, so that every Parquet reader sees "
         "each table whole (a sound store only)",
     )
+
+    compact = commands.add_parser(
+        "compact", help="check a store whole and compact its tables, for faster later reads"
+    )
+    compact.set_defaults(command_function=_compact)
+    compact.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
     return parser
 
 
@@ -294,17 +300,9 @@ def _tune(args: argparse.Namespace) -> int:
 
 
 def _summary(args: argparse.Namespace) -> int:
-    from mbtrpo.report.summary import format_summary, summary_table
-    from mbtrpo.results.check import read_verified
-    from mbtrpo.results.store import ResultsError, ResultStore
+    from mbtrpo.store_console import summary_command
 
-    try:
-        store = ResultStore.open(args.results, create=False)
-        table = summary_table(store, read_verified(store.root))
-    except ResultsError as error:
-        fail(str(error))
-    print(format_summary(table))
-    return EXIT_OK
+    return summary_command(args)
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -319,64 +317,16 @@ def _render(args: argparse.Namespace) -> int:
     return render_command(args)
 
 
-def _upgrade(root: Location, damaged: bool, named: str) -> int:
-    """``check --upgrade``: a sound store's files rewritten with every column."""
-    from mbtrpo.results.check import check_store
-    from mbtrpo.results.upgrade import upgrade_store
-
-    if damaged:
-        fail(f"{named}: damaged; `mbtrpo check {named} --repair` first, then --upgrade")
-    rewritten = upgrade_store(root)
-    left = [p for p in check_store(root) if p.damage]
-    if left:
-        print(f"damaged after the upgrade: {len(left)} files", file=sys.stderr)
-        return EXIT_RUN_FAILED
-    print(f"{root}: sound; {len(rewritten)} files rewritten with every column")
-    return EXIT_OK
-
-
 def _check(args: argparse.Namespace) -> int:
-    from mbtrpo.results.artifact_check import checkpoint_folders
-    from mbtrpo.results.check import check_store
-    from mbtrpo.results.repair import quarantine
-    from mbtrpo.results.store import ResultsError, ResultStore
+    from mbtrpo.store_console import check_command
 
-    try:
-        store = ResultStore.open(args.results, create=False)
-    except ResultsError as error:
-        fail(str(error))
-    problems = check_store(store.root)
-    for problem in problems:
-        kind = "damaged" if problem.damage else "leftover"
-        print(f"{kind}: {problem.line()}")
-    leftover = {p.path for p in problems}
-    continuable = [f for f in checkpoint_folders(store.root) if f not in leftover]
-    if continuable:
-        print(
-            f"{len(continuable)} interrupted runs have checkpoints: running them again "
-            "(mbtrpo run, mbtrpo sweep --resume) continues them"
-        )
-    if args.upgrade:
-        return _upgrade(store.root, any(p.damage for p in problems), args.results)
-    if not problems:
-        print(f"{store.root}: sound")
-        return EXIT_OK
-    if not args.repair:
-        damaged = sum(p.damage for p in problems)
-        print(
-            f"{damaged} damaged, {len(problems) - damaged} leftover; "
-            f"`mbtrpo check {args.results} --repair` moves them aside"
-        )
-        return EXIT_RUN_FAILED if damaged else EXIT_OK
-    moved = quarantine(store.root, problems)
-    for source, destination in moved:
-        print(f"moved {source} -> {destination}")
-    left = [p for p in check_store(store.root) if p.damage]
-    if left:
-        print(f"still damaged after repair: {len(left)} files", file=sys.stderr)
-        return EXIT_RUN_FAILED
-    print(f"{store.root}: sound; {len(moved)} files moved aside, none deleted")
-    return EXIT_OK
+    return check_command(args)
+
+
+def _compact(args: argparse.Namespace) -> int:
+    from mbtrpo.store_console import compact_command
+
+    return compact_command(args)
 
 
 def _report(args: argparse.Namespace) -> int:

@@ -122,10 +122,15 @@ DAMAGES = {
 }
 
 
+@pytest.mark.parametrize("compacted", [False, True], ids=["files", "compacted"])
 @pytest.mark.parametrize("damage", list(DAMAGES))
 def test_a_damaged_store_is_named_and_refused_then_repaired(
-    damage: str, store: Path, capsys
+    damage: str, compacted: bool, store: Path, capsys
 ) -> None:
+    # Compacted: the damage is made after `mbtrpo compact`, whose tables hold the rows as they
+    # were; the readers must find it all the same (a changed file is read, never trusted).
+    if compacted:
+        assert main(["compact", str(store)]) == 0
     damaged = DAMAGES[damage](store)
     capsys.readouterr()
     for argv in (["summary", str(store)], [*RUN, "--seed", "0", "--out", str(store)]):

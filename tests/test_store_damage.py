@@ -16,7 +16,8 @@ import pytest
 
 from mbtrpo.cli import main
 from mbtrpo.results import store as results
-from mbtrpo.results.check import check_store
+from mbtrpo.results.check import check_store, read_verified
+from mbtrpo.results.compact import COMPACT
 from mbtrpo.results.schema import SEALED_TABLES, TABLES
 from mbtrpo.results.store import ResultsError, ResultStore, StoreWriteError, read_table
 from tests.sweep_helpers import write_sweep
@@ -90,30 +91,60 @@ def _damaged(root: Path) -> bool:
     return any(problem.damage for problem in check_store(root))
 
 
-@pytest.mark.parametrize("stride", [pytest.param(1, marks=pytest.mark.slow), 31])
+def _read_by_commands(root: Path) -> dict[str, pd.DataFrame] | None:
+    """The tables as summary and report read them (the compact used), or None: refused."""
+    try:
+        ResultStore.open(root, create=False)
+        return read_verified(root)
+    except ResultsError:
+        return None
+
+
+@pytest.mark.parametrize(
+    ("stride", "compacted"),
+    [pytest.param(1, False, marks=pytest.mark.slow), (31, False), (31, True)],
+    ids=["every-byte", "every-31st", "every-31st-compacted"],
+)
 def test_no_changed_byte_of_a_store_is_taken_with_changed_values(
-    tmp_path: Path, stride: int
+    tmp_path: Path, stride: int, compacted: bool
 ) -> None:
     # stride 1 flips every byte (make test-slow); 31 every 31st, offset so that each file's
-    # last byte (Parquet's magic) and first are among them.
+    # last byte (Parquet's magic) and first are among them. Compacted: the bytes of a store
+    # compacted before, its compact's files among them, as the commands read it.
     root = tmp_path / "r"
     store = _tiny_store(root)
     pristine = _tables(store)
     files = [root / "_mbtrpo.json", *(_file(root, table) for table in TABLES)]
+    strides = dict.fromkeys(files, stride)
+    if compacted:
+        assert main(["compact", str(root)]) == 0
+        # The compact's files are hashed whole, so every byte is alike: fewer of them flipped.
+        strides |= dict.fromkeys(sorted((root / COMPACT).iterdir()), stride * 4)
+        verified = read_verified(root)
     taken = []
-    for path in files:
+    for path, every in strides.items():
         data = path.read_bytes()
-        for position in sorted({*range(0, len(data), stride), len(data) - 1}):
+        for position in sorted({*range(0, len(data), every), len(data) - 1}):
             flipped = bytearray(data)
             flipped[position] ^= 0x01
             path.write_bytes(bytes(flipped))
-            if not _damaged(root):
+            if compacted:
+                read = _read_by_commands(root)
+                if read is not None and not all(
+                    read[table].equals(verified[table]) for table in TABLES
+                ):
+                    taken.append((path.name, position))
+            elif not _damaged(root):
                 read = _tables(store)
                 if not all(read[table].equals(pristine[table]) for table in TABLES):
                     taken.append((path.parent.parent.parent.name, position))
         path.write_bytes(data)
     assert taken == []
-    assert check_store(root) == []
+    left = [problem.what for problem in check_store(root)]
+    if compacted:  # the same bytes again, but rewritten: the compact no longer vouches for them
+        assert len(left) == 1 and left[0].startswith("a stale compact: 3 of the files"), left
+    else:
+        assert left == []
 
 
 def _unsealed(root: Path) -> None:

@@ -53,6 +53,14 @@ from mbtrpo.results.artifact_check import (
     artifact_problems,
     checkpoint_folders,
 )
+from mbtrpo.results.compact import (
+    COMPACT,
+    CompactEntry,
+    compact_problems,
+    load_for_reading,
+    relative,
+)
+from mbtrpo.results.kept import KeptRows
 from mbtrpo.results.problems import (
     QUARANTINE,
     RUN_ID,
@@ -66,7 +74,6 @@ from mbtrpo.results.schema import (
     ARTIFACTS,
     CHECKPOINTS,
     FIRST_COLUMNS,
-    PARTITION_SCHEMA,
     ROWS_DIGEST_KEY,
     SCHEMA_VERSION,
     SCHEMAS,
@@ -75,7 +82,7 @@ from mbtrpo.results.schema import (
     file_digest,
     rows_digest,
 )
-from mbtrpo.results.storage import Location
+from mbtrpo.results.storage import Location, Stamp
 
 if TYPE_CHECKING:  # pandas only where a table is turned into a frame (not for `--help`)
     import pandas as pd
@@ -218,31 +225,21 @@ READ_THREADS = 8
 object storage each file is a request whose latency the others overlap."""
 
 
-KeptRows = dict[str, list[tuple[RunFile, pa.Table]]]
-"""A check's reading kept: per table, each readable run file with its rows."""
-
-
-def _read(
-    root: Location, table: str, path: Location, keep: bool
-) -> Problem | tuple[RunFile, FileContent | Problem]:
-    """One table file: its place in the tree, and what it holds (with its rows if ``keep``)."""
-    shaped = _shape(root, table, path)
-    if isinstance(shaped, Problem):
-        return shaped
-    return shaped, _content(shaped, keep)
-
-
 def check_store(
     root: str | Path | Location,
     artifact_hashes: bool = True,
     tables: KeptRows | None = None,
+    use_compact: bool = False,
 ) -> list[Problem]:
     """Every damaged file and leftover of the store at ``root`` (empty: the store is sound).
 
     ``artifact_hashes``: also hash every artefact against its runs row (``mbtrpo check`` does;
     the check before a table is read skips it: reading tables opens no artefact). ``tables``:
     filled with every readable run file's rows, by table, as the check read them (each file is
-    read once, :data:`READ_THREADS` at a time)."""
+    read once, :data:`READ_THREADS` at a time). ``use_compact``: take each file the store's
+    compact vouches for (same path and stamp) from it instead of reading it
+    (:mod:`mbtrpo.results.compact`); without it every file is read, and the compact itself is
+    checked against what was read."""
     root = Location.of(root)
     problems: list[Problem] = []
     files: dict[str, dict[str, list[RunFile]]] = {table: defaultdict(list) for table in TABLES}
@@ -250,31 +247,47 @@ def check_store(
     runs: dict[tuple[str, str, str], tuple[RunFile, FileContent]] = {}
     # Files in a run's place, readable or not (a damaged one is named once, not also missing).
     placed: dict[str, set[tuple[str, str, str]]] = {table: set() for table in TABLES}
-    for name in (*TABLES, ARTIFACTS, CHECKPOINTS, QUARANTINE):
+    # Each readable file's path below the store, stamp and own digest (for the compact's check).
+    read: dict[str, tuple[Stamp | None, tuple[int, str]]] = {}
+    for name in (*TABLES, ARTIFACTS, CHECKPOINTS, QUARANTINE, COMPACT):
         link = link_problem(root, root / name)
         if link is not None:
             problems.append(link)
     linked = {p.path.name for p in problems}
+    compact = None
+    if use_compact and COMPACT not in linked:
+        compact = load_for_reading(root, with_rows=tables is not None)
     for table in TABLES:
         directory = root / table
         if table in linked or not directory.is_dir():
             continue
-        paths = directory.files()
-        keep = [tables is not None] * len(paths)
-        with ThreadPoolExecutor(min(READ_THREADS, max(1, len(paths)))) as pool:
-            read = list(pool.map(_read, [root] * len(paths), [table] * len(paths), paths, keep))
-        for outcome in read:
-            if isinstance(outcome, Problem):
-                problems.append(outcome)
+        listed: list[tuple[RunFile, Stamp | None, CompactEntry | None]] = []
+        for path, stamp in directory.stamped_files():
+            shaped = _shape(root, table, path)
+            if isinstance(shaped, Problem):
+                problems.append(shaped)
                 continue
-            shaped, content = outcome
+            entry = None
+            if compact is not None:
+                entry = compact.covering(shaped, relative(root, path), stamp)
+            listed.append((shaped, stamp, entry))
+        unread = [shaped for shaped, _, entry in listed if entry is None]
+        keep = [tables is not None] * len(unread)
+        with ThreadPoolExecutor(min(READ_THREADS, max(1, len(unread)))) as pool:
+            fresh = iter(list(pool.map(_content, unread, keep)))
+        for shaped, stamp, entry in listed:
             placed[table].add((shaped.task, shaped.method, shaped.run_id))
+            content = entry.content() if entry is not None else next(fresh)
             if isinstance(content, Problem):
                 problems.append(content)
                 continue
-            if tables is not None and content.table is not None:
-                tables.setdefault(table, []).append((shaped, content.table))
+            if tables is not None and entry is not None and compact is not None:
+                source = compact.rows[table]
+                tables.add_compacted(shaped, entry.stamp, content, source, entry.first, entry.rows)
+            elif tables is not None and content.table is not None:
+                tables.add_file(shaped, stamp, content, content.table)
                 content.table = None
+            read[relative(root, shaped.path)] = (stamp, content.sealed)
             files[table][shaped.run_id].append(shaped)
             contents[shaped.path] = content
             if table == "runs":
@@ -311,6 +324,8 @@ def check_store(
                     )
     if ARTIFACTS not in linked:
         problems += artifact_leftovers(root, {run_id for (_, _, run_id) in runs})
+    if not use_compact and COMPACT not in linked:
+        problems += compact_problems(root, read)
     if CHECKPOINTS not in linked:
         finished = {key[2] for key, (_, content) in runs.items() if content.status == "ok"}
         problems += [
@@ -326,10 +341,10 @@ def verify_store(root: str | Path | Location) -> None:
 
     The artefacts' contents are not hashed here (their reader, :func:`mbtrpo.artifacts.load_run`,
     does before loading them, and ``mbtrpo check`` does)."""
-    _refuse_damage(root, check_store(root, artifact_hashes=False))
+    refuse_damage(root, check_store(root, artifact_hashes=False, use_compact=True))
 
 
-def _refuse_damage(root: str | Path | Location, problems: list[Problem]) -> None:
+def refuse_damage(root: str | Path | Location, problems: list[Problem]) -> None:
     damaged = [p for p in problems if p.damage]
     if not damaged:
         return
@@ -341,26 +356,8 @@ def _refuse_damage(root: str | Path | Location, problems: list[Problem]) -> None
 def read_verified(root: str | Path | Location) -> dict[str, pd.DataFrame]:
     """The store's three tables, as :func:`mbtrpo.results.store.read_table` reads them, from the
     very bytes :func:`verify_store`'s check read and verified (one read of each file, not two;
-    :class:`ResultsError` naming each damaged file, as there)."""
-    kept: KeptRows = {}
-    _refuse_damage(root, check_store(root, artifact_hashes=False, tables=kept))
-    return {table: _frame(table, kept.get(table, [])) for table in TABLES}
-
-
-def _frame(table: str, files: list[tuple[RunFile, pa.Table]]) -> pd.DataFrame:
-    """One table's files' rows, in its full schema (columns a file predates as nulls) with the
-    partition columns, in the order the files were listed."""
-    schema = pa.schema(list(SCHEMAS[table]) + list(PARTITION_SCHEMA))
-    pieces = []
-    for file, rows in files:
-        count, present = rows.num_rows, set(rows.column_names)
-        columns = [
-            rows.column(f.name) if f.name in present else pa.nulls(count, f.type)
-            for f in SCHEMAS[table]
-        ]
-        columns += [pa.array([file.task] * count, pa.string())]
-        columns += [pa.array([file.method] * count, pa.string())]
-        pieces.append(pa.Table.from_arrays(columns, schema=schema))
-    whole = pa.concat_tables(pieces) if pieces else schema.empty_table()
-    frame: pd.DataFrame = whole.to_pandas()  # pandas, imported by pyarrow here
-    return frame
+    files the store's compact vouches for taken from it), or :class:`ResultsError` naming each
+    damaged file on a line."""
+    kept = KeptRows()
+    refuse_damage(root, check_store(root, artifact_hashes=False, tables=kept, use_compact=True))
+    return {table: kept.frame(table) for table in TABLES}

@@ -32,6 +32,7 @@ import errno
 import os
 import re
 import shutil
+import stat
 import uuid
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -48,6 +49,12 @@ SCHEMES = ("s3", "gs", "gcs")
 """Tries per S3 request: a bad endpoint fails in seconds, not after minutes of retries."""
 PROBE_PREFIX = ".mbtrpo-probe-"
 """Name of the probe objects of :func:`probe` (hidden: readers skip them)."""
+Stamp = tuple[int, int, int]
+"""What a listing says of a file without reading it: ``(bytes, modified ns, changed ns)``;
+locally ``st_size``, ``st_mtime_ns`` and ``st_ctime_ns`` (the inode change time, which every
+rewrite or rename sets and no tool can set back), on object storage the size and the last
+modified time (the third is 0). A file whose stamp is unchanged is the file that was read
+(:mod:`mbtrpo.results.compact`)."""
 MAX_KEY_LENGTH = 900
 """Longest store prefix on object storage: a run's keys add about 120 characters (limit 1024)."""
 
@@ -261,13 +268,31 @@ class Location:
 
     def files(self) -> list[Location]:
         """Every file below this folder, sorted (local symbolic links count as files)."""
+        return [location for location, _ in self.stamped_files()]
+
+    def stamped_files(self) -> list[tuple[Location, Stamp | None]]:
+        """Every file below this folder, sorted, each with its :data:`Stamp` as one listing
+        gives it (None for a local symbolic link: what it points at is never vouched for)."""
         if self.local is not None:
-            found = (p for p in self.local.rglob("*") if p.is_file() or p.is_symlink())
-            return [Location(local=path) for path in sorted(found)]
+            found: list[tuple[Path, Stamp | None]] = []
+            for path in self.local.rglob("*"):
+                try:
+                    status = path.lstat()
+                except FileNotFoundError:  # removed since the folder was listed
+                    continue
+                if stat.S_ISLNK(status.st_mode):
+                    found.append((path, None))
+                elif stat.S_ISREG(status.st_mode):
+                    found.append((path, (status.st_size, status.st_mtime_ns, status.st_ctime_ns)))
+            return [(Location(local=path), stamp) for path, stamp in sorted(found)]
         selector = pafs.FileSelector(self.key, recursive=True, allow_not_found=True)
         infos = self.filesystem.get_file_info(selector)
-        keys = sorted(i.path for i in infos if i.type == pafs.FileType.File)
-        return [Location(fs=self.fs, key=key, scheme=self.scheme) for key in keys]
+        listed = sorted(
+            (i.path, (int(i.size), int(i.mtime_ns or 0), 0))
+            for i in infos
+            if i.type == pafs.FileType.File
+        )
+        return [(Location(fs=self.fs, key=key, scheme=self.scheme), stamp) for key, stamp in listed]
 
     def children(self) -> list[Location]:
         """The entries right below this folder, sorted (none if it does not exist)."""
