@@ -16,7 +16,17 @@ from mbtrpo.results import check as checking
 from mbtrpo.results.check import read_verified
 from mbtrpo.results.compact import COMPACT, INDEX
 from mbtrpo.results.store import ResultStore
-from tests.test_store_check import RUN, _files, pristine, store  # noqa: F401 (fixtures)
+from tests import test_store_check
+from tests.test_store_check import RUN, _files
+
+pristine = test_store_check.pristine  # two tiny runs, made once for the module
+
+
+@pytest.fixture
+def store(pristine: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "r"
+    shutil.copytree(pristine, copy)
+    return copy
 
 
 def _reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
