@@ -11,6 +11,7 @@ import pickle
 import subprocess
 import sys
 import tempfile
+import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -191,6 +192,47 @@ def test_check_names_damage_and_repair_moves_it_aside(endpoint: str, bucket: str
     # The run counts as unfinished and runs again.
     assert main([*RUN, "--method", "rs-planner", "--out", uri]) == 0
     assert main(["check", uri]) == 0
+
+
+def test_a_compacted_store_on_s3_is_read_from_its_compact_until_a_file_changes(
+    endpoint: str, bucket: str, capsys, monkeypatch
+) -> None:
+    from mbtrpo.results import check as checking
+    from mbtrpo.results.check import read_verified
+
+    uri = f"s3://{bucket}/r"
+    assert main([*RUN, "--method", "rs-planner", "--out", uri]) == 0
+    assert main(["compact", uri]) == 0
+    assert f"{uri}/_compact: 3 files of 1 runs compacted" in capsys.readouterr().out
+    before = read_verified(uri)
+    read: list[str] = []
+    original = checking._content
+
+    def counted(file, keep=False):  # type: ignore[no-untyped-def]
+        read.append(str(file.path))
+        return original(file, keep)
+
+    monkeypatch.setattr(checking, "_content", counted)
+    for table, frame in read_verified(uri).items():
+        pd.testing.assert_frame_equal(frame, before[table])
+    assert read == []  # three objects of the compact and its index, no run file
+    # A run file rewritten (same size, one byte changed) is read again, and its damage found.
+    # S3's LastModified may have whole seconds only: the rewrite is a second after the write.
+    time.sleep(1.1)
+    curves_key = next(k for k in _keys(endpoint, f"{bucket}/r/curves"))
+    client = _s3(endpoint)
+    with client.open_input_stream(curves_key) as stream:
+        data = bytearray(stream.read())
+    data[len(data) // 2] ^= 0x01
+    with client.open_output_stream(curves_key) as stream:
+        stream.write(bytes(data))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["summary", uri])
+    assert exit_info.value.code == 2
+    assert read == [f"s3://{curves_key}"]
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert f"s3://{curves_key}" in line, line
 
 
 def test_a_half_uploaded_artefact_folder_is_a_leftover(endpoint: str, bucket: str, capsys) -> None:
