@@ -7,6 +7,7 @@ finished runs (``data/readings`` by default): run i is source run ``i mod M`` wi
 (wall seconds, each command in its own process, as a user runs it)
 
 - ``mbtrpo check STORE``, ``mbtrpo summary STORE`` and ``mbtrpo report STORE --out TMP``;
+- ``mbtrpo compact STORE``, then ``summary`` and ``report`` again, reading from the compact;
 - the floor: ``pyarrow.dataset`` reading the three tables whole (hive partitioning, threads),
   in its own process too (Python and pyarrow start-up included, as in the commands);
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -30,6 +32,7 @@ import time
 from pathlib import Path
 
 from mbtrpo.pipeline import cpu_description
+from mbtrpo.results.compact import COMPACT
 
 REPO = Path(__file__).resolve().parent.parent
 FLOOR = """
@@ -92,8 +95,12 @@ def timed(command: list[str], env: dict[str, str]) -> float:
     return seconds
 
 
+COMMANDS = ("check", "summary", "report", "compact", "summary_compacted", "report_compacted")
+
+
 def measure(root: str, env: dict[str, str], with_report: bool) -> dict[str, float]:
-    """Each command's seconds on the store at ``root`` and their ratios to the floor."""
+    """Each command's seconds on the store at ``root`` and their ratios to the floor: first on
+    the files alone, then ``mbtrpo compact`` and the reading commands again on the compact."""
     mbtrpo = [sys.executable, "-m", "mbtrpo"]
     result = {"floor_s": timed([sys.executable, "-c", FLOOR, root], env)}
     result["check_s"] = timed([*mbtrpo, "check", root], env)
@@ -101,10 +108,20 @@ def measure(root: str, env: dict[str, str], with_report: bool) -> dict[str, floa
     if with_report:
         with tempfile.TemporaryDirectory() as report:
             result["report_s"] = timed([*mbtrpo, "report", root, "--out", report], env)
-    for name in ("check", "summary", "report"):
+    result["compact_s"] = timed([*mbtrpo, "compact", root], env)
+    result["summary_compacted_s"] = timed([*mbtrpo, "summary", root], env)
+    with tempfile.TemporaryDirectory() as report:
+        result["report_compacted_s"] = timed([*mbtrpo, "report", root, "--out", report], env)
+    for name in COMMANDS:
         if f"{name}_s" in result:
             result[f"ratio_{name}_over_floor"] = result[f"{name}_s"] / result["floor_s"]
     return result
+
+
+def _cell(row: dict[str, float], name: str) -> str:
+    if f"{name}_s" not in row:
+        return "-"
+    return f"{row[f'{name}_s']:.1f} s ({row[f'ratio_{name}_over_floor']:.1f}×)"
 
 
 def _moto(work: Path) -> tuple[subprocess.Popen[bytes], dict[str, str]]:
@@ -142,8 +159,10 @@ def _moto(work: Path) -> tuple[subprocess.Popen[bytes], dict[str, str]]:
 def upload(local: Path, uri: str, env: dict[str, str]) -> None:
     """Copy the store at ``local`` to ``uri`` (bucket created) with pyarrow's filesystems."""
     code = (
-        "import sys, pyarrow.fs as fs\n"
-        "s3, key = fs.FileSystem.from_uri(sys.argv[2])\n"
+        "import os, sys, pyarrow.fs as fs\n"
+        "s3 = fs.S3FileSystem(endpoint_override=os.environ['AWS_ENDPOINT_URL'],\n"
+        "                     allow_bucket_creation=True)\n"
+        "key = sys.argv[2].removeprefix('s3://')\n"
         "s3.create_dir(key.split('/')[0])\n"
         "fs.copy_files(sys.argv[1], key, destination_filesystem=s3, use_threads=True)\n"
     )
@@ -156,7 +175,10 @@ def main() -> None:
     parser.add_argument("--source", type=Path, default=REPO / "data" / "readings")
     parser.add_argument("--s3", action="store_true", help="also against moto's S3 on loopback")
     parser.add_argument(
-        "--skip-report-above", type=int, default=10**9, help="no report for larger stores"
+        "--skip-report-above",
+        type=int,
+        default=10**9,
+        help="no report of the files alone for larger stores (the compacted one always runs)",
     )
     parser.add_argument(
         "--work", type=Path, help="where the stores are built (default: a temp dir)"
@@ -176,10 +198,12 @@ def main() -> None:
                 started = time.perf_counter()
                 build_store(args.source, size, local)
                 print(f"built {size} runs in {time.perf_counter() - started:.0f} s", flush=True)
+            shutil.rmtree(local / COMPACT, ignore_errors=True)  # the files alone first
             row = {"runs": size, "where": "local"}
             row.update(measure(str(local), env, size <= args.skip_report_above))
             rows.append(row)
             print(json.dumps(row), flush=True)
+            shutil.rmtree(local / COMPACT)  # compacted on S3 itself: its stamps are the objects'
             if server is not None:
                 uri = f"s3://scale/store-{size}"
                 upload(local, uri, s3_env)
@@ -192,20 +216,12 @@ def main() -> None:
             os.killpg(server.pid, 15)
             server.wait(timeout=30)
     print(
-        "| runs | where | check | summary | report | pyarrow.dataset (3 tables) |\n"
-        "|---|---|---|---|---|---|"
+        "| runs | where | check | summary | report | compact | summary, compacted "
+        "| report, compacted | pyarrow.dataset (3 tables) |\n|---|---|---|---|---|---|---|---|---|"
     )
     for row in rows:
-        report = (
-            f"{row['report_s']:.1f} s ({row['ratio_report_over_floor']:.0f}×)"
-            if "report_s" in row
-            else "-"
-        )
-        print(
-            f"| {row['runs']:,} | {row['where']} | {row['check_s']:.1f} s "
-            f"({row['ratio_check_over_floor']:.0f}×) | {row['summary_s']:.1f} s "
-            f"({row['ratio_summary_over_floor']:.0f}×) | {report} | {row['floor_s']:.1f} s |"
-        )
+        cells = " | ".join(_cell(row, name) for name in COMMANDS)
+        print(f"| {row['runs']:,} | {row['where']} | {cells} | {row['floor_s']:.1f} s |")
     print(
         json.dumps(
             {
