@@ -189,3 +189,14 @@ def test_compacting_again_replaces_the_old_tables(store: Path) -> None:
     second = sorted(p.name for p in (store / COMPACT).iterdir())
     assert len(second) == 4 and INDEX in second  # three tables and the index, no old ones
     assert set(first) & set(second) == {INDEX}
+
+
+def test_a_large_store_read_file_by_file_suggests_compact(store: Path, capsys, monkeypatch) -> None:
+    monkeypatch.setattr(checking, "COMPACT_HINT", 6)  # the store's six files count as large
+    assert main(["summary", str(store)]) == 0
+    (note,) = capsys.readouterr().err.strip().splitlines()
+    assert note.startswith(f"note: 6 files of {store} read one by one; `mbtrpo compact {store}`")
+    assert main(["compact", str(store)]) == 0
+    capsys.readouterr()
+    assert main(["summary", str(store)]) == 0
+    assert capsys.readouterr().err == ""  # read from the compact

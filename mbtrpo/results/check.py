@@ -39,6 +39,7 @@ uploaded by a killed run: an artefact folder whose run has no ``runs`` row is a 
 from __future__ import annotations
 
 import json
+import sys
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -220,6 +221,9 @@ def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> s
     return None
 
 
+COMPACT_HINT = 3000
+"""Files read one by one from which a reading command suggests ``mbtrpo compact``."""
+
 READ_THREADS = 8
 """Files read at once: pyarrow and hashlib release the GIL while they read and hash, and on
 object storage each file is a request whose latency the others overlap."""
@@ -257,6 +261,7 @@ def check_store(
     compact = None
     if use_compact and COMPACT not in linked:
         compact = load_for_reading(root, with_rows=tables is not None)
+    unread_files = 0
     for table in TABLES:
         directory = root / table
         if table in linked or not directory.is_dir():
@@ -272,6 +277,7 @@ def check_store(
                 entry = compact.covering(shaped, relative(root, path), stamp)
             listed.append((shaped, stamp, entry))
         unread = [shaped for shaped, _, entry in listed if entry is None]
+        unread_files += len(unread)
         keep = [tables is not None] * len(unread)
         with ThreadPoolExecutor(min(READ_THREADS, max(1, len(unread)))) as pool:
             fresh = iter(list(pool.map(_content, unread, keep)))
@@ -326,6 +332,12 @@ def check_store(
         problems += artifact_leftovers(root, {run_id for (_, _, run_id) in runs})
     if not use_compact and COMPACT not in linked:
         problems += compact_problems(root, read)
+    if use_compact and unread_files >= COMPACT_HINT:
+        print(
+            f"note: {unread_files} files of {root} read one by one; `mbtrpo compact {root}` "
+            "lets later reads take those unchanged from one file per table",
+            file=sys.stderr,
+        )
     if CHECKPOINTS not in linked:
         finished = {key[2] for key, (_, content) in runs.items() if content.status == "ok"}
         problems += [
