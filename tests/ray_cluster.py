@@ -20,6 +20,7 @@ and a token generated into the cluster's temp dir (``RAY_AUTH_TOKEN_PATH``), nev
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import json
 import os
@@ -30,6 +31,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -122,6 +124,31 @@ class RayNode:
         self.process.wait(timeout=30)
 
 
+_LIVE: list[LoopbackCluster] = []
+"""Clusters started and not yet stopped, stopped by :func:`_stop_live_clusters`."""
+
+
+def _stop_live_clusters(signum: int | None = None, frame: object = None) -> None:
+    """Stop every live cluster: at exit, and on SIGTERM (pytest killed from outside, as by a
+    `timeout`, runs no fixture teardown), after which the signal does what it would have."""
+    for cluster in list(_LIVE):
+        cluster.stop()
+    if signum is not None:
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+
+
+_HOOKED: list[bool] = []
+
+
+def _stop_on_termination() -> None:
+    if not _HOOKED:  # the first cluster of this process
+        _HOOKED.append(True)
+        atexit.register(_stop_live_clusters)
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _stop_live_clusters)
+
+
 class LoopbackCluster:
     """A head and more nodes on 127.0.0.1; ``stop`` kills them all and removes their files.
 
@@ -138,6 +165,8 @@ class LoopbackCluster:
         self.gcs_port = free_port()
         self.dashboard_port = free_port()
         self.nodes: list[RayNode] = []
+        _stop_on_termination()
+        _LIVE.append(self)
 
     def env(self, single_machine: bool = False) -> dict[str, str]:
         env = {
@@ -245,3 +274,5 @@ class LoopbackCluster:
         for node in reversed(self.nodes):
             node.kill()
         shutil.rmtree(self.root, ignore_errors=True)
+        if self in _LIVE:
+            _LIVE.remove(self)
