@@ -125,3 +125,26 @@ def test_a_bad_emulator_address_is_named(monkeypatch, value: str) -> None:
     monkeypatch.setenv("STORAGE_EMULATOR_HOST", value)
     with pytest.raises(ResultsError, match="STORAGE_EMULATOR_HOST"):
         Location.of("gs://bucket/x")
+
+
+def test_a_compacted_store_on_gs_is_read_from_its_compact(
+    emulator: str, bucket: str, capsys, monkeypatch
+) -> None:
+    from mbtrpo.results import check as checking
+    from mbtrpo.results.check import read_verified
+
+    uri = f"gs://{bucket}/r"
+    assert main([*RUN, "--method", "rs-planner", "--out", uri]) == 0
+    infos = _gcs(emulator).get_file_info(pafs.FileSelector(f"{bucket}/r/runs", recursive=True))
+    assert all(i.mtime_ns for i in infos if i.type == pafs.FileType.File)  # a stamp to compare
+    assert main(["compact", uri]) == 0
+    assert f"{uri}/_compact: 3 files of 1 runs compacted" in capsys.readouterr().out
+    before = read_verified(uri)
+    read: list[str] = []
+    original = checking._content
+    monkeypatch.setattr(
+        checking, "_content", lambda file, keep=False: read.append(file) or original(file, keep)
+    )
+    for table, frame in read_verified(uri).items():
+        pd.testing.assert_frame_equal(frame, before[table])
+    assert read == []

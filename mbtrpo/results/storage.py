@@ -272,7 +272,8 @@ class Location:
 
     def stamped_files(self) -> list[tuple[Location, Stamp | None]]:
         """Every file below this folder, sorted, each with its :data:`Stamp` as one listing
-        gives it (None for a local symbolic link: what it points at is never vouched for)."""
+        gives it (None for a local symbolic link, whose target is never vouched for, and for
+        an object without a modification time)."""
         if self.local is not None:
             found: list[tuple[Path, Stamp | None]] = []
             for path in self.local.rglob("*"):
@@ -287,12 +288,15 @@ class Location:
             return [(Location(local=path), stamp) for path, stamp in sorted(found)]
         selector = pafs.FileSelector(self.key, recursive=True, allow_not_found=True)
         infos = self.filesystem.get_file_info(selector)
-        listed = sorted(
-            (i.path, (int(i.size), int(i.mtime_ns or 0), 0))
+        stamps: dict[str, Stamp | None] = {
+            i.path: None if i.mtime_ns is None else (int(i.size), int(i.mtime_ns), 0)
             for i in infos
             if i.type == pafs.FileType.File
-        )
-        return [(Location(fs=self.fs, key=key, scheme=self.scheme), stamp) for key, stamp in listed]
+        }  # no modification time: nothing vouches for the file unread
+        return [
+            (Location(fs=self.fs, key=key, scheme=self.scheme), stamps[key])
+            for key in sorted(stamps)
+        ]
 
     def children(self) -> list[Location]:
         """The entries right below this folder, sorted (none if it does not exist)."""
