@@ -2,7 +2,9 @@
 
 Builds synthetic stores of N runs (100 / 1,000 / 10,000 by default) by copying a shipped store's
 finished runs (``data/readings`` by default): run i is source run ``i mod M`` with seed
-``1000 + i``, so its configuration, and hence its run id, is new; its rows are written through
+``1,000,000 + i``, so its configuration, and hence its run id, is new and its own (stores built
+before 2026-12-17's compact rows used ``source seed + 1000 + i``, which repeats an id now and
+then: their "1,000 runs" hold 940); its rows are written through
 :meth:`mbtrpo.results.ResultStore.write_run`, as a sweep writes them. Then, per size, it times
 (wall seconds, each command in its own process, as a user runs it)
 
@@ -62,7 +64,7 @@ def build_store(source: Path, runs: int, out: Path) -> None:
         row = finished.iloc[index % len(finished)].to_dict()
         config = ExperimentConfig.from_stored(str(row["config"]))
         stored = json.loads(str(row["config"]))
-        stored["seed"] = config.seed + 1000 + index
+        stored["seed"] = 1_000_000 + index  # one seed per run: no two runs share an id
         new = ExperimentConfig.from_stored(json.dumps(stored))
         old_id = str(row["run_id"])
         row.update(run_id=new.run_id(), seed=new.seed, config=json.dumps(stored))
