@@ -62,7 +62,6 @@ def build_store(source: Path, runs: int, out: Path) -> None:
     store = ResultStore.open(out)
     for index in range(runs):
         row = finished.iloc[index % len(finished)].to_dict()
-        config = ExperimentConfig.from_stored(str(row["config"]))
         stored = json.loads(str(row["config"]))
         stored["seed"] = 1_000_000 + index  # one seed per run: no two runs share an id
         new = ExperimentConfig.from_stored(json.dumps(stored))
