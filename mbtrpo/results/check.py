@@ -56,6 +56,7 @@ from mbtrpo.results.artifact_check import (
 )
 from mbtrpo.results.compact import (
     COMPACT,
+    Compact,
     CompactEntry,
     compact_problems,
     load_for_reading,
@@ -229,6 +230,35 @@ READ_THREADS = 8
 object storage each file is a request whose latency the others overlap."""
 
 
+Listed = tuple[RunFile, "Stamp | None", "CompactEntry | None", "FileContent | Problem"]
+"""A table file in a run's place: its stamp, the compact's entry vouching for it (None: read
+it), and what it holds."""
+
+
+def _table_files(
+    root: Location, table: str, compact: Compact | None, keep: bool
+) -> tuple[list[Listed], list[Problem]]:
+    """One table's files in listing order, each read (its rows kept if ``keep``) unless the
+    compact vouches for it; and the files that are not in a run's place."""
+    placed: list[tuple[RunFile, Stamp | None, CompactEntry | None]] = []
+    problems: list[Problem] = []
+    for path, stamp in (root / table).stamped_files():
+        shaped = _shape(root, table, path)
+        if isinstance(shaped, Problem):
+            problems.append(shaped)
+            continue
+        entry = None if compact is None else compact.covering(shaped, relative(root, path), stamp)
+        placed.append((shaped, stamp, entry))
+    unread = [shaped for shaped, _, entry in placed if entry is None]
+    with ThreadPoolExecutor(min(READ_THREADS, max(1, len(unread)))) as pool:
+        fresh = iter(list(pool.map(_content, unread, [keep] * len(unread))))
+    listed: list[Listed] = [
+        (shaped, stamp, entry, entry.content() if entry is not None else next(fresh))
+        for shaped, stamp, entry in placed
+    ]
+    return listed, problems
+
+
 def check_store(
     root: str | Path | Location,
     artifact_hashes: bool = True,
@@ -266,24 +296,11 @@ def check_store(
         directory = root / table
         if table in linked or not directory.is_dir():
             continue
-        listed: list[tuple[RunFile, Stamp | None, CompactEntry | None]] = []
-        for path, stamp in directory.stamped_files():
-            shaped = _shape(root, table, path)
-            if isinstance(shaped, Problem):
-                problems.append(shaped)
-                continue
-            entry = None
-            if compact is not None:
-                entry = compact.covering(shaped, relative(root, path), stamp)
-            listed.append((shaped, stamp, entry))
-        unread = [shaped for shaped, _, entry in listed if entry is None]
-        unread_files += len(unread)
-        keep = [tables is not None] * len(unread)
-        with ThreadPoolExecutor(min(READ_THREADS, max(1, len(unread)))) as pool:
-            fresh = iter(list(pool.map(_content, unread, keep)))
-        for shaped, stamp, entry in listed:
+        listed, shape_problems = _table_files(root, table, compact, keep=tables is not None)
+        problems += shape_problems
+        unread_files += sum(entry is None for _, _, entry, _ in listed)
+        for shaped, stamp, entry, content in listed:
             placed[table].add((shaped.task, shaped.method, shaped.run_id))
-            content = entry.content() if entry is not None else next(fresh)
             if isinstance(content, Problem):
                 problems.append(content)
                 continue
