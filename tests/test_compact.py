@@ -5,6 +5,7 @@ The damage cases of `mbtrpo check` on a compacted store are in tests/test_store_
 damage made after `mbtrpo compact`) and tests/test_store_damage.py (every 31st byte flipped)."""
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import pytest
 from mbtrpo.cli import main
 from mbtrpo.results import check as checking
 from mbtrpo.results.check import read_verified
-from mbtrpo.results.compact import COMPACT, INDEX
+from mbtrpo.results.compact import COMPACT, INDEX, files_digest
 from mbtrpo.results.store import ResultStore
 from tests import test_store_check
 from tests.test_store_check import RUN, _files
@@ -200,3 +201,136 @@ def test_a_large_store_read_file_by_file_suggests_compact(store: Path, capsys, m
     capsys.readouterr()
     assert main(["summary", str(store)]) == 0
     assert capsys.readouterr().err == ""  # read from the compact
+
+
+def _rewritten_index(folder: Path, change) -> None:  # type: ignore[no-untyped-def]
+    """The index with ``change`` made to its files, and their digest made to match (a crafted
+    index, or one a bug wrote: its digest cannot be what tells)."""
+    index = json.loads((folder / INDEX).read_text())
+    change(index["files"])
+    index["files_sha256"] = files_digest(index["files"])
+    (folder / INDEX).write_text(json.dumps(index))
+
+
+def _runs_facts(files, facts) -> None:  # type: ignore[no-untyped-def]
+    files["runs"][0][-1] = facts
+
+
+def _swap_first_two_episodes_files_rows(files) -> None:  # type: ignore[no-untyped-def]
+    """Each file's (first row, rows) given to the other: the ranges still tile the table."""
+    one, two = files["episodes"][0], files["episodes"][1]
+    one[7:9], two[7:9] = two[7:9], one[7:9]
+
+
+CRAFTED = {
+    "a seal that is a number": (
+        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": {"curves": 5}}),
+        "runs file 0 is not of the index's form",
+    ),
+    "seals that are a list": (
+        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": [1]}),
+        "runs file 0 is not of the index's form",
+    ),
+    "facts that are pairs": (
+        lambda f: _runs_facts(f, [["status", "ok"]]),
+        "runs file 0 is not of the index's form",
+    ),
+    "a negative first row": (
+        lambda f: f["curves"][0].__setitem__(7, -1),
+        "curves file 0 is not of the index's form",
+    ),
+    "one row too many": (lambda f: f["curves"][0].__setitem__(8, f["curves"][0][8] + 1), "rows"),
+    "two files' rows swapped": (
+        _swap_first_two_episodes_files_rows,
+        "its episodes rows are not of the runs it names",
+    ),
+}
+
+
+@pytest.mark.parametrize("craft", list(CRAFTED))
+def test_an_index_that_misstates_its_files_is_named_and_not_used(
+    craft: str, store: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    assert main(["compact", str(store)]) == 0
+    expected = _uncompacted(store, tmp_path)
+    change, said = CRAFTED[craft]
+    _rewritten_index(store / COMPACT, change)
+    capsys.readouterr()
+    read = _reads(monkeypatch)
+    _same_frames(read_verified(store), expected)
+    assert len(read) == 6
+    (warning,) = capsys.readouterr().err.strip().splitlines()
+    assert said in warning, warning
+    monkeypatch.undo()
+    assert main(["check", str(store)]) == 0
+    assert f"leftover: {store / COMPACT}: a damaged compact" in capsys.readouterr().out
+
+
+def test_an_index_that_is_a_symbolic_link_is_never_read(
+    store: Path, tmp_path: Path, capsys
+) -> None:
+    assert main(["compact", str(store)]) == 0
+    index = store / COMPACT / INDEX
+    outside = tmp_path / "index-elsewhere.json"
+    shutil.move(index, outside)
+    index.symlink_to(outside)
+    capsys.readouterr()
+    assert main(["summary", str(store)]) == 0
+    assert "is not a regular file (a symbolic link?)" in capsys.readouterr().err
+    assert main(["check", str(store)]) == 0
+    assert f"leftover: {store / COMPACT}: a damaged compact" in capsys.readouterr().out
+
+
+def test_a_file_edited_in_place_with_its_time_set_back_is_read_again(store: Path, capsys) -> None:
+    # Same size, same inode, same modification time: only the inode change time tells.
+    assert main(["compact", str(store)]) == 0
+    curves = _files(store, "curves")[0]
+    before = curves.stat()
+    with curves.open("r+b") as file:
+        file.seek(before.st_size // 2)
+        byte = file.read(1)
+        file.seek(before.st_size // 2)
+        file.write(bytes([byte[0] ^ 0x01]))
+    os.utime(curves, ns=(before.st_atime_ns, before.st_mtime_ns))
+    after = curves.stat()
+    assert (after.st_size, after.st_mtime_ns, after.st_ino) == (
+        before.st_size, before.st_mtime_ns, before.st_ino,
+    )  # fmt: skip
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["summary", str(store)])
+    assert exit_info.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert str(curves) in line, line
+
+
+def test_a_compact_whose_index_cannot_be_written_leaves_nothing_behind(
+    store: Path, capsys, monkeypatch
+) -> None:
+    from mbtrpo.results.storage import Location
+
+    original = Location.write_bytes
+
+    def full(self: Location, data: bytes) -> None:
+        if self.name == INDEX:
+            raise OSError(28, "No space left on device")
+        original(self, data)
+
+    monkeypatch.setattr(Location, "write_bytes", full)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compact", str(store)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "No space left on device" in err[1], err  # after "reading ..."
+    assert not any((store / COMPACT).iterdir()) if (store / COMPACT).exists() else True
+
+
+def test_a_file_in_the_compact_its_index_does_not_name_is_a_leftover(store: Path, capsys) -> None:
+    assert main(["compact", str(store)]) == 0
+    stray = store / COMPACT / "curves-0123456789abcdef.parquet"
+    stray.write_bytes(b"PAR1")
+    capsys.readouterr()
+    assert main(["check", str(store)]) == 0
+    assert f"leftover: {stray}: not a file of the compact's index" in capsys.readouterr().out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert not stray.exists() and (store / COMPACT / INDEX).exists()

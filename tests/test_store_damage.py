@@ -102,8 +102,13 @@ def _read_by_commands(root: Path) -> dict[str, pd.DataFrame] | None:
 
 @pytest.mark.parametrize(
     ("stride", "compacted"),
-    [pytest.param(1, False, marks=pytest.mark.slow), (31, False), (31, True)],
-    ids=["every-byte", "every-31st", "every-31st-compacted"],
+    [
+        pytest.param(1, False, marks=pytest.mark.slow),
+        pytest.param(1, True, marks=pytest.mark.slow),
+        (31, False),
+        (31, True),
+    ],
+    ids=["every-byte", "every-byte-compacted", "every-31st", "every-31st-compacted"],
 )
 def test_no_changed_byte_of_a_store_is_taken_with_changed_values(
     tmp_path: Path, stride: int, compacted: bool
@@ -117,9 +122,15 @@ def test_no_changed_byte_of_a_store_is_taken_with_changed_values(
     files = [root / "_mbtrpo.json", *(_file(root, table) for table in TABLES)]
     strides = dict.fromkeys(files, stride)
     if compacted:
+        # Two runs, so that a row range of the index can point into another run's rows.
+        config = json.dumps({"task": "pothole", "method": "rs-planner", "seed": 1})
+        curves = [*CURVES, CURVES[0] | {"step": 2}]
+        store.write_run(_row(run_id="fedcba9876543210", seed=1, config=config), curves, EPISODES)
         assert main(["compact", str(root)]) == 0
-        # The compact's files are hashed whole, so every byte is alike: fewer of them flipped.
-        strides |= dict.fromkeys(sorted((root / COMPACT).iterdir()), stride * 4)
+        # The compacted tables are hashed whole, so every byte is alike: fewer flipped; the
+        # index's numbers (row ranges, stamps) are flipped at a quarter of the stride.
+        strides |= dict.fromkeys(sorted((root / COMPACT).glob("*.parquet")), stride * 4)
+        strides[root / COMPACT / "index.json"] = max(1, stride // 4)
         verified = read_verified(root)
     taken = []
     for path, every in strides.items():

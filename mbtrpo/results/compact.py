@@ -30,19 +30,24 @@ writes it again). ``_compact`` begins with an underscore, which every Parquet da
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
+import stat
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mbtrpo.errors import error_line
-from mbtrpo.results.kept import KeptRows, frame_schema
-from mbtrpo.results.problems import FileContent, Problem, RunFile
-from mbtrpo.results.schema import TABLES, file_digest
+from mbtrpo.results.kept import KeptFile, KeptRows, frame_schema
+from mbtrpo.results.problems import RUN_ID, FileContent, Problem, RunFile
+from mbtrpo.results.schema import SEALED_TABLES, TABLES, file_digest
 from mbtrpo.results.storage import Location, Stamp
 
 COMPACT = "_compact"
@@ -50,37 +55,48 @@ COMPACT = "_compact"
 INDEX = "index.json"
 FORMAT = "mbtrpo-compact"
 VERSION = 1
+HEX = frozenset("0123456789abcdef")
 
 
 class CompactError(Exception):
     """A compact that cannot be used: unreadable, of another format, or not as written."""
 
 
+ENTRY_FIELDS = (
+    "path", "bytes", "modified_ns", "changed_ns", "inode",
+    "sealed_bytes", "sealed_sha256", "first", "rows", "facts",
+)  # fmt: skip
+"""The fields of one covered file in the index, in order (a list each, to keep it small)."""
+
+
 @dataclass(frozen=True)
 class CompactEntry:
     """One run file as compacted."""
 
+    table: str
+    task: str
+    method: str
+    run_id: str
     stamp: Stamp
     sealed: tuple[int, str]
     """The file's own size and SHA-256."""
     first: int
     """Index of its first row in its table's compacted rows."""
     rows: int
-    facts: dict[str, Any]
-    """runs: the row's ``status``, ``folder``, ``manifest`` and ``seals`` (see FileContent)."""
+    status: str = ""
+    folder: str | None = None
+    manifest: str | None = None
+    seals: tuple[tuple[str, int | None, str], ...] = ()
+    """runs: what the store-wide checks need of the row (see :class:`FileContent`)."""
 
     def content(self) -> FileContent:
         """What the check would have found in the file (its rows aside)."""
-        seals = {
-            table: (None if size is None else int(size), str(digest))
-            for table, (size, digest) in self.facts.get("seals", {}).items()
-        }
         return FileContent(
             sealed=self.sealed,
-            status=str(self.facts.get("status", "")),
-            folder=self.facts.get("folder"),
-            manifest=self.facts.get("manifest"),
-            seals=seals,
+            status=self.status,
+            folder=self.folder,
+            manifest=self.manifest,
+            seals={table: (size, digest) for table, size, digest in self.seals},
         )
 
 
@@ -93,13 +109,13 @@ class Compact:
     """Per table, each covered file's path relative to the store, and its entry."""
     rows: dict[str, pa.Table]
     """Per table, the compacted rows (empty when loaded without them)."""
+    names: set[str]
+    """The files of the compact the index names (itself included)."""
 
     def covering(self, file: RunFile, relative: str, stamp: Stamp | None) -> CompactEntry | None:
         """The entry that vouches for ``file`` as listed now, if the compact has one."""
         entry = self.entries[file.table].get(relative)
         if entry is None or stamp is None or entry.stamp != stamp:
-            return None
-        if self.rows and file.table not in self.rows:
             return None
         return entry
 
@@ -109,51 +125,154 @@ def relative(root: Location, path: Location) -> str:
     return "/".join(path.parts_below(root))
 
 
+def files_digest(files: Any) -> str:
+    """SHA-256 of the index's ``files`` as written (canonical JSON): a changed byte of the
+    index's account of the files is found, not trusted."""
+    text = json.dumps(files, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def load_compact(root: Location, with_rows: bool) -> Compact | None:
     """The compact of the store at ``root`` (None: it has none); :class:`CompactError` when
     it is damaged. ``with_rows``: also read the compacted tables, each checked against the
-    index's size and SHA-256 and against its frame schema."""
+    index's size and SHA-256, its frame schema, and the index's account of which rows are
+    which file's (every row one covered file's, in order, of the run its path names)."""
     folder = root / COMPACT
     index_file = folder / INDEX
-    if not index_file.is_file():
+    if not index_file.exists() and not _is_link(index_file):
         return None
     try:
-        index = json.loads(index_file.read_bytes())
-        if index.get("format") != FORMAT or index.get("version") != VERSION:
+        index = json.loads(_regular(index_file).read_bytes())
+        if not isinstance(index, dict) or index.get("format") != FORMAT:
+            raise CompactError(f"{INDEX} is not of format {FORMAT}")
+        if index.get("version") != VERSION:
             raise CompactError(f"{INDEX} is not of format {FORMAT} version {VERSION}")
-        entries = {table: _entries(index["files"][table]) for table in TABLES}
+        if files_digest(index["files"]) != index["files_sha256"]:
+            raise CompactError(f"{INDEX} is not as written (its files' SHA-256 differs)")
+        entries = {table: _entries(table, index["files"][table]) for table in TABLES}
+        names = {INDEX, *(str(index["tables"][table]["file"]) for table in TABLES)}
         rows = {}
         if with_rows:
             for table in TABLES:
                 rows[table] = _rows(folder, table, index["tables"][table])
+                _check_rows(table, rows[table], entries[table].values())
     except CompactError:
         raise
     except Exception as error:  # a damaged index: any failure to parse it
         raise CompactError(f"{INDEX} unreadable ({error_line(error, limit=100)})") from None
-    return Compact(folder, entries, rows)
+    return Compact(folder, entries, rows, names)
 
 
-def _entries(listed: list[list[Any]]) -> dict[str, CompactEntry]:
+def _is_link(location: Location) -> bool:
+    return location.local is not None and location.local.is_symlink()
+
+
+def _regular(location: Location) -> Location:
+    """``location`` if it is a regular file (a link, a FIFO or a device is never read)."""
+    if location.local is not None and not stat.S_ISREG(location.local.lstat().st_mode):
+        raise CompactError(f"{location.name} is not a regular file (a symbolic link?)")
+    return location
+
+
+def _entries(table: str, listed: Any) -> dict[str, CompactEntry]:
+    """The index's covered files of ``table``, each checked for the index's form."""
+    if not isinstance(listed, list):
+        raise CompactError(f"{INDEX}: the {table} files are not a list")
     entries = {}
-    for path, size, modified, changed, sealed_size, sealed_sha, first, rows, facts in listed:
-        stamp = (int(size), int(modified), int(changed))
-        entries[str(path)] = CompactEntry(
-            stamp, (int(sealed_size), str(sealed_sha)), int(first), int(rows), dict(facts)
-        )
+    for number, item in enumerate(listed):
+        entry = _entry(table, item)
+        if entry is None:
+            raise CompactError(f"{INDEX}: {table} file {number} is not of the index's form")
+        entries[str(item[0])] = entry
     return entries
+
+
+def _entry(table: str, item: Any) -> CompactEntry | None:
+    """One covered file of the index, or None where any field is not of its form."""
+    if not isinstance(item, list) or len(item) != len(ENTRY_FIELDS):
+        return None
+    path, *numbers, sealed_sha, first, rows, facts = item
+    counts = [*numbers, first, rows]
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):
+        return None
+    parts = path.split("/") if isinstance(path, str) else []
+    if len(parts) != 4 or parts[0] != table or not _is_digest(sealed_sha):
+        return None
+    task, method, name = parts[1:]
+    run_id = name.removesuffix(".parquet")
+    if not (task.startswith("task=") and method.startswith("method=") and RUN_ID.fullmatch(run_id)):
+        return None
+    size, modified, changed, inode, sealed_size = numbers
+    entry = CompactEntry(
+        table, task.removeprefix("task="), method.removeprefix("method="), run_id,
+        (size, modified, changed, inode), (sealed_size, sealed_sha), first, rows,
+    )  # fmt: skip
+    if table != "runs":
+        return entry if facts == {} else None
+    return _with_facts(entry, facts)
+
+
+def _with_facts(entry: CompactEntry, facts: Any) -> CompactEntry | None:
+    """A runs file's entry with the facts of its row, or None where they are not of form."""
+    if not isinstance(facts, dict) or set(facts) != {"status", "folder", "manifest", "seals"}:
+        return None
+    status, folder, manifest, seals = (facts[k] for k in ("status", "folder", "manifest", "seals"))
+    if status not in ("ok", "failed") or not all(
+        value is None or isinstance(value, str) for value in (folder, manifest)
+    ):
+        return None
+    if not isinstance(seals, dict) or not set(seals) <= set(SEALED_TABLES):
+        return None
+    sealed = []
+    for name, seal in seals.items():
+        if not isinstance(seal, list) or len(seal) != 2 or not _is_digest(seal[1]):
+            return None
+        if not (seal[0] is None or (isinstance(seal[0], int) and not isinstance(seal[0], bool))):
+            return None
+        sealed.append((name, seal[0], seal[1]))
+    return dataclasses.replace(
+        entry, status=status, folder=folder, manifest=manifest, seals=tuple(sealed)
+    )
+
+
+def _is_digest(value: Any) -> bool:
+    return isinstance(value, str) and len(value) == 64 and all(c in HEX for c in value)
 
 
 def _rows(folder: Location, table: str, described: dict[str, Any]) -> pa.Table:
     name = str(described["file"])
-    if "/" in name or not name.startswith(f"{table}-"):
+    if "/" in name or not name.startswith(f"{table}-") or not name.endswith(".parquet"):
         raise CompactError(f"{INDEX} names {name[:60]!r} for {table}")
-    data = (folder / name).read_bytes()
+    data = _regular(folder / name).read_bytes()
     if file_digest(data) != (described["bytes"], described["sha256"]):
         raise CompactError(f"{name} is not as written (its size or SHA-256 differs)")
     rows = pq.read_table(pa.BufferReader(data))
     if rows.schema.remove_metadata() != frame_schema(table):
         raise CompactError(f"{name} is not of the {table} schema")
     return rows
+
+
+def _check_rows(table: str, rows: pa.Table, entries: Iterable[CompactEntry]) -> None:
+    """Every compacted row is one covered file's, in the index's order, of its own run: the
+    entries' row ranges tile the table, and its run_id, task and method columns say the same."""
+    ordered = sorted(entries, key=lambda entry: entry.first)
+    position = 0
+    for entry in ordered:
+        if entry.first != position:
+            raise CompactError(f"{INDEX}: the {table} rows of {entry.run_id} are misplaced")
+        position += entry.rows
+    if position != rows.num_rows:
+        raise CompactError(f"{INDEX}: accounts for {position} {table} rows of {rows.num_rows}")
+    counts = np.array([entry.rows for entry in ordered], dtype=np.int64)
+    which = pa.array(np.repeat(np.arange(len(ordered)), counts))
+    for column, values in (
+        ("run_id", [entry.run_id for entry in ordered]),
+        ("task", [entry.task for entry in ordered]),
+        ("method", [entry.method for entry in ordered]),
+    ):
+        expected = pa.array(values, pa.string()).take(which)
+        if not rows.column(column).combine_chunks().equals(expected):
+            raise CompactError(f"{INDEX}: its {table} rows are not of the runs it names")
 
 
 def load_for_reading(root: Location, with_rows: bool) -> Compact | None:
@@ -174,12 +293,10 @@ def write_compact(root: Location, kept: KeptRows) -> tuple[int, int]:
     """Write ``kept`` (a whole check's reading of a sound store) as the store's compact;
     returns ``(files covered, bytes written)``. The tables go under new names and the index
     last, so that a reader sees the old compact or the new one, never a mix; the old tables
-    are deleted after."""
+    are deleted after, and if any write fails the new ones are (nothing half-written stays)."""
     folder = root / COMPACT
     before = folder.files() if folder.is_dir() else []
     described: dict[str, dict[str, Any]] = {}
-    files: dict[str, list[list[Any]]] = {}
-    written = 0
     new: list[Location] = []
     try:
         for table in TABLES:
@@ -190,40 +307,45 @@ def write_compact(root: Location, kept: KeptRows) -> tuple[int, int]:
             name = f"{table}-{digest[:16]}.parquet"
             new.append(folder / name)
             new[-1].write_bytes(data)
-            written += size
             described[table] = {"file": name, "bytes": size, "sha256": digest}
-    except BaseException:  # nothing half-written left behind: the old compact stays whole
+        files = {table: _listed(root, kept.files[table]) for table in TABLES}
+        index = {
+            "format": FORMAT,
+            "version": VERSION,
+            "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
+            "tables": described,
+            "files": files,
+            "files_sha256": files_digest(files),
+        }
+        data = json.dumps(index, separators=(",", ":")).encode()
+        (folder / INDEX).write_bytes(data)
+    except BaseException:
         for location in new:
             if location not in before:
                 location.delete()
         raise
-    for table in TABLES:
-        files[table] = [
-            [
-                relative(root, item.file.path),
-                *item.stamp,
-                *item.content.sealed,
-                item.first,
-                item.rows,
-                _facts(item.content) if table == "runs" else {},
-            ]
-            for item in kept.files[table]
-            if item.stamp is not None
-        ]
-    index = {
-        "format": FORMAT,
-        "version": VERSION,
-        "written_at": datetime.now(UTC).isoformat(timespec="seconds"),
-        "tables": described,
-        "files": files,
-    }
-    data = json.dumps(index, separators=(",", ":")).encode()
-    (folder / INDEX).write_bytes(data)
     kept_names = {entry["file"] for entry in described.values()} | {INDEX}
     for old in before:
         if old.name not in kept_names:
             old.delete()
-    return sum(len(listed) for listed in files.values()), written + len(data)
+    covered = sum(len(listed) for listed in files.values())
+    return covered, sum(entry["bytes"] for entry in described.values()) + len(data)
+
+
+def _listed(root: Location, kept: list[KeptFile]) -> list[list[Any]]:
+    """The index's entries (:data:`ENTRY_FIELDS`) of one table's kept files with a stamp."""
+    return [
+        [
+            relative(root, item.file.path),
+            *item.stamp,
+            *item.content.sealed,
+            item.first,
+            item.rows,
+            _facts(item.content) if item.file.table == "runs" else {},
+        ]
+        for item in kept
+        if item.stamp is not None
+    ]
 
 
 def _facts(content: FileContent) -> dict[str, Any]:
@@ -239,8 +361,9 @@ def compact_problems(
     root: Location, read: dict[str, tuple[Stamp | None, tuple[int, str]]]
 ) -> list[Problem]:
     """``mbtrpo check``'s word on the compact, from a reading of every file (``read``: each
-    readable run file's path below the store, stamp and own size and SHA-256): a leftover when
-    it is damaged, or covers a file that has changed or gone since it was written."""
+    readable run file's path below the store, stamp and own size and SHA-256): leftovers when
+    it is damaged, covers a file that has changed or gone since it was written, or holds files
+    its index does not name (tables of an unfinished write)."""
     folder = root / COMPACT
     if not folder.exists():
         return []
@@ -251,12 +374,18 @@ def compact_problems(
                         "again", damage=False)]  # fmt: skip
     if compact is None:
         return [Problem(folder, f"a compact without its {INDEX} (an unfinished write)", False)]
+    problems = [
+        Problem(path, "not a file of the compact's index (an unfinished write?)", False)
+        for path in folder.files()
+        if path.name not in compact.names
+    ]
     changed = sum(
         read.get(path) != (entry.stamp, entry.sealed)
         for entries in compact.entries.values()
         for path, entry in entries.items()
     )
-    if not changed:
-        return []
-    what = f"a stale compact: {changed} of the files it covers changed or gone since it was "
-    return [Problem(folder, what + "written (`mbtrpo compact` writes it again)", damage=False)]
+    if changed:
+        what = f"a stale compact: {changed} of the files it covers changed or gone since it "
+        problems.append(Problem(folder, what + "was written (`mbtrpo compact` writes it again)",
+                                damage=False))  # fmt: skip
+    return problems

@@ -46,7 +46,8 @@ class KeptFile:
 
     file: RunFile
     stamp: Stamp | None
-    """What the listing said of it before it was read (None: a symbolic link's)."""
+    """What the listing said of it before it was read (None: a symbolic link, or an object
+    listed without a modification time; never taken from a compact)."""
     content: FileContent
     """What it holds that the store-wide checks need (its rows not kept here)."""
     first: int
@@ -87,11 +88,14 @@ class KeptRows:
     ) -> None:
         """A file taken from a compacted table: rows ``first:first + rows`` of ``source``."""
         open_slice = self._open[file.table]
-        if open_slice is not None and open_slice[0] is source and sum(open_slice[1:]) == first:
-            self._open[file.table] = (source, open_slice[1], open_slice[2] + rows)
-        else:
-            self._close(file.table)
-            self._open[file.table] = (source, first, rows)
+        if open_slice is not None and open_slice[0] is source:
+            _, start, count = open_slice
+            if start + count == first:  # right after the slice: it grows
+                self._open[file.table] = (source, start, count + rows)
+                self._note(file, stamp, content, rows)
+                return
+        self._close(file.table)
+        self._open[file.table] = (source, first, rows)
         self._note(file, stamp, content, rows)
 
     def table(self, table: str) -> pa.Table:

@@ -49,12 +49,18 @@ SCHEMES = ("s3", "gs", "gcs")
 """Tries per S3 request: a bad endpoint fails in seconds, not after minutes of retries."""
 PROBE_PREFIX = ".mbtrpo-probe-"
 """Name of the probe objects of :func:`probe` (hidden: readers skip them)."""
-Stamp = tuple[int, int, int]
-"""What a listing says of a file without reading it: ``(bytes, modified ns, changed ns)``;
-locally ``st_size``, ``st_mtime_ns`` and ``st_ctime_ns`` (the inode change time, which every
-rewrite or rename sets and no tool can set back), on object storage the size and the last
-modified time (the third is 0). A file whose stamp is unchanged is the file that was read
-(:mod:`mbtrpo.results.compact`)."""
+Stamp = tuple[int, int, int, int]
+"""What a listing says of a file without reading it: ``(bytes, modified ns, changed ns,
+inode)``; locally ``st_size``, ``st_mtime_ns``, ``st_ctime_ns`` (the inode change time, which
+every rewrite or rename sets and no tool can set back) and ``st_ino`` (a file replaced by
+rename is a new inode); on object storage the size and the last-modified time (the others 0).
+A file whose stamp is unchanged is the file that was read (:mod:`mbtrpo.results.compact`)."""
+
+
+def _stamp(status: os.stat_result) -> Stamp:
+    return (status.st_size, status.st_mtime_ns, status.st_ctime_ns, status.st_ino)
+
+
 MAX_KEY_LENGTH = 900
 """Longest store prefix on object storage: a run's keys add about 120 characters (limit 1024)."""
 
@@ -284,12 +290,12 @@ class Location:
                 if stat.S_ISLNK(status.st_mode):
                     found.append((path, None))
                 elif stat.S_ISREG(status.st_mode):
-                    found.append((path, (status.st_size, status.st_mtime_ns, status.st_ctime_ns)))
+                    found.append((path, _stamp(status)))
             return [(Location(local=path), stamp) for path, stamp in sorted(found)]
         selector = pafs.FileSelector(self.key, recursive=True, allow_not_found=True)
         infos = self.filesystem.get_file_info(selector)
         stamps: dict[str, Stamp | None] = {
-            i.path: None if i.mtime_ns is None else (int(i.size), int(i.mtime_ns), 0)
+            i.path: None if i.mtime_ns is None else (int(i.size), int(i.mtime_ns), 0, 0)
             for i in infos
             if i.type == pafs.FileType.File
         }  # no modification time: nothing vouches for the file unread
