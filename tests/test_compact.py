@@ -138,6 +138,54 @@ COMPACT_DAMAGES = {
 }
 
 
+def _rewritten_index(folder: Path, change) -> None:  # type: ignore[no-untyped-def]
+    """The index with ``change`` made to its files, and their digest made to match (a crafted
+    index, or one a bug wrote: its digest cannot be what tells)."""
+    index = json.loads((folder / INDEX).read_text())
+    change(index["files"])
+    index["files_sha256"] = files_digest(index["files"])
+    (folder / INDEX).write_text(json.dumps(index))
+
+
+def _runs_facts(files, facts) -> None:  # type: ignore[no-untyped-def]
+    files["runs"][0][-1] = facts
+
+
+def _swap_first_two_episodes_files_rows(files) -> None:  # type: ignore[no-untyped-def]
+    """Each file's (first row, rows) given to the other: the ranges still tile the table."""
+    one, two = files["episodes"][0], files["episodes"][1]
+    one[7:9], two[7:9] = two[7:9], one[7:9]
+
+
+CRAFTED = {
+    "a seal that is a number": (
+        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": {"curves": 5}}),
+        "runs file 0 is not of the index's form",
+    ),
+    "seals that are a list": (
+        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": [1]}),
+        "runs file 0 is not of the index's form",
+    ),
+    "facts that are pairs": (
+        lambda f: _runs_facts(f, [["status", "ok"]]),
+        "runs file 0 is not of the index's form",
+    ),
+    "a negative first row": (
+        lambda f: f["curves"][0].__setitem__(7, -1),
+        "curves file 0 is not of the index's form",
+    ),
+    "one row too many": (lambda f: f["curves"][0].__setitem__(8, f["curves"][0][8] + 1), "rows"),
+    "two files' rows swapped": (
+        _swap_first_two_episodes_files_rows,
+        "its episodes rows are not of the runs it names",
+    ),
+}
+COMPACT_DAMAGES |= {
+    f"crafted: {name}": (lambda folder, change=change: _rewritten_index(folder, change), said)
+    for name, (change, said) in CRAFTED.items()
+}
+
+
 @pytest.mark.parametrize("damage", list(COMPACT_DAMAGES))
 def test_a_damaged_compact_is_named_not_used_and_moved_aside(
     damage: str, store: Path, tmp_path: Path, capsys, monkeypatch
@@ -201,69 +249,6 @@ def test_a_large_store_read_file_by_file_suggests_compact(store: Path, capsys, m
     capsys.readouterr()
     assert main(["summary", str(store)]) == 0
     assert capsys.readouterr().err == ""  # read from the compact
-
-
-def _rewritten_index(folder: Path, change) -> None:  # type: ignore[no-untyped-def]
-    """The index with ``change`` made to its files, and their digest made to match (a crafted
-    index, or one a bug wrote: its digest cannot be what tells)."""
-    index = json.loads((folder / INDEX).read_text())
-    change(index["files"])
-    index["files_sha256"] = files_digest(index["files"])
-    (folder / INDEX).write_text(json.dumps(index))
-
-
-def _runs_facts(files, facts) -> None:  # type: ignore[no-untyped-def]
-    files["runs"][0][-1] = facts
-
-
-def _swap_first_two_episodes_files_rows(files) -> None:  # type: ignore[no-untyped-def]
-    """Each file's (first row, rows) given to the other: the ranges still tile the table."""
-    one, two = files["episodes"][0], files["episodes"][1]
-    one[7:9], two[7:9] = two[7:9], one[7:9]
-
-
-CRAFTED = {
-    "a seal that is a number": (
-        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": {"curves": 5}}),
-        "runs file 0 is not of the index's form",
-    ),
-    "seals that are a list": (
-        lambda f: _runs_facts(f, f["runs"][0][-1] | {"seals": [1]}),
-        "runs file 0 is not of the index's form",
-    ),
-    "facts that are pairs": (
-        lambda f: _runs_facts(f, [["status", "ok"]]),
-        "runs file 0 is not of the index's form",
-    ),
-    "a negative first row": (
-        lambda f: f["curves"][0].__setitem__(7, -1),
-        "curves file 0 is not of the index's form",
-    ),
-    "one row too many": (lambda f: f["curves"][0].__setitem__(8, f["curves"][0][8] + 1), "rows"),
-    "two files' rows swapped": (
-        _swap_first_two_episodes_files_rows,
-        "its episodes rows are not of the runs it names",
-    ),
-}
-
-
-@pytest.mark.parametrize("craft", list(CRAFTED))
-def test_an_index_that_misstates_its_files_is_named_and_not_used(
-    craft: str, store: Path, tmp_path: Path, capsys, monkeypatch
-) -> None:
-    assert main(["compact", str(store)]) == 0
-    expected = _uncompacted(store, tmp_path)
-    change, said = CRAFTED[craft]
-    _rewritten_index(store / COMPACT, change)
-    capsys.readouterr()
-    read = _reads(monkeypatch)
-    _same_frames(read_verified(store), expected)
-    assert len(read) == 6
-    (warning,) = capsys.readouterr().err.strip().splitlines()
-    assert said in warning, warning
-    monkeypatch.undo()
-    assert main(["check", str(store)]) == 0
-    assert f"leftover: {store / COMPACT}: a damaged compact" in capsys.readouterr().out
 
 
 def test_an_index_that_is_a_symbolic_link_is_never_read(
