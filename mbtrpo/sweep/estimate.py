@@ -1,18 +1,28 @@
 """How long a sweep will take, before it starts: ``mbtrpo sweep FILE --dry-run``.
 
-A run's CPU time is modelled as ``planner steps × s_planner + learner steps × s_learner``: the
-teacher's real steps (random pretraining samples counted with them, fine-tuning included in the
-rate) and TRPO's steps. The rates per (task, planner kind) and per task come from the finished
-runs in the store when it has some (total wall time over total steps of the runs of that kind
-alone: teacher-only runs for the planner rate, ``trpo`` runs for the learner rate), else from
-the defaults below, measured on this project's 2-core machine (one thread per run, README). The
-estimate is rough — constants such as K, H or the model width change the rate — and says where
-each rate came from.
+A run is estimated from the store's finished runs (status ``ok``), most specific first:
+
+1. **the same settings** (every setting but the seed and the experiment's name): the mean wall
+   time of those runs. This is what a resumed or extended sweep (more seeds of a reading) meets,
+   and the only level that sees how settings interact, such as fresh re-planning under the timed
+   reward, which costs many times what either switch costs alone;
+2. otherwise ``planner steps × s_planner + learner steps × s_learner``: the teacher's real
+   steps (random pretraining samples counted with them, fine-tuning included in the rate) and
+   TRPO's steps. Each rate is the total wall time over the total steps of runs of that kind
+   alone (teacher-only runs for the planner rate, ``trpo`` runs for the learner rate), taken
+   from the runs whose settings that stage reads are the same (task, task options, the model,
+   the planner's constants, the teacher's other settings; or the learner's settings) where there
+   are any, else from every run of that kind and task, labelled as other settings;
+3. otherwise the defaults below, measured on this project's 2-core machine (one thread per run).
+
+Wall times are what the runs took where they ran, loaded or not, so an estimate is rough and says
+where each figure came from.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from typing import Any
 
 import pandas as pd
@@ -30,6 +40,9 @@ DEFAULT_PLANNER_SECONDS: dict[tuple[str, PlannerKind], float] = {
 DEFAULT_LEARNER_SECONDS: dict[str, float] = {"pothole": 0.00067, "halfcheetah": 0.00084}
 """Seconds per TRPO step (evaluation included)."""
 FALLBACK_PLANNER_SECONDS, FALLBACK_LEARNER_SECONDS = 0.04, 0.001
+
+_TEACHER_BUDGET = ("epochs", "steps_per_epoch", "pretrain_samples")
+"""Teacher settings that set how many steps a run takes, not what one step costs."""
 
 
 def planner_steps(config: ExperimentConfig, task_pretrain_samples: int) -> int:
@@ -49,67 +62,152 @@ def learner_steps(config: ExperimentConfig) -> int:
     return -(-config.learner.timesteps // rollout) * rollout
 
 
-@dataclass(frozen=True)
-class Rates:
-    planner: dict[tuple[str, PlannerKind], tuple[float, str]]
-    learner: dict[str, tuple[float, str]]
+def settings_key(config: ExperimentConfig) -> str:
+    """Every setting but the seed and the experiment's name (as a run id): runs alike in it
+    take about the same time."""
+    return config.model_copy(update={"seed": 0, "experiment": "default"}).run_id()
 
-    def planner_rate(self, task: str, kind: PlannerKind) -> tuple[float, str]:
-        if (task, kind) in self.planner:
-            return self.planner[(task, kind)]
-        default = DEFAULT_PLANNER_SECONDS.get((task, kind), FALLBACK_PLANNER_SECONDS)
+
+def teacher_key(config: ExperimentConfig) -> str:
+    """The settings a teacher step's cost depends on: the task and its options, the model, the
+    planner's constants and the teacher's settings other than its budget of steps."""
+    kind = config.method_record.planner
+    values = config.model_dump(mode="json")
+    teacher = {k: v for k, v in values["teacher"].items() if k not in _TEACHER_BUDGET}
+    used = {
+        "task": config.task,
+        "task_options": config.task_options,
+        "threads": config.threads,
+        "dynamics": values["dynamics"],
+        "teacher": teacher,
+        "planner": values[kind.value] if kind is not None else None,
+    }
+    return json.dumps(used, sort_keys=True)
+
+
+def learner_key(config: ExperimentConfig) -> str:
+    """The settings a TRPO step's cost depends on: the task, its options and the learner's
+    settings other than its number of steps."""
+    learner = dict(config.model_dump(mode="json")["learner"])
+    learner.pop("timesteps")
+    used = {
+        "task": config.task,
+        "task_options": config.task_options,
+        "threads": config.threads,
+        "learner": learner,
+    }
+    return json.dumps(used, sort_keys=True)
+
+
+@dataclass
+class _Total:
+    """Wall seconds and steps (or runs) summed over finished runs."""
+
+    seconds: float = 0.0
+    steps: float = 0.0
+    runs: int = 0
+
+    def add(self, seconds: float, steps: float) -> None:
+        self.seconds, self.steps, self.runs = (
+            self.seconds + seconds,
+            self.steps + steps,
+            self.runs + 1,
+        )
+
+
+@dataclass
+class Rates:
+    """What the store's finished runs measured (:func:`rates_from`)."""
+
+    same_settings: dict[str, _Total] = field(default_factory=dict)
+    """:func:`settings_key` -> wall seconds over runs (``steps`` counts runs here)."""
+    planner: dict[tuple[str, PlannerKind, str], _Total] = field(default_factory=dict)
+    """(task, planner kind, :func:`teacher_key`) -> totals of teacher-only runs."""
+    learner: dict[tuple[str, str], _Total] = field(default_factory=dict)
+    """(task, :func:`learner_key`) -> totals of ``trpo`` runs."""
+
+    def planner_rate(self, config: ExperimentConfig, kind: PlannerKind) -> tuple[float, str]:
+        """Seconds per teacher step for ``config``'s teacher, and where the figure came from."""
+        alike = self.planner.get((config.task, kind, teacher_key(config)))
+        if alike is not None and alike.steps:
+            return alike.seconds / alike.steps, f"{_runs(alike.runs)} with these teacher settings"
+        other = _pooled(
+            t for (task, k, _), t in self.planner.items() if (task, k) == (config.task, kind)
+        )
+        if other.steps:
+            return other.seconds / other.steps, (
+                f"{_runs(other.runs)} of other teacher settings, none of these: may be far off"
+            )
+        default = DEFAULT_PLANNER_SECONDS.get((config.task, kind), FALLBACK_PLANNER_SECONDS)
         return default, "default"
 
-    def learner_rate(self, task: str) -> tuple[float, str]:
-        if task in self.learner:
-            return self.learner[task]
-        return DEFAULT_LEARNER_SECONDS.get(task, FALLBACK_LEARNER_SECONDS), "default"
+    def learner_rate(self, config: ExperimentConfig) -> tuple[float, str]:
+        """Seconds per TRPO step for ``config``'s learner, and where the figure came from."""
+        alike = self.learner.get((config.task, learner_key(config)))
+        if alike is not None and alike.steps:
+            return alike.seconds / alike.steps, f"{_runs(alike.runs)} with these learner settings"
+        other = _pooled(t for (task, _), t in self.learner.items() if task == config.task)
+        if other.steps:
+            return other.seconds / other.steps, f"{_runs(other.runs)} of other learner settings"
+        return DEFAULT_LEARNER_SECONDS.get(config.task, FALLBACK_LEARNER_SECONDS), "default"
+
+
+def _runs(count: int) -> str:
+    return f"{count} run" if count == 1 else f"{count} runs"
+
+
+def _pooled(totals: Any) -> _Total:
+    pooled = _Total()
+    for total in totals:
+        pooled.seconds += total.seconds
+        pooled.steps += total.steps
+        pooled.runs += total.runs
+    return pooled
 
 
 def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
     """Rates measured on the finished runs of ``runs`` (the store's ``runs`` table)."""
-    # key -> [wall seconds, steps, runs], over runs that have only that kind of step
-    totals: dict[Any, list[float]] = {}
+    rates = Rates()
     for _, run in runs[runs["status"] == "ok"].iterrows():
+        seconds = float(run["wall_time_s"])
+        if not seconds > 0:  # a missing or zero wall time measures nothing
+            continue
         try:
             config = ExperimentConfig.from_stored(str(run["config"]))
         except ValueError:
             continue
+        rates.same_settings.setdefault(settings_key(config), _Total()).add(seconds, 1)
         method = config.method_record
         if method.planner is not None and not method.learner:
-            key: Any = (config.task, method.planner)
-            count = planner_steps(config, pretrain_samples.get(config.task, 0))
+            steps = planner_steps(config, pretrain_samples.get(config.task, 0))
+            key = (config.task, method.planner, teacher_key(config))
+            rates.planner.setdefault(key, _Total()).add(seconds, steps)
         elif method.planner is None and method.learner:
-            key, count = config.task, learner_steps(config)
-        else:
-            continue
-        total = totals.setdefault(key, [0.0, 0.0, 0.0])
-        total[0], total[1], total[2] = (
-            total[0] + float(run["wall_time_s"]),
-            total[1] + count,
-            total[2] + 1,
-        )
-    measured = {
-        k: (t[0] / t[1], f"{int(t[2])} runs in the store") for k, t in totals.items() if t[1]
-    }
-    return Rates(
-        {k: v for k, v in measured.items() if isinstance(k, tuple)},
-        {k: v for k, v in measured.items() if isinstance(k, str)},
-    )
+            rates.learner.setdefault((config.task, learner_key(config)), _Total()).add(
+                seconds, learner_steps(config)
+            )
+    return rates
 
 
 def estimate_seconds(
     config: ExperimentConfig, rates: Rates, task_pretrain_samples: int
 ) -> tuple[float, list[str]]:
-    """The estimated CPU seconds of one run, and where its rates came from."""
+    """The estimated CPU seconds of one run, and where its figures came from."""
+    alike = rates.same_settings.get(settings_key(config))
+    if alike is not None and alike.runs:
+        mean = alike.seconds / alike.runs
+        return mean, [
+            f"{config.method} on {config.task}: the mean wall time of the finished runs with "
+            "the same settings but the seed"
+        ]
     seconds, sources = 0.0, []
     kind = config.method_record.planner
     if kind is not None:
-        rate, source = rates.planner_rate(config.task, kind)
+        rate, source = rates.planner_rate(config, kind)
         seconds += planner_steps(config, task_pretrain_samples) * rate
         sources.append(f"{kind.value} on {config.task}: {rate * 1000:.1f} ms/step ({source})")
     if config.method_record.learner:
-        rate, source = rates.learner_rate(config.task)
+        rate, source = rates.learner_rate(config)
         seconds += learner_steps(config) * rate
         sources.append(f"TRPO on {config.task}: {rate * 1000:.2f} ms/step ({source})")
     return seconds, sources

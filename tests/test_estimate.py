@@ -1,0 +1,89 @@
+"""`mbtrpo sweep --dry-run`'s estimate: the most specific finished runs give each figure."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from mbtrpo.config.experiment import ExperimentConfig
+from mbtrpo.sweep.estimate import estimate_seconds, planner_steps, rates_from
+
+PRETRAIN = {"pothole": 3000}
+
+
+def _config(**values: object) -> ExperimentConfig:
+    return ExperimentConfig.model_validate(values)
+
+
+def _runs(*finished: tuple[ExperimentConfig, float], failed: ExperimentConfig | None = None):
+    rows = [
+        {"config": config.canonical_json(), "status": "ok", "wall_time_s": seconds}
+        for config, seconds in finished
+    ]
+    if failed is not None:
+        rows.append({"config": failed.canonical_json(), "status": "failed", "wall_time_s": 1.0})
+    return pd.DataFrame(rows)
+
+
+def test_a_run_with_the_same_settings_but_the_seed_takes_their_mean_time() -> None:
+    # Fresh re-planning under the timed reward: its cost is nothing like either switch alone's,
+    # and only runs of the same settings see that.
+    combined = {"task_options": {"reward": "timed"}, "effective_action": {"replanning": "fresh"}}
+    runs = _runs(
+        (_config(method="mbtrpo", seed=0, experiment="a", **combined), 3000.0),
+        (_config(method="mbtrpo", seed=1, experiment="a", **combined), 5000.0),
+        (_config(method="mbtrpo", seed=0), 60.0),
+        failed=_config(method="mbtrpo", seed=2, **combined),
+    )
+    seconds, sources = estimate_seconds(
+        _config(method="mbtrpo", seed=7, experiment="b", **combined),
+        rates_from(runs, PRETRAIN),
+        3000,
+    )
+    assert seconds == pytest.approx(4000.0)
+    assert sources == [
+        "mbtrpo on pothole: the mean wall time of the finished runs with the same settings but "
+        "the seed"
+    ]
+
+
+def test_the_planner_rate_comes_from_runs_with_the_same_teacher_settings() -> None:
+    short = _config(method="eff-planner", teacher={"epochs": 2})
+    fresh = _config(method="eff-planner", effective_action={"replanning": "fresh"})
+    runs = _runs(
+        (short, 0.5 * planner_steps(short, 3000)), (fresh, 9.0 * planner_steps(fresh, 3000))
+    )
+    rates = rates_from(runs, PRETRAIN)
+
+    # Another budget of epochs, the same teacher settings: short's rate, not fresh's.
+    longer = _config(method="eff-planner", seed=3, teacher={"epochs": 10})
+    seconds, sources = estimate_seconds(longer, rates, 3000)
+    assert seconds == pytest.approx(0.5 * planner_steps(longer, 3000))
+    assert sources == [
+        "effective_action on pothole: 500.0 ms/step (1 run with these teacher settings)"
+    ]
+
+    # Settings no finished run has: every run of the kind, said to be other settings.
+    timed = _config(method="eff-planner", task_options={"reward": "timed"})
+    seconds, sources = estimate_seconds(timed, rates, 3000)
+    pooled = (0.5 * planner_steps(short, 3000) + 9.0 * planner_steps(fresh, 3000)) / (
+        planner_steps(short, 3000) + planner_steps(fresh, 3000)
+    )
+    assert seconds == pytest.approx(pooled * planner_steps(timed, 3000))
+    assert "2 runs of other teacher settings, none of these: may be far off" in sources[0]
+
+    # Nothing of the kind: the default, said so.
+    _, sources = estimate_seconds(_config(method="rs-planner"), rates, 3000)
+    assert sources == ["random_shooting on pothole: 15.0 ms/step (default)"]
+
+
+def test_a_learner_run_adds_the_trpo_rate_of_its_learner_settings() -> None:
+    trpo = _config(method="trpo", learner={"timesteps": 4096, "n_envs": 2})
+    rates = rates_from(_runs((trpo, 8.192)), PRETRAIN)
+    # The rollout's 2048 steps × 2 environments: 4096 steps at 2 ms each, plus the teacher's.
+    mbtrpo = _config(method="mbtrpo", learner={"timesteps": 8192, "n_envs": 2})
+    seconds, sources = estimate_seconds(mbtrpo, rates, 3000)
+    assert seconds == pytest.approx(8192 * 0.002 + planner_steps(mbtrpo, 3000) * 0.012)
+    assert "TRPO on pothole: 2.00 ms/step (1 run with these learner settings)" in sources
+    other = _config(method="trpo", learner={"timesteps": 8192})  # one environment
+    assert "1 run of other learner settings" in estimate_seconds(other, rates, 3000)[1][0]
