@@ -22,7 +22,7 @@ def _runs(*finished: tuple[ExperimentConfig, float], failed: ExperimentConfig | 
     ]
     if failed is not None:
         rows.append({"config": failed.canonical_json(), "status": "failed", "wall_time_s": 1.0})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=["config", "status", "wall_time_s"])
 
 
 def test_a_run_with_the_same_settings_but_the_seed_takes_their_mean_time() -> None:
@@ -87,3 +87,17 @@ def test_a_learner_run_adds_the_trpo_rate_of_its_learner_settings() -> None:
     assert "TRPO on pothole: 2.00 ms/step (1 run with these learner settings)" in sources
     other = _config(method="trpo", learner={"timesteps": 8192})  # one environment
     assert "1 run of other learner settings" in estimate_seconds(other, rates, 3000)[1][0]
+
+
+def test_a_default_rate_for_settings_away_from_the_papers_says_so() -> None:
+    rates = rates_from(_runs(), PRETRAIN)
+    assert estimate_seconds(_config(method="eff-planner"), rates, 3000)[1] == [
+        "effective_action on pothole: 12.0 ms/step (default)"
+    ]
+    fresh = _config(
+        method="mbtrpo", effective_action={"replanning": "fresh"}, learner={"timesteps": 4096}
+    )
+    assert estimate_seconds(fresh, rates, 3000)[1][0] == (
+        "effective_action on pothole: 12.0 ms/step (default, of the paper's teacher settings, "
+        "not these: may be far off)"
+    )

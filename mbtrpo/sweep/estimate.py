@@ -139,6 +139,9 @@ class Rates:
                 f"{_runs(other.runs)} of other teacher settings, none of these: may be far off"
             )
         default = DEFAULT_PLANNER_SECONDS.get((config.task, kind), FALLBACK_PLANNER_SECONDS)
+        paper = ExperimentConfig(task=config.task, method=config.method, threads=config.threads)
+        if teacher_key(config) != teacher_key(paper):
+            return default, "default, of the paper's teacher settings, not these: may be far off"
         return default, "default"
 
     def learner_rate(self, config: ExperimentConfig) -> tuple[float, str]:
