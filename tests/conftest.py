@@ -1,5 +1,6 @@
 """Shared fixtures: tiny configurations that run the real code in seconds."""
 
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -45,3 +46,21 @@ def tiny_config(**overrides: Any) -> ExperimentConfig:
 @pytest.fixture(autouse=True)
 def _one_thread() -> None:
     torch.set_num_threads(1)
+
+
+def record_file_reads(
+    monkeypatch: pytest.MonkeyPatch, label: Callable[[Any], str] = lambda file: str(file.path)
+) -> list[str]:
+    """The table files the store's check opens from here on, each as ``label(file)`` (its path
+    by default): a read from a compact opens none of them."""
+    from mbtrpo.results import check as checking
+
+    read: list[str] = []
+    original = checking._content
+
+    def counted(file: Any, keep: bool = False) -> Any:
+        read.append(label(file))
+        return original(file, keep)
+
+    monkeypatch.setattr(checking, "_content", counted)
+    return read

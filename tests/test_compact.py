@@ -18,6 +18,7 @@ from mbtrpo.results.check import read_verified
 from mbtrpo.results.compact import COMPACT, INDEX, files_digest
 from mbtrpo.results.store import ResultStore
 from tests import test_store_check
+from tests.conftest import record_file_reads
 from tests.test_store_check import RUN, _files
 
 pristine = test_store_check.pristine  # two tiny runs, made once for the module
@@ -32,15 +33,7 @@ def store(pristine: Path, tmp_path: Path) -> Path:
 
 def _reads(monkeypatch: pytest.MonkeyPatch) -> list[str]:
     """The table files the check reads from here on (their paths below the store's tables)."""
-    read: list[str] = []
-    original = checking._content
-
-    def counted(file, keep=False):  # type: ignore[no-untyped-def]
-        read.append(f"{file.table}/{file.run_id}")
-        return original(file, keep)
-
-    monkeypatch.setattr(checking, "_content", counted)
-    return read
+    return record_file_reads(monkeypatch, lambda file: f"{file.table}/{file.run_id}")
 
 
 def _same_frames(left: dict[str, pd.DataFrame], right: dict[str, pd.DataFrame]) -> None:

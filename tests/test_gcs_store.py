@@ -19,7 +19,7 @@ from gcp_storage_emulator.server import create_server
 from mbtrpo.cli import main
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError
-from tests.conftest import TINY_CLI_FLAGS
+from tests.conftest import TINY_CLI_FLAGS, record_file_reads
 from tests.ray_cluster import free_port
 from tests.sweep_helpers import REPO, write_sweep
 
@@ -130,7 +130,6 @@ def test_a_bad_emulator_address_is_named(monkeypatch, value: str) -> None:
 def test_a_compacted_store_on_gs_is_read_from_its_compact(
     emulator: str, bucket: str, capsys, monkeypatch
 ) -> None:
-    from mbtrpo.results import check as checking
     from mbtrpo.results.check import read_verified
 
     uri = f"gs://{bucket}/r"
@@ -140,11 +139,7 @@ def test_a_compacted_store_on_gs_is_read_from_its_compact(
     assert main(["compact", uri]) == 0
     assert f"{uri}/_compact: 3 files of 1 runs compacted" in capsys.readouterr().out
     before = read_verified(uri)
-    read: list[str] = []
-    original = checking._content
-    monkeypatch.setattr(
-        checking, "_content", lambda file, keep=False: read.append(file) or original(file, keep)
-    )
+    read = record_file_reads(monkeypatch)
     for table, frame in read_verified(uri).items():
         pd.testing.assert_frame_equal(frame, before[table])
     assert read == []

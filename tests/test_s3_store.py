@@ -28,7 +28,7 @@ from mbtrpo.artifacts import load_run
 from mbtrpo.cli import main
 from mbtrpo.results.storage import Location
 from mbtrpo.sweep.tune_journal import MirrorJournal, fetch_journal, journal_backend, journal_path
-from tests.conftest import TINY_CLI_FLAGS
+from tests.conftest import TINY_CLI_FLAGS, record_file_reads
 from tests.ray_cluster import free_port
 from tests.sweep_helpers import REPO, write_sweep
 from tests.test_tune import SEARCH
@@ -197,7 +197,6 @@ def test_check_names_damage_and_repair_moves_it_aside(endpoint: str, bucket: str
 def test_a_compacted_store_on_s3_is_read_from_its_compact_until_a_file_changes(
     endpoint: str, bucket: str, capsys, monkeypatch
 ) -> None:
-    from mbtrpo.results import check as checking
     from mbtrpo.results.check import read_verified
 
     uri = f"s3://{bucket}/r"
@@ -205,14 +204,7 @@ def test_a_compacted_store_on_s3_is_read_from_its_compact_until_a_file_changes(
     assert main(["compact", uri]) == 0
     assert f"{uri}/_compact: 3 files of 1 runs compacted" in capsys.readouterr().out
     before = read_verified(uri)
-    read: list[str] = []
-    original = checking._content
-
-    def counted(file, keep=False):  # type: ignore[no-untyped-def]
-        read.append(str(file.path))
-        return original(file, keep)
-
-    monkeypatch.setattr(checking, "_content", counted)
+    read = record_file_reads(monkeypatch)
     for table, frame in read_verified(uri).items():
         pd.testing.assert_frame_equal(frame, before[table])
     assert read == []  # three objects of the compact and its index, no run file
