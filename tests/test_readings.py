@@ -141,3 +141,41 @@ def test_a_reading_that_judges_nothing_is_left_out(tmp_path: Path) -> None:
     table = readings_table(load(root))
     assert "layout wall" not in table.columns
     assert {"default", "layout offset"} <= set(table.columns)
+
+
+def test_table1_under_each_reading_sits_beside_the_papers(tmp_path: Path) -> None:
+    from mbtrpo.report.table1_readings import table1_by_reading
+
+    root = _dataset(tmp_path / "r")
+    # Random shooting alone under the wall layout: no Table I row for it.
+    wall = {"task_options.layout": "wall"}
+    ResultStore.open(root).write_run(
+        _run_row("rs-planner", 0, **wall), *_teacher("rs-planner", 0, 100.0, 1)
+    )
+    numbers = table1_by_reading(load(root)).set_index("reading")
+    # The stochastic protocol reads learners only; the wall layout lacks the other planner.
+    assert list(numbers.index) == [
+        "default",
+        "fresh re-planning",
+        "layout offset",
+        "paper (Table I)",
+    ]
+    # Per run: eff 5 goals of 90-110 steps (mean 100), rs 3 of 140-160 (mean 150); the
+    # fresh-set reading pairs its eff runs with the default's rs runs; offset swaps them.
+    for reading, goals, steps in (
+        ("default", (3.0, 5.0), (150.0, 100.0)),
+        ("fresh re-planning", (3.0, 5.0), (150.0, 100.0)),
+        ("layout offset", (5.0, 3.0), (100.0, 150.0)),
+        ("paper (Table I)", (63.0, 129.0), (234.0, 114.0)),
+    ):
+        row = numbers.loc[reading]
+        assert (row["goals_rs"], row["goals_eff"]) == goals, reading
+        assert (row["steps_rs"], row["steps_eff"]) == pytest.approx(steps), reading
+        assert row["goals_ratio"] == pytest.approx(goals[1] / goals[0])
+    assert numbers.loc["layout offset", "seeds_eff"] == 3
+    out = build_report(root, tmp_path / "report").parent
+    text = (out / "table1_readings.md").read_text()
+    assert "| paper (Table I) |  | 63 | 129 | 2.05 | 234 | 114 | 0.49 |" in text
+    assert "| layout offset | 3 / 3 | 5.0 [5.0, 5.0] | 3.0 [3.0, 3.0] | 0.60 [0.60, 0.60] |" in text
+    assert "Table I under each reading" in (out / "report.md").read_text()
+    assert pd.read_csv(out / "table1_readings.csv")["reading"].tolist() == list(numbers.index)

@@ -2,7 +2,9 @@
 
 :func:`build_report` writes into its output folder: report.md, report.html (self-contained),
 table1.md, table1.csv, claims.csv, readings.md, readings.csv (the claims under each reading of
-the paper's open choices, :mod:`mbtrpo.report.readings`), and fig4–fig9 as PNG and SVG (those
+the paper's open choices, :mod:`mbtrpo.report.readings`), table1_readings.md and .csv (Table I
+under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), and fig4–fig9 as
+PNG and SVG (those
 with data), and the marker :data:`REPORT_MARKER` that says the folder is a report's.
 """
 
@@ -35,6 +37,12 @@ from mbtrpo.report.sections import (
     runs_behind,
 )
 from mbtrpo.report.table1 import build_table1, write_table1
+from mbtrpo.report.table1_readings import (
+    TABLE1_READINGS_NOTE,
+    shown_table1_by_reading,
+    table1_by_reading,
+    write_table1_readings,
+)
 from mbtrpo.report.verdicts import ALPHA, MIN_SEEDS
 
 LEARNER_FIGURES = {"fig8": "pothole", "fig9": "halfcheetah"}
@@ -46,6 +54,8 @@ REPORT_FILES = (
     "claims.csv",
     "readings.md",
     "readings.csv",
+    "table1_readings.md",
+    "table1_readings.csv",
     *(f"fig{n}.{ext}" for n in range(4, 10) for ext in ("png", "svg")),
 )
 """Every file the report writes (removed before writing, so that none is left over)."""
@@ -177,6 +187,8 @@ def build_report(
     checklist.to_csv(out_dir / "claims.csv", index=False)
     readings = readings_table(data)
     write_readings(readings, out_dir)
+    table1_readings = table1_by_reading(data)
+    write_table1_readings(table1_readings, out_dir)
 
     missing = [f"Table I: {note}" for note in table1.notes]
     for figure in figures:
@@ -213,6 +225,12 @@ def build_report(
             )
         )
     blocks += [*notes_blocks(table1.notes), *runs_behind(table1.selections)]
+    if not table1_readings.empty:
+        blocks += [
+            Heading("Table I under each reading of the paper's open choices", 3),
+            Paragraph(TABLE1_READINGS_NOTE),
+            Table(shown_table1_by_reading(table1_readings)),
+        ]
     for figure in figures:
         blocks += _figure_blocks(figure)
         if figure.key in learners:
