@@ -76,6 +76,18 @@ def test_the_shipped_runs_regenerate_the_readme_table1(readings_report: Path) ->
     )
 
 
+def test_the_shipped_readings_regenerate_table1_under_each_reading(readings_report: Path) -> None:
+    # docs/findings/table1.md "Table I under each reading, beside the paper's": its table is
+    # the report's table1_readings.md, row for row.
+    doc = (REPO / "docs" / "findings" / "table1.md").read_text()
+    section = doc.split("## Table I under each reading, beside the paper's")[1].split("\n## ")[0]
+    quoted = [line for line in section.splitlines() if line.startswith("| ")]
+    regenerated = (readings_report / "table1_readings.md").read_text()
+    made = [line for line in regenerated.splitlines() if line.startswith("| ")]
+    assert quoted == made
+    assert quoted[-1] == "| paper (Table I) |  | 63 | 129 | 2.05 | 234 | 114 | 0.49 |"
+
+
 def test_the_shipped_readings_regenerate_the_readme_verdicts(readings_report: Path) -> None:
     # docs/findings/readings.md "What depends on the choices the paper leaves open",
     # from readings.md.
