@@ -153,6 +153,26 @@ def test_a_uri_with_its_slashes_missing_is_refused(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]  # no `s3:` folder
 
 
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [
+        ("", "'': an empty path; name a results directory or URI"),
+        ("  ", "'  ': an empty path; name a results directory or URI"),
+        ("s3://bad bucket/x", "s3://bad bucket/x: 'bad bucket' is no bucket name"),
+        ("gs://b/x", "gs://b/x: 'b' is no bucket name"),
+        ("s3://-bucket/x", "'-bucket' is no bucket name"),
+    ],
+)
+@pytest.mark.parametrize("command", ["run", "summary", "compact"])
+def test_an_empty_path_or_a_malformed_bucket_is_refused_at_once(
+    out: str, message: str, command: str, tmp_path: Path, capsys, no_work, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # an empty path must not be taken for the current folder
+    argv = ["run", "--out", out, *TINY_RUN] if command == "run" else [command, out]
+    assert message in _refused(argv, capsys)
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("out", ["foo://b/x", "exp://2024-12/out"])
 def test_an_unknown_scheme_is_refused(out: str, capsys, no_work) -> None:
     assert "unknown scheme" in _refused(["run", "--out", out, *TINY_RUN], capsys)

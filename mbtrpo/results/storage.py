@@ -106,6 +106,11 @@ def _local_path(path: Path, text: str) -> Path:
     return path
 
 
+_BUCKET_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{1,220}[A-Za-z0-9]")
+"""What S3 and GCS accept as a bucket name, loosely (GCS allows up to 222 characters with dots;
+S3's legacy names have capitals): enough to refuse spaces, slashes and the like at once."""
+
+
 class Location:
     """A file or folder of a store: a local path, or a key on an object-storage filesystem.
 
@@ -150,6 +155,8 @@ class Location:
         if isinstance(target, Location):
             return target
         text = str(target)
+        if not text.strip():
+            raise ResultsError(f"{text!r}: an empty path; name a results directory or URI")
         if not text.isprintable():
             raise ResultsError(f"{printable(text)}: no control characters in a path or URI")
         slashes_missing = _SLASHES_MISSING.match(text)
@@ -177,6 +184,11 @@ class Location:
         bucket = parts.netloc
         if not bucket:
             raise ResultsError(f"{text}: no bucket ({scheme}://BUCKET/PREFIX)")
+        if not _BUCKET_NAME.fullmatch(bucket):
+            raise ResultsError(
+                f"{text}: {bucket!r} is no bucket name (3 to 222 letters, digits, '.', '-' or "
+                "'_'); a request would only fail later"
+            )
         key = f"{bucket}/{parts.path.strip('/')}".rstrip("/")
         if len(key) > MAX_KEY_LENGTH:
             raise ResultsError(f"{text}: longer than {MAX_KEY_LENGTH} characters")
