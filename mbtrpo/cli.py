@@ -26,6 +26,7 @@ and endpoint from the environment).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -365,10 +366,29 @@ def _refuse_control_characters(args: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mbtrpo`` console script; returns the exit code."""
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(argv)  # argparse's own --help output ignores a closed pipe
     _refuse_control_characters(args)
     command: Callable[[argparse.Namespace], int] = args.command_function
-    return command(args)
+    try:
+        return command(args)
+    except BrokenPipeError:
+        return _reader_gone()
+
+
+SIGPIPE_EXIT = 141
+"""128 + SIGPIPE: what a shell reports for a tool ended by a closed pipe."""
+
+
+def _reader_gone() -> int:
+    """The reader of standard output went away (``mbtrpo summary | head``): stop quietly, as a
+    Unix tool ended by SIGPIPE does, instead of a traceback. Python flushes stdout once more at
+    exit, which would fail again, so stdout is pointed at /dev/null first."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is no file (a test's capture): nothing to flush
+        pass
+    return SIGPIPE_EXIT
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ import pytest
 
 from mbtrpo.cli import main
 from tests.conftest import TINY_CLI_FLAGS
+from tests.sweep_helpers import REPO
 
 
 def test_short_end_to_end_run_through_the_console_script(tmp_path: Path) -> None:
@@ -161,3 +162,27 @@ def test_summary_of_a_missing_directory_exits_2(tmp_path: Path, capsys) -> None:
         main(["summary", str(tmp_path / "nothing")])
     assert exit_info.value.code == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["summary", "data/table1"],
+        ["sweep", "sweeps/table1_fig4_fig6_fig7.yaml", "--out", "data/table1", "--dry-run"],
+        ["check", "data/table1"],
+    ],
+)
+def test_a_reader_that_goes_away_ends_the_command_quietly(argv: list[str]) -> None:
+    # `mbtrpo summary data/table1 | head -1`: the pipe closes before the command writes.
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mbtrpo", *argv],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert process.stdout is not None and process.stderr is not None
+    process.stdout.close()
+    stderr = process.stderr.read()
+    assert process.wait(timeout=120) == 141, stderr
+    assert "Traceback" not in stderr and "Error" not in stderr, stderr
