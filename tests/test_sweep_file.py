@@ -223,3 +223,20 @@ def test_dry_run_lists_finished_and_pending_runs_and_writes_nothing(tmp_path: Pa
     assert "TRPO on pothole: 0.67 ms/step (default)" in printed
     assert "estimate:" in printed and "CPU-hours" in printed
     assert sorted(out.rglob("*")) == before
+
+
+def test_a_sweeps_epoch_lines_show_only_the_metrics_the_task_defines(capsys) -> None:
+    from mbtrpo.config.experiment import ExperimentConfig
+    from mbtrpo.core.teacher_state import EpochMetrics
+    from mbtrpo.sweep.reports import SweepLines, epoch_report
+
+    fields = {name: 0 for name in EpochMetrics.__dataclass_fields__}
+    metrics = EpochMetrics(**{**fields, "epoch": 3, "reward": 12.4, "goals": 5, "collisions": 2})
+    lines = SweepLines(2)
+    for task in ("pothole", "halfcheetah"):
+        lines.reported(ExperimentConfig(task=task, method="eff-planner"), epoch_report(metrics))
+    printed = capsys.readouterr().out.splitlines()
+    assert printed == [
+        "[0/2] default/pothole/eff-planner/seed0: epoch 3: reward 12, goals 5, collisions 2",
+        "[0/2] default/halfcheetah/eff-planner/seed0: epoch 3: reward 12",
+    ]

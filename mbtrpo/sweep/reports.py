@@ -104,6 +104,16 @@ class SweepLines:
     def __init__(self, total: int) -> None:
         self.total = total
         self.finished = 0
+        self._task_metrics: dict[str, tuple[bool, bool]] = {}
+
+    def _defines(self, config: ExperimentConfig) -> tuple[bool, bool]:
+        """Whether ``config``'s task has a goal and collisions (HalfCheetah has neither)."""
+        if config.task not in self._task_metrics:
+            from mbtrpo.tasks import make_task
+
+            task = make_task(config.task, config.task_options)
+            self._task_metrics[config.task] = (task.goal is not None, task.collision is not None)
+        return self._task_metrics[config.task]
 
     def say(self, config: ExperimentConfig, text: str) -> None:
         """One line about ``config``'s trial, after the count of trials finished so far."""
@@ -116,11 +126,11 @@ class SweepLines:
     def reported(self, config: ExperimentConfig, report: Report) -> None:
         """A line for a teacher epoch or a learner evaluation (other reports: none)."""
         if report.get("stage") == str(Stage.TEACHER):
-            self.say(
-                config,
-                f"epoch {report['epoch']}: reward {report['reward']:.0f}, "
-                f"goals {report['goals']}, collisions {report['collisions']}",
-            )
+            goal, collision = self._defines(config)  # only the metrics the task defines
+            shown = [f"reward {report['reward']:.0f}"]
+            shown += [f"goals {report['goals']}"] if goal else []
+            shown += [f"collisions {report['collisions']}"] if collision else []
+            self.say(config, f"epoch {report['epoch']}: {', '.join(shown)}")
         elif report.get("stage") == str(Stage.LEARNER):
             self.say(
                 config,
