@@ -279,7 +279,7 @@ def run_experiment(
     torch.set_num_threads(config.threads)
     device, label = _device(config)
     run_row = _run_row(config, run_id, label, dt.datetime.now(dt.UTC))
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     try:
         if isinstance(device, ConfigError):
             raise device
@@ -310,6 +310,7 @@ def run_experiment(
             "error": message,
             "finished_at": dt.datetime.now(dt.UTC),
             "wall_time_s": time.perf_counter() - started,
+            "cpu_time_s": time.process_time() - cpu_started,
         }
         store.write_run(run_row)
         return run_result(store, config, run_id)
@@ -318,6 +319,7 @@ def run_experiment(
         "status": "ok",
         "finished_at": dt.datetime.now(dt.UTC),
         "wall_time_s": time.perf_counter() - started,
+        "cpu_time_s": time.process_time() - cpu_started,
     }
     store.write_run(
         run_row, [row.as_row() for row in rows.curves], [row.as_row() for row in rows.episodes]

@@ -42,8 +42,7 @@ def test_a_run_with_the_same_settings_but_the_seed_takes_their_mean_time() -> No
     )
     assert seconds == pytest.approx(4000.0)
     assert sources == [
-        "mbtrpo on pothole: the mean wall time of the finished runs with the same settings but "
-        "the seed"
+        "mbtrpo on pothole: the mean time of the finished runs with the same settings but the seed"
     ]
 
 
@@ -101,3 +100,30 @@ def test_a_default_rate_for_settings_away_from_the_papers_says_so() -> None:
         "effective_action on pothole: 12.0 ms/step (default, of the paper's teacher settings, "
         "not these: may be far off)"
     )
+
+
+def test_a_runs_cpu_seconds_are_preferred_to_its_wall_time() -> None:
+    rows = pd.DataFrame(
+        [
+            # A loaded machine: 600 s of wall time for 300 s of CPU.
+            {"config": _config(method="mbtrpo", seed=0).canonical_json(), "status": "ok",
+             "wall_time_s": 600.0, "cpu_time_s": 300.0},
+            # Written before cpu_time_s: its wall time stands in.
+            {"config": _config(method="mbtrpo", seed=1).canonical_json(), "status": "ok",
+             "wall_time_s": 500.0, "cpu_time_s": float("nan")},
+        ]
+    )  # fmt: skip
+    rates = rates_from(rows, PRETRAIN)
+    seconds, _ = estimate_seconds(_config(method="mbtrpo", seed=2), rates, 3000)
+    assert seconds == pytest.approx(400.0)
+
+
+def test_a_finished_run_records_its_cpu_seconds(tmp_path) -> None:
+    from mbtrpo.pipeline import run_experiment
+    from mbtrpo.results.store import ResultStore
+    from tests.conftest import tiny_config
+
+    run_experiment(tiny_config(method="rs-planner"), ResultStore.open(tmp_path))
+    (row,) = ResultStore(tmp_path).read("runs").to_dict("records")
+    # The CPU seconds of the run's process over the run: recorded, and more than none.
+    assert row["cpu_time_s"] > 0 and row["wall_time_s"] > 0

@@ -67,6 +67,10 @@ RUNS_SCHEMA = pa.schema(
         ("episodes_bytes", pa.int64()),
         ("episodes_sha256", pa.string()),
         ("artifacts_sha256", pa.string()),  # JSON {file name: {"bytes": n, "sha256": hex}}
+        # Added later (null in earlier rows): the CPU seconds of the run's process, all its
+        # threads, over the same span as wall_time_s; unlike the wall time, not stretched by
+        # other work on the machine (what `mbtrpo sweep --dry-run` estimates from).
+        ("cpu_time_s", pa.float64()),
     ]
 )
 

@@ -2,21 +2,22 @@
 
 A run is estimated from the store's finished runs (status ``ok``), most specific first:
 
-1. **the same settings** (every setting but the seed and the experiment's name): the mean wall
+1. **the same settings** (every setting but the seed and the experiment's name): the mean
    time of those runs. This is what a resumed or extended sweep (more seeds of a reading) meets,
    and the only level that sees how settings interact, such as fresh re-planning under the timed
    reward, which costs many times what either switch costs alone;
 2. otherwise ``planner steps × s_planner + learner steps × s_learner``: the teacher's real
    steps (random pretraining samples counted with them, fine-tuning included in the rate) and
-   TRPO's steps. Each rate is the total wall time over the total steps of runs of that kind
+   TRPO's steps. Each rate is the total time over the total steps of runs of that kind
    alone (teacher-only runs for the planner rate, ``trpo`` runs for the learner rate), taken
    from the runs whose settings that stage reads are the same (task, task options, the model,
    the planner's constants, the teacher's other settings; or the learner's settings) where there
    are any, else from every run of that kind and task, labelled as other settings;
 3. otherwise the defaults below, measured on this project's 2-core machine (one thread per run).
 
-Wall times are what the runs took where they ran, loaded or not, so an estimate is rough and says
-where each figure came from.
+A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
+its wall time (runs written before the column), which counts the time other work on the machine
+took from it. An estimate is rough either way and says where each figure came from.
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def learner_key(config: ExperimentConfig) -> str:
 
 @dataclass
 class _Total:
-    """Wall seconds and steps (or runs) summed over finished runs."""
+    """Seconds (:func:`run_seconds`) and steps (or runs) summed over finished runs."""
 
     seconds: float = 0.0
     steps: float = 0.0
@@ -120,7 +121,7 @@ class Rates:
     """What the store's finished runs measured (:func:`rates_from`)."""
 
     same_settings: dict[str, _Total] = field(default_factory=dict)
-    """:func:`settings_key` -> wall seconds over runs (``steps`` counts runs here)."""
+    """:func:`settings_key` -> seconds over runs (``steps`` counts runs here)."""
     planner: dict[tuple[str, PlannerKind, str], _Total] = field(default_factory=dict)
     """(task, planner kind, :func:`teacher_key`) -> totals of teacher-only runs."""
     learner: dict[tuple[str, str], _Total] = field(default_factory=dict)
@@ -168,12 +169,23 @@ def _pooled(totals: Any) -> _Total:
     return pooled
 
 
+def run_seconds(run: pd.Series) -> float:
+    """A finished run's CPU seconds (``cpu_time_s``) where it recorded them, else its wall
+    time (runs written before ``cpu_time_s``): the CPU time does not grow with other work on
+    the machine, the wall time does."""
+    cpu = run.get("cpu_time_s")
+    if cpu is not None and pd.notna(cpu) and float(cpu) > 0:
+        return float(cpu)
+    wall = run.get("wall_time_s")
+    return float(wall) if wall is not None and pd.notna(wall) else float("nan")
+
+
 def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
     """Rates measured on the finished runs of ``runs`` (the store's ``runs`` table)."""
     rates = Rates()
     for _, run in runs[runs["status"] == "ok"].iterrows():
-        seconds = float(run["wall_time_s"])
-        if not seconds > 0:  # a missing or zero wall time measures nothing
+        seconds = run_seconds(run)
+        if not seconds > 0:  # a missing or zero time measures nothing
             continue
         try:
             config = ExperimentConfig.from_stored(str(run["config"]))
@@ -200,7 +212,7 @@ def estimate_seconds(
     if alike is not None and alike.runs:
         mean = alike.seconds / alike.runs
         return mean, [
-            f"{config.method} on {config.task}: the mean wall time of the finished runs with "
+            f"{config.method} on {config.task}: the mean time of the finished runs with "
             "the same settings but the seed"
         ]
     seconds, sources = 0.0, []
