@@ -379,6 +379,28 @@ HORIZON = "search_space.effective_action.horizon"
             },
             "search_space: every range at its high end: effective_action: sequences × horizon",
         ),
+        (
+            {"method": "trpo", "objective": {"metric": "eval_return"}},
+            f"{HORIZON}: every value gives the same run (method trpo never reads its section "
+            "effective_action)",
+        ),
+        (
+            {"search_space": {"artifacts": {"type": "categorical", "choices": [True, False]}}},
+            "search_space.artifacts: every value gives the same run (it is not part of what a "
+            "run computes)",
+        ),
+        (
+            {"search_space": {"seed": {"type": "int", "low": 0, "high": 9}}},
+            "search_space.seed: seed is set at the top of the tune file",
+        ),
+        (
+            {
+                "search_space": {
+                    "dynamics.hidden_sizes": {"type": "categorical", "choices": [[16], [32]]}
+                }
+            },
+            "search_space.dynamics.hidden_sizes: choice [16]: choices are single values",
+        ),
     ],
 )
 def test_a_tune_file_is_refused_for_any_value_it_could_sample_badly(

@@ -84,6 +84,12 @@ class Distribution(StrictModel):
         if self.type == "categorical":
             if not self.choices:
                 raise ValueError("a categorical distribution needs choices")
+            for choice in self.choices:
+                if choice is not None and not isinstance(choice, bool | int | float | str):
+                    raise ValueError(
+                        f"choice {choice!r}: choices are single values (numbers, strings, "
+                        "true/false, null), which Optuna can store; a list is not"
+                    )
             return optuna.distributions.CategoricalDistribution(self.choices)
         if self.low is None or self.high is None or self.low >= self.high:
             raise ValueError("needs low < high")
@@ -132,6 +138,10 @@ class TuneSpec(TrialsSpec):
     scheduler: Scheduler = Scheduler()
 
 
+_SPEC_FIELDS = ("experiment", "task", "method", "seed")
+"""What a tune file sets at its top (:func:`_config`), never searched."""
+
+
 def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
     overrides = {
         "experiment": spec.name,
@@ -150,6 +160,11 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     import_task_modules(spec.imports, path.parent)
     space = {}
     for key, distribution in spec.search_space.items():
+        if key in _SPEC_FIELDS:
+            raise SweepFileError(
+                f"tune file {shown}: search_space.{key}: {key} is set at the top of the tune "
+                "file; a search samples the settings of one experiment"
+            )
         try:
             space[key] = distribution.to_optuna()
         except ValueError as error:
@@ -170,6 +185,21 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
                 raise SweepFileError(
                     f"tune file {shown}: search_space.{key} {name}: {error}"
                 ) from None
+    # A searched setting the method never reads (say effective_action.* under trpo) gives
+    # every trial the same run id: one run, computed as many times as there are trials.
+    for key, distribution in spec.search_space.items():
+        values = [value for _, value in distribution.extremes()]
+        runs = {_config(spec, {key: value}).run_id() for value in values}
+        if len(runs) == 1 and len({repr(value) for value in values}) > 1:
+            section = key.split(".")[0]
+            why = (
+                f"method {spec.method} never reads its section {section}"
+                if section in config.unused_sections()
+                else "it is not part of what a run computes"
+            )
+            raise SweepFileError(
+                f"tune file {shown}: search_space.{key}: every value gives the same run ({why})"
+            )
     for corner in (0, -1):
         values = {key: d.extremes()[corner][1] for key, d in spec.search_space.items()}
         try:
