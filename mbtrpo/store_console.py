@@ -65,7 +65,10 @@ def check_command(args: argparse.Namespace) -> int:
             f"`mbtrpo check {args.results} --repair` moves them aside"
         )
         return EXIT_RUN_FAILED if damaged else EXIT_OK
-    moved = quarantine(store.root, problems)
+    try:
+        moved = quarantine(store.root, problems)
+    except ResultsError as error:
+        fail(str(error))
     for source, destination in moved:
         print(f"moved {source} -> {destination}")
     left = [p for p in check_store(store.root) if p.damage]

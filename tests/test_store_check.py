@@ -207,3 +207,20 @@ def test_the_verified_read_refuses_a_damaged_store(store: Path) -> None:
     file.write_bytes(file.read_bytes()[:-20])
     with pytest.raises(ResultsError, match=r"damaged results: .*unreadable Parquet"):
         read_verified(store)
+
+
+def test_a_quarantine_that_cannot_be_made_is_one_line_and_moves_nothing(
+    store: Path, capsys
+) -> None:
+    _truncated(store)
+    quarantine = store / "_quarantine"
+    quarantine.write_text("x")  # a file where the quarantine's folder goes
+    before = sorted(str(p) for p in store.rglob("*"))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["check", str(store), "--repair"])
+    assert exit_info.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"mbtrpo: error: {quarantine}: the quarantine cannot be made (")
+    assert line.endswith("); nothing was moved")
+    assert sorted(str(p) for p in store.rglob("*")) == before

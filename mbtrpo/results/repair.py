@@ -9,6 +9,7 @@ import datetime as dt
 import os
 from pathlib import Path
 
+from mbtrpo.errors import ResultsError, error_line
 from mbtrpo.results.problems import QUARANTINE, RUN_ID, Problem, link_problem
 from mbtrpo.results.schema import ARTIFACTS, TABLES
 from mbtrpo.results.storage import Location
@@ -63,9 +64,25 @@ def quarantine(
         siblings = [root / table / partition / f"{run_id}.parquet" for table in TABLES]
         siblings.append(root / ARTIFACTS / partition / run_id)
         paths |= {sibling for sibling in siblings if _movable(root, sibling)}
+    if paths and target.local is not None:
+        # The quarantine's folder first: one that cannot be made (a file in its place, a
+        # read-only store) is named before anything moves.
+        try:
+            target.local.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise ResultsError(
+                f"{root / QUARANTINE}: the quarantine cannot be made ({error_line(error)}); "
+                "nothing was moved"
+            ) from None
     moved = []
     for path in sorted(paths):
         destination = target / "/".join(path.parts_below(root))
-        path.move_to(destination)
+        try:
+            path.move_to(destination)
+        except OSError as error:
+            raise ResultsError(
+                f"{path}: cannot be moved into {target} ({error_line(error)}); "
+                f"{len(moved)} files were moved before it"
+            ) from None
         moved.append((path, destination))
     return moved
