@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from mbtrpo.config.building import build_config, parse_assignment, read_config_file
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.sections import ConfigError
-from mbtrpo.errors import EXIT_OK, EXIT_RUN_FAILED, fail, printable
+from mbtrpo.errors import EXIT_OK, EXIT_RUN_FAILED, fail, long_name, printable
 
 # The results modules (pyarrow, pandas) and the stages (torch) load inside the command, so that
 # bad-input errors come back at once.
@@ -325,6 +325,9 @@ def render_command(args: argparse.Namespace) -> int:
         check_format(out)
     except ValueError as error:
         fail(str(error))
+    too_long = long_name(out)
+    if too_long is not None:
+        fail(f"--out {printable(str(out))}: {too_long}")
     if out.is_dir():
         fail(f"--out {printable(str(out))}: is a directory")
     try:

@@ -8,7 +8,11 @@ failure the last line of a traceback (where Python puts the exception).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import NoReturn
+
+NAME_MAX = 255
+"""Longest file name (bytes) the usual file systems take; a longer one fails every call on it."""
 
 
 def error_line(
@@ -55,3 +59,13 @@ def fail(message: str) -> NoReturn:
     for line in message.split("\n"):
         print(f"mbtrpo: error: {printable(line)}", file=sys.stderr)
     raise SystemExit(EXIT_BAD_INPUT)
+
+
+def long_name(path: Path) -> str | None:
+    """What makes ``path`` one the file system refuses (a name longer than :data:`NAME_MAX`
+    bytes), or None. Python's ``exists()`` and ``is_dir()`` raise on such a name instead of
+    answering, so a command asks this first."""
+    for part in path.parts:
+        if len(part.encode(errors="surrogateescape")) > NAME_MAX:
+            return f"a name longer than {NAME_MAX} bytes"
+    return None

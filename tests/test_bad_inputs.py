@@ -704,3 +704,31 @@ def test_an_endpoint_that_never_answers_is_one_line_after_its_first_request(
     monkeypatch.setenv("AWS_REGION", "us-east-1")
     message = _refused(["summary", uri], capsys)
     assert f"{what} {silent_endpoint} accepted the connection but did not answer" in message
+
+
+LONG = "y" * 300
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (
+            ["render", "data/pothole-episode", "86a1d7e53a80c051", "--out", f"{LONG}.gif"],
+            f"--out {LONG}.gif: a name longer than 255 bytes",
+        ),
+        (
+            ["run", "--tensorboard", LONG, "--out", "OUT", *TINY_RUN],
+            f"{LONG}: a name longer than 255 bytes",
+        ),
+        (
+            ["run", "--import", f"{LONG}.py", "--out", "OUT", *TINY_RUN],
+            f"--import: cannot load {LONG}.py (a name longer than 255 bytes)",
+        ),
+    ],
+)
+def test_a_name_too_long_for_the_file_system_is_one_line(
+    argv: list[str], message: str, tmp_path: Path, capsys, no_work
+) -> None:
+    argv = [str(tmp_path / "o") if arg == "OUT" else arg for arg in argv]
+    assert message in _refused(argv, capsys)
+    assert not (tmp_path / "o").exists()

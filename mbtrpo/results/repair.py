@@ -74,7 +74,7 @@ def quarantine(
                 f"{root / QUARANTINE}: the quarantine cannot be made ({error_line(error)}); "
                 "nothing was moved"
             ) from None
-    moved = []
+    moved: list[tuple[Location, Location]] = []
     for path in sorted(paths):
         destination = target / "/".join(path.parts_below(root))
         try:

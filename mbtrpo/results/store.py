@@ -49,7 +49,7 @@ import pyarrow.dataset as pads
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from mbtrpo.errors import error_line
+from mbtrpo.errors import NAME_MAX, error_line, long_name, printable
 from mbtrpo.results.schema import (
     MARKER_FILE,
     MARKER_FORMAT,
@@ -74,8 +74,8 @@ def _check_names(root: Path) -> None:
     if len(str(absolute)) > MAX_ROOT_LENGTH:
         raise ResultsError(f"results directory {root}: path longer than {MAX_ROOT_LENGTH}")
     for part in absolute.parts:
-        if len(part.encode()) > 255:
-            raise ResultsError(f"results directory {root}: a name longer than 255 bytes")
+        if len(part.encode(errors="surrogateescape")) > NAME_MAX:
+            raise ResultsError(f"results directory {root}: a name longer than {NAME_MAX} bytes")
 
 
 def probe_writable(root: Path | Location, what: str = "results directory") -> None:
@@ -92,6 +92,9 @@ def probe_writable(root: Path | Location, what: str = "results directory") -> No
             probe(root, what)
             return
         root = root.path
+    too_long = long_name(root)
+    if too_long is not None:
+        raise ResultsError(f"{what} {printable(str(root))}: {too_long}")
     existing = root.absolute()
     while not existing.exists():
         existing = existing.parent

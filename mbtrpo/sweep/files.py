@@ -45,7 +45,7 @@ from mbtrpo.config.strict_yaml import (
     describe,
     read_yaml_mapping,
 )
-from mbtrpo.errors import error_line, fail, printable
+from mbtrpo.errors import error_line, fail, long_name, printable
 from mbtrpo.sweep.tracking import Tracker, check_available
 
 
@@ -129,6 +129,9 @@ def import_task_modules(imports: list[str], relative_to: Path) -> None:
     for entry in imports:
         shown = printable(entry)
         if entry.endswith(".py"):
+            too_long = long_name(relative_to / entry)
+            if too_long is not None:
+                raise SweepFileError(f"imports: cannot load {shown} ({too_long})")
             path = (relative_to / entry).resolve()
             name = f"mbtrpo_user_{path.stem}"
             if name in sys.modules:

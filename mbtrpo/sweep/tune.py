@@ -188,9 +188,9 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     # A searched setting the method never reads (say effective_action.* under trpo) gives
     # every trial the same run id: one run, computed as many times as there are trials.
     for key, distribution in spec.search_space.items():
-        values = [value for _, value in distribution.extremes()]
-        runs = {_config(spec, {key: value}).run_id() for value in values}
-        if len(runs) == 1 and len({repr(value) for value in values}) > 1:
+        sampled = [value for _, value in distribution.extremes()]
+        runs = {_config(spec, {key: value}).run_id() for value in sampled}
+        if len(runs) == 1 and len({repr(value) for value in sampled}) > 1:
             section = key.split(".")[0]
             why = (
                 f"method {spec.method} never reads its section {section}"
