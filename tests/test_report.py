@@ -294,6 +294,23 @@ def test_unusable_directories_exit_2(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert _threshold("halfcheetah=1500") == ("halfcheetah", 1500.0)
     with pytest.raises(argparse.ArgumentTypeError, match="TASK=RETURN"):
         _threshold("1500")
+    for value in ("nan", "inf", "-inf", "1e400"):
+        with pytest.raises(argparse.ArgumentTypeError, match="must be a finite number"):
+            _threshold(f"pothole={value}")
+
+
+def test_a_threshold_for_a_task_the_store_lacks_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = ResultStore.open(tmp_path / "r")
+    root.write_run(_run_row("rs-planner", 0), *_teacher("rs-planner", 0, 1.0, 0))
+    out = tmp_path / "report"
+    assert main([str(tmp_path / "r"), "--out", str(out), "--threshold", "pothol=50"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line == (
+        "mbtrpo report: error: --threshold pothol=...: no runs of task 'pothol'; tasks: pothole"
+    )
+    assert not (out / "report.md").exists()
 
 
 def test_main_writes_outside_the_store_by_default(

@@ -21,6 +21,7 @@ from mbtrpo.report.comparisons import (
     COMPARISONS_NOTE,
     TaskComparison,
     check_baseline,
+    check_thresholds,
     compare_variants,
 )
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
@@ -154,6 +155,7 @@ def build_report(
     """
     data = load(results_dir)
     check_baseline(data, baseline)
+    check_thresholds(data, thresholds or {})
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / REPORT_MARKER).write_text(MARKER_TEXT)
     for stale in REPORT_FILES:  # a figure whose data went away must not linger beside the report

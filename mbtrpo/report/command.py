@@ -17,6 +17,7 @@ DIR is built in a local temporary folder, then each of its files is uploaded onc
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -34,9 +35,12 @@ def _threshold(text: str) -> tuple[str, float]:
     try:
         if not separator or not task:
             raise ValueError
-        return task, float(value)
+        number = float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected TASK=RETURN, got {text!r}") from None
+    if not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"{text!r}: the return must be a finite number")
+    return task, number
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -208,6 +209,16 @@ def check_baseline(data: ReportData, baseline: str | None) -> None:
     if baseline not in labels:
         known = ", ".join(sorted(labels))
         raise ResultsError(f"--baseline {baseline!r}: no variant of that name; variants: {known}")
+
+
+def check_thresholds(data: ReportData, thresholds: Mapping[str, float]) -> None:
+    """:class:`ResultsError` (one line) when a ``--threshold`` names a task with no runs in
+    ``data``: a misspelt task would otherwise leave the default threshold in silence."""
+    tasks = set(data.runs["task"])
+    for task in thresholds:
+        if task not in tasks:
+            known = ", ".join(sorted(tasks))
+            raise ResultsError(f"--threshold {task}=...: no runs of task {task!r}; tasks: {known}")
 
 
 COMPARISONS_NOTE = (
