@@ -151,3 +151,17 @@ def test_an_evaluation_interval_off_the_rollout_grid_is_a_one_line_warning(
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out"), "--dry-run"]) == 0
     lines = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert len(lines) == 1 and lines[0].startswith("warning: 4 of 6 runs: learner.eval_every 300")
+
+
+def test_a_learner_leaves_no_log_folder_of_sb3s_behind(tmp_path, monkeypatch) -> None:
+    import tempfile
+
+    from mbtrpo.pipeline import run_experiment
+    from mbtrpo.results.store import ResultStore
+    from tests.conftest import tiny_config
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # where sb3 makes its SB3-<time>
+    run_experiment(tiny_config(method="trpo"), ResultStore.open(tmp_path / "r"))
+    assert list(scratch.glob("SB3-*")) == []

@@ -28,6 +28,7 @@ import torch
 from sb3_contrib import TRPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
@@ -392,6 +393,10 @@ def train(
     )
     if tensorboard_dir is not None:  # sb3's own TensorBoard logging (it draws no random numbers)
         model.tensorboard_log = tensorboard_dir
+    else:
+        # Without a log folder sb3 makes one of its own in /tmp (SB3-<time>) for every learn()
+        # and leaves it there, empty: a logger with no outputs makes none.
+        model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(
         total_timesteps=config.timesteps - model.num_timesteps,
         callback=callback,
