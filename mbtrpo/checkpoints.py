@@ -28,6 +28,7 @@ import torch
 
 from mbtrpo.core.checkpoint import StageCheckpoints, State
 from mbtrpo.core.planning_model import Precision
+from mbtrpo.errors import ResultsError
 from mbtrpo.results.schema import CHECKPOINTS
 from mbtrpo.results.storage import Location
 
@@ -79,6 +80,11 @@ class RunCheckpoints:
 
     def _read(self, stage: str) -> State | None:
         file = self._file(stage)
+        if not file.is_file() and file.exists():
+            # A folder in its place: the first save would fail, hours into the run.
+            raise ResultsError(
+                f"checkpoint {file} is not a file; `mbtrpo check --repair` moves it aside"
+            )
         try:
             if not file.is_file():
                 return None

@@ -287,3 +287,22 @@ def test_mbtrpo_run_killed_in_the_teacher_and_in_the_learner_ends_with_the_unint
     assert "continuing from its checkpoint at learner step" in finished.stderr, finished.stderr
     _assert_same_run(tmp_path / "whole", out)
     assert not (out / "checkpoints").exists()
+
+
+def test_a_folder_in_a_checkpoints_place_is_named_by_check_and_fails_the_run_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mbtrpo.cli import main
+
+    config = _stopped_teacher(tmp_path, monkeypatch)
+    (file,) = tmp_path.glob("checkpoints/*/*/*/teacher.pt")
+    file.unlink()
+    file.mkdir()  # a save would fail on it, after the work
+    (problem,) = check_store(tmp_path)
+    assert not problem.damage and problem.line().endswith("a checkpoint that is not a file")
+    result = run_experiment(config, ResultStore.open(tmp_path))
+    assert result.status == "failed"
+    assert f"checkpoint {file} is not a file" in str(result.error)
+    assert main(["check", str(tmp_path), "--repair"]) == 0
+    assert not file.exists() and "sound" in capsys.readouterr().out
+    assert run_experiment(config, ResultStore.open(tmp_path), force=True).status == "ok"

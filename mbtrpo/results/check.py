@@ -357,11 +357,17 @@ def check_store(
         )
     if CHECKPOINTS not in linked:
         finished = {key[2] for key, (_, content) in runs.items() if content.status == "ok"}
-        problems += [
-            Problem(folder, "checkpoints of a finished run", damage=False)
-            for folder in checkpoint_folders(root)
-            if folder.name in finished
-        ]
+        for folder in checkpoint_folders(root):
+            if folder.name in finished:
+                problems.append(Problem(folder, "checkpoints of a finished run", damage=False))
+                continue
+            # A run continues from its checkpoints and replaces them: a folder (or anything
+            # but a file) in a checkpoint's place would fail the run at its first save.
+            problems += [
+                Problem(entry, "a checkpoint that is not a file", damage=False)
+                for entry in folder.children()
+                if entry.name.endswith(".pt") and not entry.is_file()
+            ]
     return problems
 
 
