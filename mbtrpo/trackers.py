@@ -52,7 +52,7 @@ def flat_parameters(config: ExperimentConfig) -> dict[str, str | int | float | b
         else:
             flat[prefix] = json.dumps(value, sort_keys=True)
 
-    add("", config.model_dump(mode="json"))
+    add("", config.model_dump(mode="json", warnings=False))
     return flat
 
 

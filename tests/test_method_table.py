@@ -111,3 +111,23 @@ def test_the_replanning_reading_is_a_variant_of_effective_action_teachers() -> N
     assert Variant.of(build_config(overrides={"method": "rs-planner", **fresh})).label == (
         "rs-planner"
     )
+
+
+def test_a_stored_configuration_newer_rules_refuse_reads_back_without_warnings() -> None:
+    import json
+    import warnings
+
+    valid = build_config({"method": "trpo"})
+    values = json.loads(valid.canonical_json())
+    values["learner"]["timesteps"] = -5  # refused by today's bounds: read back unvalidated
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # pydantic's serializer warnings would fail here
+        stored = ExperimentConfig.from_stored(json.dumps(values))
+        # Its lists read back as the tuples the fields declare; its run id as stored.
+        assert stored.learner.net_arch == valid.learner.net_arch
+        assert isinstance(stored.learner.net_arch, tuple)
+        assert stored.learner.timesteps == -5
+        assert json.loads(stored.canonical_json()) == values
+        values["learner"]["net_arch"] = "x"  # not even the field's type: kept as stored
+        odd = ExperimentConfig.from_stored(json.dumps(values))
+        assert odd.learner.net_arch == "x" and len(odd.run_id()) == 16

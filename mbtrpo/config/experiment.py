@@ -13,7 +13,14 @@ import hashlib
 import json
 from typing import Any, Literal, TypeVar, cast
 
-from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic import (
+    Field,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from mbtrpo.config.method_table import (
     CONFIG_SECTIONS,
@@ -204,7 +211,8 @@ class ExperimentConfig(StrictModel):
 
     def canonical_json(self) -> str:
         """The full configuration as JSON with sorted keys (stable across runs)."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        values = self.model_dump(mode="json", warnings=False)  # a stored value, as stored
+        return json.dumps(values, sort_keys=True, separators=(",", ":"))
 
     def unused_sections(self) -> set[str]:
         """Sections that ``method`` never reads (e.g. the learner of a teacher-only method)."""
@@ -217,7 +225,9 @@ class ExperimentConfig(StrictModel):
         split identical teacher-only runs into two.
         """
         used = {
-            k: v for k, v in self.model_dump(mode="json").items() if k not in self.unused_sections()
+            k: v
+            for k, v in self.model_dump(mode="json", warnings=False).items()
+            if k not in self.unused_sections()
         }
         used.pop("device")  # where a run executes, not what it computes
         used.pop("artifacts")  # what is kept, not what is computed
@@ -255,8 +265,25 @@ def _constructed(model: type[StrictModelT], values: dict[str, Any]) -> StrictMod
         if isinstance(section, type) and issubclass(section, StrictModel):
             fields[name] = _constructed(section, values[name])
         else:
-            fields[name] = values[name]
+            fields[name] = _as_declared(model, name, values[name])
     return cast(StrictModelT, model.model_construct(**fields))
+
+
+_ADAPTERS: dict[tuple[type, str], TypeAdapter[Any]] = {}
+
+
+def _as_declared(model: type[StrictModel], name: str, value: Any) -> Any:
+    """``value`` as field ``name`` of ``model`` holds it (a stored list as the tuple the field
+    declares), when it has the field's type; else as stored (a value an earlier version took),
+    which is dumped without pydantic's serializer warnings (``warnings=False``)."""
+    key = (model, name)
+    if key not in _ADAPTERS:
+        annotation = model.model_fields[name].annotation
+        _ADAPTERS[key] = TypeAdapter(Any if annotation is None else annotation)
+    try:
+        return _ADAPTERS[key].validate_python(value)
+    except (ValidationError, TypeError, ValueError):
+        return value
 
 
 _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (

@@ -58,7 +58,7 @@ class Variant:
         """The variant of a run's configuration."""
         method = config.method_record
         from_scratch = method.learner and not method.transfers
-        preset = preset_of(config.learner.model_dump()) if from_scratch else None
+        preset = preset_of(config.learner.model_dump(warnings=False)) if from_scratch else None
         return Variant(
             method=method.name,
             aggregation=config.teacher.aggregation if method.planner is not None else None,

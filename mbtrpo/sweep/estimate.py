@@ -73,7 +73,7 @@ def teacher_key(config: ExperimentConfig) -> str:
     """The settings a teacher step's cost depends on: the task and its options, the model, the
     planner's constants and the teacher's settings other than its budget of steps."""
     kind = config.method_record.planner
-    values = config.model_dump(mode="json")
+    values = config.model_dump(mode="json", warnings=False)
     teacher = {k: v for k, v in values["teacher"].items() if k not in _TEACHER_BUDGET}
     used = {
         "task": config.task,
@@ -89,7 +89,7 @@ def teacher_key(config: ExperimentConfig) -> str:
 def learner_key(config: ExperimentConfig) -> str:
     """The settings a TRPO step's cost depends on: the task, its options and the learner's
     settings other than its number of steps."""
-    learner = dict(config.model_dump(mode="json")["learner"])
+    learner = dict(config.model_dump(mode="json", warnings=False)["learner"])
     learner.pop("timesteps")
     used = {
         "task": config.task,
