@@ -181,12 +181,13 @@ def _parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check", help="list damaged and leftover files of a store")
     check.set_defaults(command_function=_check)
     check.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
-    check.add_argument(
+    mode = check.add_mutually_exclusive_group()  # --upgrade refuses damage, --repair moves it
+    mode.add_argument(
         "--repair",
         action="store_true",
         help="move damaged and leftover files into RESULTS_DIR/_quarantine (never deletes)",
     )
-    check.add_argument(
+    mode.add_argument(
         "--upgrade",
         action="store_true",
         help="rewrite files that lack columns added since, so that every Parquet reader sees "

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from mbtrpo.config.building import build_config, parse_assignment, read_config_file
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.config.sections import ConfigError
+from mbtrpo.config.sections import SEED_LIMIT, ConfigError
 from mbtrpo.errors import EXIT_OK, EXIT_RUN_FAILED, fail, long_name, printable
 
 # The results modules (pyarrow, pandas) and the stages (torch) load inside the command, so that
@@ -250,6 +250,8 @@ def closing_line(config: ExperimentConfig, task: Task, summary: RunResult, out: 
             f"learner eval return {summary.eval_first:.1f} -> {summary.eval_last:.1f} "
             f"after {summary.learner_samples} TRPO steps"
         )
+    if not parts:  # no planner step and no evaluation (`--epochs 0` of a teacher)
+        parts.append("no planner steps")
     return (
         f"{prefix}{_label(config)}: {'; '.join(parts)}; {summary.real_samples} real samples, "
         f"{summary.wall_time_s:.0f} s; results in {out} (run {summary.run_id})"
@@ -269,8 +271,8 @@ def _load_for_replay(args: argparse.Namespace) -> LoadedRun:
     from mbtrpo.sweep.files import import_tasks_or_fail
 
     import_tasks_or_fail(args.imports)
-    if args.seed < 0:
-        fail(f"--seed {args.seed}: must be >= 0")
+    if not 0 <= args.seed < SEED_LIMIT:  # the bounds of a run's seed
+        fail(f"--seed {args.seed}: must be >= 0 and < {SEED_LIMIT}")
     try:
         run = load_run(args.results, args.run_id, trust_pickles=args.trust_pickles)
     except (ResultsError, ConfigError) as error:

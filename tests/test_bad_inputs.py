@@ -3,6 +3,7 @@ any work, with nothing written; and valid input that used to be refused now work
 
 import contextlib
 import errno
+import json
 import os
 import subprocess
 import sys
@@ -732,3 +733,29 @@ def test_a_name_too_long_for_the_file_system_is_one_line(
     argv = [str(tmp_path / "o") if arg == "OUT" else arg for arg in argv]
     assert message in _refused(argv, capsys)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("version", ["true", '"1"', "1.0"])
+def test_a_marker_whose_schema_version_is_no_whole_number_is_refused(
+    version: str, tmp_path: Path, capsys
+) -> None:
+    store = tmp_path / "r"
+    store.mkdir()
+    marker = store / "_mbtrpo.json"
+    marker.write_text(f'{{"format": "mbtrpo-results", "schema_version": {version}}}')
+    message = _refused(["summary", str(store)], capsys)
+    assert message.endswith(
+        f"{marker}: schema_version {json.dumps(json.loads(version))} is not a whole number"
+    )
+
+
+def test_check_takes_repair_or_upgrade_not_both(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["check", str(tmp_path), "--repair", "--upgrade"])
+    assert exit_info.value.code == 2
+    assert "not allowed with argument --repair" in capsys.readouterr().err
+
+
+def test_an_episode_seed_beyond_a_runs_seeds_is_refused(capsys) -> None:
+    argv = ["evaluate", "data/pothole-episode", "86a1d7e53a80c051", "--seed", str(2**31)]
+    assert _refused(argv, capsys).endswith(f"--seed {2**31}: must be >= 0 and < {2**31}")

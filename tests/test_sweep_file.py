@@ -240,3 +240,22 @@ def test_a_sweeps_epoch_lines_show_only_the_metrics_the_task_defines(capsys) -> 
         "[0/2] default/pothole/eff-planner/seed0: epoch 3: reward 12, goals 5, collisions 2",
         "[0/2] default/halfcheetah/eff-planner/seed0: epoch 3: reward 12",
     ]
+
+
+def test_a_dry_run_says_when_a_trial_needs_more_cpus_than_the_machine_has(
+    tmp_path: Path, capsys
+) -> None:
+    from mbtrpo.sweep.processes import usable_cpus
+
+    spec = {
+        "name": "big",
+        "cpus_per_trial": usable_cpus() + 1,
+        "base": TINY,
+        "grids": [{"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]}],
+    }
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert f"this machine has {usable_cpus()} CPUs, so no run could start here" in printed
+    assert not (tmp_path / "o").exists()

@@ -183,9 +183,12 @@ def _check_marker(root: Location) -> None:
         raise ResultsError(f"{marker} is unreadable or not JSON") from None
     if not isinstance(meta, dict) or meta.get("format") != MARKER_FORMAT:
         raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
-    if meta.get("schema_version") != SCHEMA_VERSION:
+    version = meta.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int):  # `true` == 1 in Python
+        raise ResultsError(f"{marker}: schema_version {json.dumps(version)} is not a whole number")
+    if version != SCHEMA_VERSION:
         raise ResultsError(
-            f"{root} holds results of schema version {meta.get('schema_version')}; "
+            f"{root} holds results of schema version {version}; "
             f"this mbtrpo reads version {SCHEMA_VERSION}"
         )
 

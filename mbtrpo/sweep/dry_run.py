@@ -44,6 +44,11 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
         print(f"  rate: {source}")
     cores = usable_cpus()
     slots = max(1, int(cores // sweep.cpus_per_trial))
+    if sweep.cpus_per_trial > cores:  # a dry run may be for a cluster: said, not refused
+        print(
+            f"note: cpus_per_trial {sweep.cpus_per_trial:g}: this machine has {cores} CPUs, so "
+            "no run could start here; on a cluster (--address) a node must have that many"
+        )
     print(
         f"estimate: {total / 3600:.1f} CPU-hours, about {total / 3600 / slots:.1f} h here "
         f"({slots} trials at a time on {cores} cores); rough: see mbtrpo/sweep/estimate.py"
