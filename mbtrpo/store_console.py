@@ -105,6 +105,9 @@ def compact_command(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         store = ResultStore.open(args.results, create=False)
+        place = store.root / COMPACT
+        if place.exists() and not place.is_dir():  # before the minutes of reading, not after
+            fail(f"{place}: a file in the compact's place; `mbtrpo check --repair` moves it aside")
         print(f"{store.root}: reading and checking every file", file=sys.stderr)
         kept = KeptRows()
         refuse_damage(args.results, check_store(store.root, artifact_hashes=False, tables=kept))

@@ -312,3 +312,18 @@ def test_a_file_in_the_compact_its_index_does_not_name_is_a_leftover(store: Path
     assert f"leftover: {stray}: not a file of the compact's index" in capsys.readouterr().out
     assert main(["check", str(store), "--repair"]) == 0
     assert not stray.exists() and (store / COMPACT / INDEX).exists()
+
+
+def test_a_file_in_the_compacts_place_is_named_and_moved_aside(store: Path, capsys) -> None:
+    (store / "_compact").write_text("x")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compact", str(store)])
+    assert exit_info.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.endswith(
+        "_compact: a file in the compact's place; `mbtrpo check --repair` moves it aside"
+    )
+    assert main(["check", str(store)]) == 0
+    assert "a file in the compact's place, not a folder" in capsys.readouterr().out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert main(["compact", str(store)]) == 0 and (store / "_compact" / "index.json").is_file()

@@ -367,6 +367,8 @@ def compact_problems(
     folder = root / COMPACT
     if not folder.exists():
         return []
+    if not folder.is_dir():  # `--repair` moves it aside; `mbtrpo compact` needs the folder
+        return [Problem(folder, "a file in the compact's place, not a folder", False)]
     try:
         compact = load_compact(root, with_rows=True)
     except CompactError as error:
