@@ -613,7 +613,7 @@ def test_scientific_notation_is_a_float(
         assert config.transfer.learning_rate == value
         learning_rate = config.dynamics.learning_rate
     else:
-        from mbtrpo.sweep.tune import load_tune_file
+        from mbtrpo.sweep.tune_file import load_tune_file
 
         path = _tune_file(tmp_path / "t.yaml")
         searched = f"  dynamics.learning_rate: {{type: float, low: {text}, high: 0.1}}\n"
@@ -648,7 +648,7 @@ def test_a_bad_seed_is_refused_before_torch_loads() -> None:
 
 @pytest.mark.parametrize("name", ["tune_planner.yaml", "tune_transfer.yaml"])
 def test_the_shipped_tune_files_pass_the_stricter_checks(name: str) -> None:
-    from mbtrpo.sweep.tune import load_tune_file
+    from mbtrpo.sweep.tune_file import load_tune_file
 
     spec, space = load_tune_file(REPO / "sweeps" / name)
     assert set(space) == set(spec.search_space) and len(space) >= 2

@@ -11,7 +11,7 @@ import yaml
 
 from mbtrpo.config.building import build_config, read_config_file
 from mbtrpo.sweep.files import SweepFileError
-from mbtrpo.sweep.tune import load_tune_file
+from mbtrpo.sweep.tune_file import load_tune_file
 from tests.sweep_helpers import REPO, TINY_BASE
 
 SEARCH = {

@@ -7,7 +7,8 @@
   checks, Tune trials;
 - :mod:`~mbtrpo.sweep.trial`: the one trial body of both executors and of searches;
 - :mod:`~mbtrpo.sweep.reports`: what trials report and the lines the driver prints;
-- :mod:`~mbtrpo.sweep.tune` and :mod:`~mbtrpo.sweep.tune_journal`: ``mbtrpo tune`` (Optuna);
+- :mod:`~mbtrpo.sweep.tune`, :mod:`~mbtrpo.sweep.tune_file` and :mod:`~mbtrpo.sweep.tune_journal`:
+  ``mbtrpo tune`` (Optuna);
 - :mod:`~mbtrpo.sweep.tracking`: TensorBoard and MLflow;
 - :mod:`~mbtrpo.sweep.estimate` and :mod:`~mbtrpo.sweep.dry_run`: ``--dry-run``.
 

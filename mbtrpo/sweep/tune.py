@@ -1,18 +1,8 @@
 """Searching constants with Ray Tune + Optuna (TPE): ``mbtrpo tune FILE``.
 
-A tune file names an experiment (task, method, seed, base configuration), a search space over
-dotted configuration keys, an objective and a budget::
-
-    name: tune_planner
-    task: pothole
-    method: eff-planner
-    base: {teacher: {epochs: 6}}
-    search_space:
-      effective_action.initial_sequences: {type: int, low: 20, high: 400, log: true}
-      effective_action.horizon: {type: int, low: 3, high: 20}
-    objective: {metric: teacher_goals, mode: max}
-    budget: {trials: 12, max_concurrent: 2}
-    scheduler: {type: asha, grace_period: 2, reduction_factor: 2}
+A tune file (its format and checks: :mod:`mbtrpo.sweep.tune_file`) names an experiment (task,
+method, seed, base configuration), a search space over dotted configuration keys, an objective
+and a budget.
 
 Objectives: ``teacher_goals`` (goals reached so far), ``teacher_reward`` (mean summed reward per
 epoch so far), reported after every teacher epoch; ``eval_return`` (latest evaluation return)
@@ -32,189 +22,32 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import pyarrow as pa
 import yaml
-from pydantic import Field
 
-from mbtrpo.config.building import build_from_base
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.config.method_table import MethodName
-from mbtrpo.config.sections import SEED_LIMIT, ConfigError
-from mbtrpo.config.strict_yaml import Bool, Float, Int, StrictModel
-from mbtrpo.errors import error_line, printable
+from mbtrpo.config.sections import ConfigError
+from mbtrpo.errors import error_line
 from mbtrpo.progress import Progress
 from mbtrpo.results.check import verify_store
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError, ResultStore, write_table
 from mbtrpo.sweep.errors import SweepError
 from mbtrpo.sweep.files import (
-    SweepFileError,
-    TrialsSpec,
-    import_task_modules,
-    read_spec,
     resolve_imports,
 )
 from mbtrpo.sweep.ray_tune import check_resources, check_storage, connect
 from mbtrpo.sweep.tracking import mlflow_store_problem, tune_callbacks
 from mbtrpo.sweep.trial import run_trial
+from mbtrpo.sweep.tune_file import TEACHER_METRICS, TuneSpec, load_tune_file, tune_config
 from mbtrpo.sweep.tune_journal import MirrorJournal, fetch_journal, journal_backend, mirror_journal
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
     from mbtrpo.core.teacher_state import EpochMetrics
-
-TEACHER_METRICS = ("teacher_goals", "teacher_reward")
-LEARNER_METRICS = ("eval_return", "eval_return_mean")
-
-
-class Distribution(StrictModel):
-    # Float and Bool, not float and bool: `low: true` must not pass as 1.
-    type: Literal["int", "float", "categorical"]
-    low: Float | None = None
-    high: Float | None = None
-    log: Bool = False
-    choices: list[Any] | None = None
-
-    def to_optuna(self) -> Any:
-        import optuna
-
-        if self.type == "categorical":
-            if not self.choices:
-                raise ValueError("a categorical distribution needs choices")
-            for choice in self.choices:
-                if choice is not None and not isinstance(choice, bool | int | float | str):
-                    raise ValueError(
-                        f"choice {choice!r}: choices are single values (numbers, strings, "
-                        "true/false, null), which Optuna can store; a list is not"
-                    )
-            return optuna.distributions.CategoricalDistribution(self.choices)
-        if self.low is None or self.high is None or self.low >= self.high:
-            raise ValueError("needs low < high")
-        if self.type == "int":
-            if not (self.low.is_integer() and self.high.is_integer()):
-                raise ValueError("an int distribution needs whole numbers for low and high")
-            return optuna.distributions.IntDistribution(int(self.low), int(self.high), log=self.log)
-        return optuna.distributions.FloatDistribution(self.low, self.high, log=self.log)
-
-    def extremes(self) -> list[tuple[str, Any]]:
-        """The values a search can sample at its edges, named: ``low`` and ``high``, or every
-        choice. A configuration limit lies beyond one of them if it cuts the range at all."""
-        if self.type == "categorical":
-            return [(f"choice {choice!r}", choice) for choice in self.choices or []]
-        ends: list[tuple[str, Any]] = [("low", self.low), ("high", self.high)]
-        if self.type == "int":  # checked whole by to_optuna
-            return [(name, int(value)) for name, value in ends]
-        return ends
-
-
-class Objective(StrictModel):
-    metric: Literal["teacher_goals", "teacher_reward", "eval_return", "eval_return_mean"]
-    mode: Literal["max", "min"] = "max"
-
-
-class Budget(StrictModel):
-    trials: Int = Field(gt=0, le=10_000)
-    max_concurrent: Int = Field(2, gt=0)
-
-
-class Scheduler(StrictModel):
-    type: Literal["asha", "median", "none"] = "asha"
-    grace_period: Int = Field(2, gt=0)
-    reduction_factor: Int = Field(2, gt=1)
-
-
-class TuneSpec(TrialsSpec):
-    """The contents of one tune file: the base experiment, its search space and budget."""
-
-    task: str = "pothole"
-    method: MethodName
-    seed: Int = Field(0, ge=0, lt=SEED_LIMIT)
-    search_space: dict[str, Distribution] = Field(min_length=1)
-    objective: Objective
-    budget: Budget
-    scheduler: Scheduler = Scheduler()
-
-
-_SPEC_FIELDS = ("experiment", "task", "method", "seed")
-"""What a tune file sets at its top (:func:`_config`), never searched."""
-
-
-def _config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
-    overrides = {
-        "experiment": spec.name,
-        "task": spec.task,
-        "method": spec.method,
-        "seed": spec.seed,
-    }
-    return build_from_base(spec.base, overrides, list(values.items()))
-
-
-def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
-    """Read and check a tune file; returns the spec and its Optuna search space."""
-    path = Path(path)
-    shown = printable(str(path))
-    spec = read_spec(path, "tune file", TuneSpec)
-    import_task_modules(spec.imports, path.parent)
-    space = {}
-    for key, distribution in spec.search_space.items():
-        if key in _SPEC_FIELDS:
-            raise SweepFileError(
-                f"tune file {shown}: search_space.{key}: {key} is set at the top of the tune "
-                "file; a search samples the settings of one experiment"
-            )
-        try:
-            space[key] = distribution.to_optuna()
-        except ValueError as error:
-            raise SweepFileError(f"tune file {shown}: search_space.{key}: {error}") from None
-    try:
-        config = _config(spec, {})
-    except ConfigError as error:
-        raise SweepFileError(f"tune file {shown}: {error}") from None
-    # Every searched key must be a real setting, and every value the search may sample a valid
-    # one: both ends of a range (a limit cuts a range at one of them), every choice, and the
-    # corners where all ranges are at their low or all at their high ends (limits on a product,
-    # such as sequences x horizon). Else trials die with "sampled constants rejected".
-    for key, distribution in spec.search_space.items():
-        for name, value in distribution.extremes():
-            try:
-                _config(spec, {key: value})
-            except ConfigError as error:
-                raise SweepFileError(
-                    f"tune file {shown}: search_space.{key} {name}: {error}"
-                ) from None
-    # A searched setting the method never reads (say effective_action.* under trpo) gives
-    # every trial the same run id: one run, computed as many times as there are trials.
-    for key, distribution in spec.search_space.items():
-        sampled = [value for _, value in distribution.extremes()]
-        runs = {_config(spec, {key: value}).run_id() for value in sampled}
-        if len(runs) == 1 and len({repr(value) for value in sampled}) > 1:
-            section = key.split(".")[0]
-            why = (
-                f"method {spec.method} never reads its section {section}"
-                if section in config.unused_sections()
-                else "it is not part of what a run computes"
-            )
-            raise SweepFileError(
-                f"tune file {shown}: search_space.{key}: every value gives the same run ({why})"
-            )
-    for corner in (0, -1):
-        values = {key: d.extremes()[corner][1] for key, d in spec.search_space.items()}
-        try:
-            _config(spec, values)
-        except ConfigError as error:
-            end = "low" if corner == 0 else "high"
-            raise SweepFileError(
-                f"tune file {shown}: search_space: every range at its {end} end: {error}"
-            ) from None
-    learner_metric = spec.objective.metric in LEARNER_METRICS
-    if learner_metric and not config.method_record.learner:
-        raise SweepFileError(
-            f"tune file {shown}: objective.metric {spec.objective.metric} needs a learner method"
-        )
-    return spec, space
 
 
 def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[str]) -> None:
@@ -226,7 +59,7 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
 
     def config_of() -> ExperimentConfig:
         try:
-            return _config(spec, params)
+            return tune_config(spec, params)
         except ConfigError as error:
             raise ValueError(f"sampled constants rejected: {error}") from None
 
@@ -355,7 +188,7 @@ def run_tune(
         mirror_journal(root)  # the study as opened, before Tune saves any state that names it
     except (OSError, pa.ArrowException) as error:
         raise SweepError(f"--out {root}: {error_line(error)}") from None
-    base = _config(spec, {})
+    base = tune_config(spec, {})
     reports = (
         base.teacher.epochs
         if spec.objective.metric in TEACHER_METRICS
@@ -455,7 +288,7 @@ def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     best_row = finite.sort_values("objective", ascending=spec.objective.mode == "min").iloc[0]
     best = {key: best_row[key] for key in spec.search_space}
     best = {k: (v.item() if hasattr(v, "item") else v) for k, v in best.items()}
-    config = _config(spec, best)
+    config = tune_config(spec, best)
     text = (
         f"# Best of search {spec.name}: objective {spec.objective.metric} = "
         f"{best_row['objective']} ({spec.objective.mode})\n"
