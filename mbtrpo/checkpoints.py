@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 from collections.abc import Callable
 
 import pyarrow as pa
@@ -57,6 +58,11 @@ class RunCheckpoints:
         """The precision the run's planners run in (``auto`` resolved): read from a checkpoint
         by :meth:`load`, set by the run before it saves one."""
         self._loaded: dict[str, State | None] = {}
+        self.clock: Callable[[], tuple[float, float]] | None = None
+        """The run's (wall, CPU) seconds so far, set by the run: saved with each checkpoint."""
+        self.spent: tuple[float, float] = (0.0, 0.0)
+        """The (wall, CPU) seconds the interrupted run had spent by its latest checkpoint that
+        :meth:`load` read: a continued run's times count them."""
 
     def _file(self, stage: str) -> Location:
         assert stage in STAGES
@@ -107,6 +113,11 @@ class RunCheckpoints:
         precision = saved.get("planning_precision")
         if isinstance(precision, str):
             self.planning_precision = precision
+        spent = saved.get("spent_s")  # absent in checkpoints written before it was kept
+        if isinstance(spent, list | tuple) and len(spent) == 2:
+            wall, cpu = (float(x) if isinstance(x, int | float) else 0.0 for x in spent)
+            if math.isfinite(wall) and math.isfinite(cpu) and wall >= 0 and cpu >= 0:
+                self.spent = max(self.spent, (wall, cpu))  # the later of the two stages
         state: State = saved["state"]
         return state
 
@@ -122,6 +133,7 @@ class RunCheckpoints:
                     "run_id": self.run_id,
                     "code_version": self.code_version,
                     "planning_precision": self.planning_precision,
+                    "spent_s": list(self.clock()) if self.clock is not None else None,
                     "state": state,
                 },
                 buffer,

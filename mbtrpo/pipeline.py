@@ -280,6 +280,17 @@ def run_experiment(
     device, label = _device(config)
     run_row = _run_row(config, run_id, label, dt.datetime.now(dt.UTC))
     started, cpu_started = time.perf_counter(), time.process_time()
+
+    def spent() -> tuple[float, float]:
+        """The run's (wall, CPU) seconds so far; a continued run's earlier ones included."""
+        before = checkpoints.spent if checkpoints is not None else (0.0, 0.0)
+        return (
+            before[0] + time.perf_counter() - started,
+            before[1] + time.process_time() - cpu_started,
+        )
+
+    if checkpoints is not None:
+        checkpoints.clock = spent
     try:
         if isinstance(device, ConfigError):
             raise device
@@ -305,21 +316,23 @@ def run_experiment(
         last = traceback.extract_tb(error.__traceback__)[-1]
         where = f" at {Path(last.filename).name}:{last.lineno}"
         message = f"{type(error).__name__}: {error}{where}"
+        wall, cpu = spent()
         run_row |= {
             "status": "failed",
             "error": message,
             "finished_at": dt.datetime.now(dt.UTC),
-            "wall_time_s": time.perf_counter() - started,
-            "cpu_time_s": time.process_time() - cpu_started,
+            "wall_time_s": wall,
+            "cpu_time_s": cpu,
         }
         store.write_run(run_row)
         return run_result(store, config, run_id)
 
+    wall, cpu = spent()
     run_row |= {
         "status": "ok",
         "finished_at": dt.datetime.now(dt.UTC),
-        "wall_time_s": time.perf_counter() - started,
-        "cpu_time_s": time.process_time() - cpu_started,
+        "wall_time_s": wall,
+        "cpu_time_s": cpu,
     }
     store.write_run(
         run_row, [row.as_row() for row in rows.curves], [row.as_row() for row in rows.episodes]

@@ -123,11 +123,18 @@ def test_a_run_stopped_after_a_checkpoint_continues_to_the_uninterrupted_rows(
         with pytest.raises(_Stop):
             run_experiment(config, ResultStore.open(stopped))
     assert not ResultStore(stopped).is_finished(config.task, method, config.run_id())
-    assert list(stopped.glob(f"checkpoints/*/*/*/{stage}.pt"))
+    (file,) = stopped.glob(f"checkpoints/*/*/*/{stage}.pt")
+    saved = torch.load(file, weights_only=True)
+    assert saved["spent_s"][0] > 0 and saved["spent_s"][1] > 0
+    saved["spent_s"] = [1e6, 5e5]  # as if the interrupted part had taken days
+    torch.save(saved, file)
 
     lines: list[str] = []
     result = run_experiment(config, ResultStore.open(stopped), Progress(on_notice=lines.append))
     assert result.status == "ok"
+    # The continued run's times count the interrupted part's.
+    (row,) = ResultStore(stopped).read("runs").to_dict("records")
+    assert 1e6 < row["wall_time_s"] < 1e6 + 600 and 5e5 < row["cpu_time_s"] < 5e5 + 600
     where = "after teacher epoch 2" if stage == "teacher" else "at learner step"
     assert len(lines) == 1 and where in lines[0], lines
     _assert_same_run(uninterrupted(config), stopped)

@@ -128,6 +128,14 @@ def test_a_stored_configuration_newer_rules_refuse_reads_back_without_warnings()
         assert isinstance(stored.learner.net_arch, tuple)
         assert stored.learner.timesteps == -5
         assert json.loads(stored.canonical_json()) == values
+        # Values of another type than the field's are kept as stored, run id and all.
+        for key, odd_value in (("batch_size", 512.0), ("gamma", "0.99"), ("n_envs", True)):
+            changed = json.loads(json.dumps(values))
+            changed["learner"][key] = odd_value
+            read = ExperimentConfig.from_stored(json.dumps(changed))
+            assert getattr(read.learner, key) == odd_value
+            assert type(getattr(read.learner, key)) is type(odd_value)
+            assert json.loads(read.canonical_json()) == changed
         values["learner"]["net_arch"] = "x"  # not even the field's type: kept as stored
         odd = ExperimentConfig.from_stored(json.dumps(values))
         assert odd.learner.net_arch == "x" and len(odd.run_id()) == 16

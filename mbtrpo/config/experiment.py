@@ -281,7 +281,9 @@ def _as_declared(model: type[StrictModel], name: str, value: Any) -> Any:
         annotation = model.model_fields[name].annotation
         _ADAPTERS[key] = TypeAdapter(Any if annotation is None else annotation)
     try:
-        return _ADAPTERS[key].validate_python(value)
+        # Strict, from JSON (as stored): a list becomes the declared tuple, but "0.01" stays a
+        # string and 512.0 a float, so that no stored value, nor its run id, changes.
+        return _ADAPTERS[key].validate_json(json.dumps(value), strict=True)
     except (ValidationError, TypeError, ValueError):
         return value
 
