@@ -6,7 +6,8 @@
 # timed reward the first action is rarely effective, and each fresh re-plan i evaluates a new set
 # of K + i·v sequences (up to 7,750 per state against the pool's 400): about 4 minutes per
 # 512-step epoch on one core (measured under load), so about 2 hours per run, 6 CPU-hours in all
-# (the dry-run's rate is the default's until one run is in the store). Checkpointed after every
+# (until one such run is in the store the dry run takes the rate of other teacher settings and
+# says it may be far off: it shows minutes). Checkpointed after every
 # epoch: an interrupted run continues with --resume while its store survives.
 #   mbtrpo sweep sweeps/table1_combined.yaml --out data/readings --resume
 name: readings

@@ -392,7 +392,7 @@ HORIZON = "search_space.effective_action.horizon"
         ),
         (
             {"search_space": {"seed": {"type": "int", "low": 0, "high": 9}}},
-            "search_space.seed: seed is set at the top of the tune file",
+            "search_space.seed: the tune file's seed sets it",
         ),
         (
             {
@@ -736,7 +736,7 @@ def test_a_name_too_long_for_the_file_system_is_one_line(
 
 
 @pytest.mark.parametrize("version", ["true", '"1"', "1.0"])
-def test_a_marker_whose_schema_version_is_no_whole_number_is_refused(
+def test_a_marker_whose_schema_version_is_no_integer_is_refused(
     version: str, tmp_path: Path, capsys
 ) -> None:
     store = tmp_path / "r"
@@ -745,7 +745,7 @@ def test_a_marker_whose_schema_version_is_no_whole_number_is_refused(
     marker.write_text(f'{{"format": "mbtrpo-results", "schema_version": {version}}}')
     message = _refused(["summary", str(store)], capsys)
     assert message.endswith(
-        f"{marker}: schema_version {json.dumps(json.loads(version))} is not a whole number"
+        f"{marker}: schema_version {json.dumps(json.loads(version))} is not an integer"
     )
 
 

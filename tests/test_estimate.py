@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 import pytest
 
@@ -15,7 +17,9 @@ def _config(**values: object) -> ExperimentConfig:
     return ExperimentConfig.model_validate(values)
 
 
-def _runs(*finished: tuple[ExperimentConfig, float], failed: ExperimentConfig | None = None):
+def _runs(
+    *finished: tuple[ExperimentConfig, float], failed: ExperimentConfig | None = None
+) -> pd.DataFrame:
     rows = [
         {"config": config.canonical_json(), "status": "ok", "wall_time_s": seconds}
         for config, seconds in finished
@@ -118,7 +122,7 @@ def test_a_runs_cpu_seconds_are_preferred_to_its_wall_time() -> None:
     assert seconds == pytest.approx(400.0)
 
 
-def test_a_finished_run_records_its_cpu_seconds(tmp_path) -> None:
+def test_a_finished_run_records_its_cpu_seconds(tmp_path: Path) -> None:
     from mbtrpo.pipeline import run_experiment
     from mbtrpo.results.store import ResultStore
     from tests.conftest import tiny_config

@@ -153,7 +153,9 @@ def test_an_evaluation_interval_off_the_rollout_grid_is_a_one_line_warning(
     assert len(lines) == 1 and lines[0].startswith("warning: 4 of 6 runs: learner.eval_every 300")
 
 
-def test_a_learner_leaves_no_log_folder_of_sb3s_behind(tmp_path, monkeypatch) -> None:
+def test_a_learner_leaves_no_log_folder_of_sb3s_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import tempfile
 
     from mbtrpo.pipeline import run_experiment
@@ -162,6 +164,7 @@ def test_a_learner_leaves_no_log_folder_of_sb3s_behind(tmp_path, monkeypatch) ->
 
     scratch = tmp_path / "tmp"
     scratch.mkdir()
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)  # else sb3 logs there, not in the temp dir
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))  # where sb3 makes its SB3-<time>
     run_experiment(tiny_config(method="trpo"), ResultStore.open(tmp_path / "r"))
     assert list(scratch.glob("SB3-*")) == []

@@ -225,7 +225,9 @@ def test_dry_run_lists_finished_and_pending_runs_and_writes_nothing(tmp_path: Pa
     assert sorted(out.rglob("*")) == before
 
 
-def test_a_sweeps_epoch_lines_show_only_the_metrics_the_task_defines(capsys) -> None:
+def test_a_sweeps_epoch_lines_show_only_the_metrics_the_task_defines(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     from mbtrpo.config.experiment import ExperimentConfig
     from mbtrpo.core.teacher_state import EpochMetrics
     from mbtrpo.sweep.reports import SweepLines, epoch_report
@@ -243,7 +245,7 @@ def test_a_sweeps_epoch_lines_show_only_the_metrics_the_task_defines(capsys) -> 
 
 
 def test_a_dry_run_says_when_a_trial_needs_more_cpus_than_the_machine_has(
-    tmp_path: Path, capsys
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from mbtrpo.sweep.processes import usable_cpus
 

@@ -3,9 +3,8 @@
 :func:`build_report` writes into its output folder: report.md, report.html (self-contained),
 table1.md, table1.csv, claims.csv, readings.md, readings.csv (the claims under each reading of
 the paper's open choices, :mod:`mbtrpo.report.readings`), table1_readings.md and .csv (Table I
-under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), and fig4–fig9 as
-PNG and SVG (those
-with data), and the marker :data:`REPORT_MARKER` that says the folder is a report's.
+under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), fig4–fig9 as PNG
+and SVG (those with data), and the marker :data:`REPORT_MARKER` that says the folder is a report's.
 """
 
 from __future__ import annotations

@@ -81,8 +81,8 @@ def quarantine(
             path.move_to(destination)
         except OSError as error:
             raise ResultsError(
-                f"{path}: cannot be moved into {target} ({error_line(error)}); "
-                f"{len(moved)} files were moved before it"
+                f"{path}: cannot be moved into {target} ({error_line(error)}); the "
+                f"{len(moved)} moved before it are there"
             ) from None
         moved.append((path, destination))
     return moved

@@ -185,7 +185,7 @@ def _check_marker(root: Location) -> None:
         raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
     version = meta.get("schema_version")
     if isinstance(version, bool) or not isinstance(version, int):  # `true` == 1 in Python
-        raise ResultsError(f"{marker}: schema_version {json.dumps(version)} is not a whole number")
+        raise ResultsError(f"{marker}: schema_version {json.dumps(version)} is not an integer")
     if version != SCHEMA_VERSION:
         raise ResultsError(
             f"{root} holds results of schema version {version}; "

@@ -50,6 +50,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
             "no run could start here; on a cluster (--address) a node must have that many"
         )
     print(
-        f"estimate: {total / 3600:.1f} CPU-hours, about {total / 3600 / slots:.1f} h here "
+        f"estimate: {total / 3600:.1f} CPU-hours, about "
+        f"{total / 3600 / min(cores, slots * sweep.cpus_per_trial):.1f} h here "
         f"({slots} trials at a time on {cores} cores); rough: see mbtrpo/sweep/estimate.py"
     )

@@ -23,8 +23,8 @@ took from it. An estimate is rough either way and says where each figure came fr
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
 
 import pandas as pd
 
@@ -109,11 +109,9 @@ class _Total:
     runs: int = 0
 
     def add(self, seconds: float, steps: float) -> None:
-        self.seconds, self.steps, self.runs = (
-            self.seconds + seconds,
-            self.steps + steps,
-            self.runs + 1,
-        )
+        self.seconds += seconds
+        self.steps += steps
+        self.runs += 1
 
 
 @dataclass
@@ -160,7 +158,7 @@ def _runs(count: int) -> str:
     return f"{count} run" if count == 1 else f"{count} runs"
 
 
-def _pooled(totals: Any) -> _Total:
+def _pooled(totals: Iterable[_Total]) -> _Total:
     pooled = _Total()
     for total in totals:
         pooled.seconds += total.seconds

@@ -12,6 +12,7 @@ Free of torch, like :mod:`mbtrpo.progress`: the driver only schedules.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -108,12 +109,16 @@ class SweepLines:
 
     def _defines(self, config: ExperimentConfig) -> tuple[bool, bool]:
         """Whether ``config``'s task has a goal and collisions (HalfCheetah has neither)."""
-        if config.task not in self._task_metrics:
+        key = f"{config.task} {json.dumps(config.task_options, sort_keys=True)}"
+        if key not in self._task_metrics:
             from mbtrpo.tasks import make_task
 
-            task = make_task(config.task, config.task_options)
-            self._task_metrics[config.task] = (task.goal is not None, task.collision is not None)
-        return self._task_metrics[config.task]
+            try:
+                task = make_task(config.task, config.task_options)
+                self._task_metrics[key] = (task.goal is not None, task.collision is not None)
+            except Exception:  # the driver cannot build it (a trial can): show both, not die
+                self._task_metrics[key] = (True, True)
+        return self._task_metrics[key]
 
     def say(self, config: ExperimentConfig, text: str) -> None:
         """One line about ``config``'s trial, after the count of trials finished so far."""

@@ -106,7 +106,7 @@ class TuneSpec(TrialsSpec):
 
 
 _SPEC_FIELDS = ("experiment", "task", "method", "seed")
-"""What a tune file sets at its top (:func:`_config`), never searched."""
+"""What a tune file sets at its top (:func:`tune_config`), never searched."""
 
 
 def tune_config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
@@ -129,9 +129,10 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     space = {}
     for key, distribution in spec.search_space.items():
         if key in _SPEC_FIELDS:
+            field = "name" if key == "experiment" else key  # the file's name is the experiment
             raise SweepFileError(
-                f"tune file {shown}: search_space.{key}: {key} is set at the top of the tune "
-                "file; a search samples the settings of one experiment"
+                f"tune file {shown}: search_space.{key}: the tune file's {field} sets it; a "
+                "search samples the settings of one experiment"
             )
         try:
             space[key] = distribution.to_optuna()
