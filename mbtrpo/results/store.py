@@ -49,7 +49,7 @@ import pyarrow.dataset as pads
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from mbtrpo.errors import NAME_MAX, error_line, long_name, printable
+from mbtrpo.errors import error_line, long_name, printable
 from mbtrpo.results.schema import (
     MARKER_FILE,
     MARKER_FORMAT,
@@ -73,9 +73,9 @@ def _check_names(root: Path) -> None:
     absolute = root.absolute()
     if len(str(absolute)) > MAX_ROOT_LENGTH:
         raise ResultsError(f"results directory {root}: path longer than {MAX_ROOT_LENGTH}")
-    for part in absolute.parts:
-        if len(part.encode(errors="surrogateescape")) > NAME_MAX:
-            raise ResultsError(f"results directory {root}: a name longer than {NAME_MAX} bytes")
+    too_long = long_name(absolute)
+    if too_long is not None:
+        raise ResultsError(f"results directory {root}: {too_long}")
 
 
 def probe_writable(root: Path | Location, what: str = "results directory") -> None:
