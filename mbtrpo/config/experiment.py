@@ -224,10 +224,9 @@ class ExperimentConfig(StrictModel):
         Sections the method never reads are left out, so that (say) a learner setting does not
         split identical teacher-only runs into two.
         """
+        unused = self.unused_sections()
         used = {
-            k: v
-            for k, v in self.model_dump(mode="json", warnings=False).items()
-            if k not in self.unused_sections()
+            k: v for k, v in self.model_dump(mode="json", warnings=False).items() if k not in unused
         }
         used.pop("device")  # where a run executes, not what it computes
         used.pop("artifacts")  # what is kept, not what is computed

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from mbtrpo.results.check import verify_store
 from mbtrpo.results.store import ResultStore
-from mbtrpo.sweep.estimate import estimate_seconds, rates_from
+from mbtrpo.sweep.estimate import estimate_seconds, rates_from, settings_key
 from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import usable_cpus
 from mbtrpo.sweep.run import run_status
@@ -21,21 +21,25 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     verify_store(store.root)
     runs = store.read("runs")
     status = run_status(store)
-    present = sum(config.run_id() in status for config in sweep.configs)
+    run_ids = [config.run_id() for config in sweep.configs]
+    present = sum(run_id in status for run_id in run_ids)
     pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
     rates = rates_from(runs, pretrain)
+    # Runs that differ in the seed alone have the same estimate: computed once per settings.
+    estimates: dict[str, tuple[float, list[str]]] = {}
     total, sources, rows = 0.0, set(), []
-    for config in sweep.configs:
-        done = status.get(config.run_id()) == "ok"
-        seconds, used = (
-            (0.0, []) if done else estimate_seconds(config, rates, pretrain[config.task])
-        )
+    for config, run_id in zip(sweep.configs, run_ids, strict=True):
+        done = status.get(run_id) == "ok"
+        seconds = 0.0
+        if not done:
+            key = settings_key(config)
+            if key not in estimates:
+                estimates[key] = estimate_seconds(config, rates, pretrain[config.task])
+            seconds, used = estimates[key]
+            sources |= set(used)
         total += seconds
-        sources |= set(used)
         state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
-        rows.append(
-            f"  {config.task}/{config.method}/seed{config.seed} ({config.run_id()}): {state}"
-        )
+        rows.append(f"  {config.task}/{config.method}/seed{config.seed} ({run_id}): {state}")
     print(f"sweep {sweep.name}: {len(sweep.configs)} runs; results in {store.root}")
     if present and not resume:
         print(f"note: {store.root} already holds {present} of them: the sweep needs --resume")
