@@ -1,16 +1,19 @@
 """Copy a result store into the repository's ``data/``: its three tables, without the models.
 
-    python analysis/ship_store.py SRC DST
+    python analysis/ship_store.py SRC DST [--keep-artifacts RUN_ID ...]
 
 The ``runs``, ``curves`` and ``episodes`` files and the format marker are copied; the runs'
 artefacts (models, policies) and Ray Tune's state stay behind, and each ``runs`` row's
 ``artifacts`` and ``artifacts_sha256`` columns are cleared (a sealed row is sealed again) so that
-``mbtrpo check DST`` finds nothing missing. Only finished
-(``ok``) runs are copied, with their curves and episodes. DST is replaced.
+``mbtrpo check DST`` finds nothing missing. ``--keep-artifacts RUN_ID`` keeps one run's
+artefacts and its row as it is, so that ``mbtrpo evaluate`` and ``mbtrpo render`` work on it
+from a clone (``.gitignore`` leaves ``data/*/artifacts/`` out: add them with ``git add -f``).
+Only finished (``ok``) runs are copied, with their curves and episodes. DST is replaced.
 """
 
 from __future__ import annotations
 
+import argparse
 import shutil
 import sys
 from pathlib import Path
@@ -18,12 +21,28 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mbtrpo.results.schema import MARKER_FILE, ROWS_DIGEST_KEY, TABLES, rows_digest
+from mbtrpo.results.schema import (
+    MARKER_FILE,
+    ROWS_DIGEST_KEY,
+    TABLES,
+    artifacts_folder,
+    rows_digest,
+)
 from mbtrpo.results.store import atomic_write_table
 
 
-def ship(source: Path, target: Path) -> int:
-    """Copy the finished runs of ``source`` into ``target``; returns how many runs."""
+def ship(source: Path, target: Path, keep_artifacts: frozenset[str] = frozenset()) -> int:
+    """Copy the finished runs of ``source`` into ``target``; returns how many runs. The runs in
+    ``keep_artifacts`` (run ids) keep their artefacts; each must be a finished run of
+    ``source`` (:class:`ValueError` before anything is written)."""
+    finished_ids = {
+        path.stem
+        for path in (source / "runs").rglob("*.parquet")
+        if pq.read_table(path, partitioning=None).column("status").to_pylist() == ["ok"]
+    }
+    unknown = sorted(keep_artifacts - finished_ids)
+    if unknown:
+        raise ValueError(f"not a finished run of {source}: {', '.join(unknown)}")
     if target.exists():
         shutil.rmtree(target)
     target.mkdir(parents=True)
@@ -32,6 +51,15 @@ def ship(source: Path, target: Path) -> int:
     for path in sorted((source / "runs").rglob("*.parquet")):
         table = pq.read_table(path, partitioning=None)
         if table.column("status").to_pylist() != ["ok"]:
+            continue
+        if path.stem in keep_artifacts:  # the row as written: it lists what is copied
+            task, method = (part.split("=", 1)[1] for part in path.parent.parts[-2:])
+            folder = artifacts_folder(task, method, path.stem)
+            shutil.copytree(source / folder, target / folder)
+            row = target / path.relative_to(source)
+            row.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, row)
+            finished.add(path.stem)
             continue
         for column in ("artifacts", "artifacts_sha256"):  # no models shipped, none listed
             index = table.schema.get_field_index(column)
@@ -53,7 +81,20 @@ def ship(source: Path, target: Path) -> int:
     return len(finished)
 
 
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("source", type=Path, help="the result store to ship")
+    parser.add_argument("target", type=Path, help="the folder under data/ (replaced)")
+    parser.add_argument("--keep-artifacts", action="append", default=[], metavar="RUN_ID")
+    args = parser.parse_args(argv)
+    try:
+        count = ship(args.source, args.target, frozenset(args.keep_artifacts))
+    except ValueError as error:
+        print(f"ship_store: {error}", file=sys.stderr)
+        return 2
+    print(f"{count} runs shipped to {args.target}")
+    return 0
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        sys.exit(__doc__)
-    print(f"{ship(Path(sys.argv[1]), Path(sys.argv[2]))} runs shipped to {sys.argv[2]}")
+    sys.exit(main(sys.argv[1:]))

@@ -326,3 +326,25 @@ def test_a_pickle_payload_in_artefacts_never_runs(results: Path, tmp_path: Path,
         with pytest.raises(ResultsError, match="cannot be read"):
             load_run(store, run_id)
         assert not marker.exists(), name
+
+
+def test_a_shipped_store_keeps_the_artefacts_of_the_runs_named(
+    results: Path, tmp_path: Path, capsys
+) -> None:
+    from analysis.ship_store import main as ship_main
+
+    kept, other = _run_id(results, "mbtrpo"), _run_id(results, "rs-planner")
+    shipped = tmp_path / "shipped"
+    assert ship_main([str(results), str(shipped), "--keep-artifacts", kept]) == 0
+    assert (shipped / "artifacts/task=pothole/method=mbtrpo" / kept / "trpo_policy.pt").is_file()
+    assert not (shipped / "artifacts/task=pothole/method=rs-planner").exists()
+    runs = pd.read_parquet(shipped / "runs").set_index("run_id")
+    assert runs.loc[kept, "artifacts"] and runs.loc[kept, "artifacts_sha256"]
+    assert pd.isna(runs.loc[other, "artifacts"])
+    assert main(["check", str(shipped)]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(shipped), kept, "--episodes", "1"]) == 0
+    # A run id that is not a finished run of the store is refused before anything is written.
+    assert ship_main([str(results), str(tmp_path / "no"), "--keep-artifacts", "0" * 16]) == 2
+    assert "not a finished run" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()
