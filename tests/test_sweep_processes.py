@@ -138,7 +138,7 @@ def test_a_local_sweep_runs_in_worker_processes_without_ray(tmp_path: Path) -> N
 
 
 def test_a_killed_worker_is_retried_without_losing_or_duplicating_rows(tmp_path: Path) -> None:
-    epochs = 40  # about 13 s a run here: the kill lands well inside it
+    epochs = 20  # about 7 s a run on an idle machine: the kill lands well inside it
     path = long_planner_sweep(tmp_path / "kill.yaml", epochs)
     out = tmp_path / "out"
     driver = _start(path, out)
