@@ -27,7 +27,11 @@ def actor_of(run: LoadedRun, teacher: bool = False, stochastic: bool = False) ->
         policy = run.policy
 
         def act_policy(observation: Any) -> np.ndarray[Any, Any]:
-            normalised = run.normalise(np.asarray(observation, dtype=np.float32)[None])
+            # As the learner's evaluation gives it (mbtrpo.core.learner.evaluate): in the
+            # environment's own dtype, float64 for MuJoCo. Rounding to float32 before the
+            # normaliser moves a chaotic task's returns, so that a run's last curve point
+            # would not be its saved policy's evaluation.
+            normalised = run.normalise(np.asarray(observation)[None])
             action, _ = policy.predict(normalised, deterministic=not stochastic)
             return np.asarray(action[0])
 

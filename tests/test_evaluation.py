@@ -106,6 +106,19 @@ def test_the_last_point_scores_the_saved_policy_and_each_point_the_policy_its_la
     assert before["eval_return_mean"].iloc[-1] != _saved_policy_return(tmp_path / "old", 2)
 
 
+def test_evaluate_of_a_halfcheetah_policy_gives_its_last_point(tmp_path: Path) -> None:
+    # HalfCheetah's observations are float64, and its dynamics chaotic: the saved policy is
+    # played on exactly what the learner's evaluation gave it (no float32 rounding before the
+    # normaliser), or an episode's return moves (by thousands on Figure 9's policies).
+    flags = ["--set", "learner.eval_every=512", "--set", "learner.log_std_init=0.0"]
+    out = tmp_path / "cheetah"
+    args = ["run", "--task", "halfcheetah", "--method", "trpo", "--out", str(out), "--quiet"]
+    assert main([*args, *TINY_CLI_FLAGS, *flags]) == 0
+    points = _learner_points(out)
+    assert list(points["learner_samples"]) == [0, 512]
+    assert points["eval_return_mean"].iloc[-1] == _saved_policy_return(out, 2)
+
+
 def test_evaluations_fall_on_the_first_rollout_end_past_each_multiple(tmp_path: Path) -> None:
     # eval_every 300 with rollouts of 256: multiples 300 and 600 are passed at 512 and 768.
     flags = ["--set", "learner.timesteps=900", "--set", "learner.eval_episodes=1"]
