@@ -80,6 +80,35 @@ def test_render_writes_a_gif_of_more_than_one_frame(results: Path, tmp_path: Pat
         assert image.n_frames > 1
 
 
+def test_a_rendered_halfcheetah_stays_in_view_when_it_has_run_far(tmp_path: Path) -> None:
+    import ctypes.util
+    import subprocess
+    import sys
+
+    if not any(ctypes.util.find_library(name) for name in ("EGL", "OSMesa")):
+        pytest.skip("no EGL or OSMesa: MuJoCo cannot render here")
+    # In a process of its own: the OpenGL backend is chosen before MuJoCo first loads.
+    script = """
+from mbtrpo.video import choose_headless_gl
+choose_headless_gl()
+from mbtrpo.tasks import make_task
+env = make_task("halfcheetah").make_env(render_mode="rgb_array")
+env.reset(seed=0)
+env.render()  # an episode's first frame, where the cheetah starts
+qpos = env.unwrapped.data.qpos.copy()
+qpos[0] = 20.0  # 20 m along the track: a second of Figure 9's policies
+env.unwrapped.set_state(qpos, env.unwrapped.data.qvel.copy())
+frame = env.render().astype(int)
+# The cheetah's tan body against the floor's black and pale green squares.
+print(int(((frame[..., 0] > 150) & (frame[..., 0] > frame[..., 1] + 30)).sum()))
+"""
+    shown = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert shown.returncode == 0, shown.stderr[-800:]
+    assert int(shown.stdout.split()[-1]) > 500  # v5's free camera shows none of it there
+
+
 @pytest.mark.slow  # a 1000-step HalfCheetah episode, planned and rendered: minutes on 2 cores
 def test_render_writes_an_mp4_of_a_halfcheetah_run_or_says_what_to_install(tmp_path: Path) -> None:
     import ctypes.util

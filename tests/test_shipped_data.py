@@ -102,6 +102,21 @@ def test_the_rendered_episode_comes_from_a_shipped_run(capsys) -> None:
     assert "return 54.9 ± 0.4 over 3 episodes" in capsys.readouterr().out
 
 
+def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
+    # data/cheetah-fig9-10 keeps MB-TRPO seed 0's artefacts (issue 28): evaluated with the
+    # learner's evaluation seeds (10,000 + the run's seed, 5 episodes), its saved policy gives
+    # the run's last curve point, 4726.0 (one of the five episodes falls, 2110.1).
+    run_id = "35c018f0ec17ae10"
+    store = DATA / "cheetah-fig9-10"
+    curve = pd.read_parquet(store / "curves" / "task=halfcheetah" / "method=mbtrpo")
+    last = curve[curve["run_id"] == run_id].dropna(subset=["eval_return_mean"]).iloc[-1]
+    assert last["learner_samples"] == 301_056
+    assert f"{last['eval_return_mean']:.1f}" == "4726.0"
+    argv = ["evaluate", str(store), run_id, "--seed", "10000", "--episodes", "5"]
+    assert main(argv) == 0
+    assert "return 4726.0 ± 1465.0 over 5 episodes" in capsys.readouterr().out
+
+
 def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
     sweep = load_sweep(REPO / "sweeps" / "readings.yaml")
     runs = ResultStore(DATA / "readings").read("runs")

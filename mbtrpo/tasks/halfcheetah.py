@@ -60,7 +60,13 @@ class ForwardVelocityObservation(gym.Wrapper[Obs, Any, Obs, Any]):
 
 
 def make_halfcheetah_env(**kwargs: Any) -> gym.Env[Obs, Any]:
-    """HalfCheetah-v5 (time limit 1000 steps) with the forward velocity observed."""
+    """HalfCheetah-v5 (time limit 1000 steps) with the forward velocity observed.
+
+    Rendered, it films through the model's ``track`` camera, which follows the body's centre
+    of mass: v5's default free camera stays where the cheetah started, which a policy that
+    runs leaves within a second."""
+    if kwargs.get("render_mode") is not None and "camera_id" not in kwargs:
+        kwargs.setdefault("camera_name", "track")
     return ForwardVelocityObservation(gym.make("HalfCheetah-v5", **kwargs))
 
 
