@@ -216,7 +216,14 @@ def _add_import(parser: argparse.ArgumentParser) -> None:
 def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", metavar="RESULTS_DIR", help="a directory written by run")
     parser.add_argument("run_id", metavar="RUN_ID", help="the run (see the runs table)")
-    parser.add_argument("--seed", type=int, default=0, help="first episode's reset seed")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="first episode's reset seed (default 0; a learner's recorded evaluations used "
+        "10000 + the run's seed, so that seed with --episodes learner.eval_episodes gives the "
+        "run's last deterministic curve point)",
+    )
     parser.add_argument(
         "--teacher", action="store_true", help="play the teacher (planner) of a learner method"
     )
