@@ -76,15 +76,22 @@ def evaluate_run(
     on_episode: Callable[[int, float], None] | None = None,
 ) -> list[float]:
     """Returns of ``episodes`` episodes (episode i starts from ``reset(seed=seed + i)``);
-    ``on_episode(i, return)`` is called after each (a teacher's episode can take minutes)."""
+    ``on_episode(i, return)`` is called after each (a teacher's episode can take minutes).
+    A learner's policy with the learner's evaluation seed (10,000 + the run's seed) and
+    ``learner.eval_episodes`` gives the run's last recorded point of either protocol."""
     act = actor_of(run, teacher, stochastic)
     env = run.task.make_env()
     returns = []
     try:
-        for episode in range(episodes):
-            returns.append(play(env, act, seed + episode))
-            if on_episode is not None:
-                on_episode(episode, returns[-1])
+        # A stochastic policy draws its actions from torch's stream seeded with ``seed``, inside
+        # a fork of it, as the learner's stochastic evaluation does
+        # (mbtrpo.core.learner.evaluate): the same seed and episodes give its recorded point.
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            for episode in range(episodes):
+                returns.append(play(env, act, seed + episode))
+                if on_episode is not None:
+                    on_episode(episode, returns[-1])
         return returns
     finally:
         env.close()
@@ -117,7 +124,9 @@ def render_run(
         frames.append(np.asarray(frame, dtype=np.uint8))
 
     try:
-        play(env, act, seed, grab)
+        with torch.random.fork_rng(devices=[]):  # as evaluate_run: the same episode
+            torch.manual_seed(seed)
+            play(env, act, seed, grab)
     except ValueError:
         raise
     except Exception as error:  # MuJoCo's FatalError when no OpenGL context can be made

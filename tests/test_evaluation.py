@@ -117,6 +117,10 @@ def test_evaluate_of_a_halfcheetah_policy_gives_its_last_point(tmp_path: Path) -
     points = _learner_points(out)
     assert list(points["learner_samples"]) == [0, 512]
     assert points["eval_return_mean"].iloc[-1] == _saved_policy_return(out, 2)
+    # The stochastic protocol too: actions drawn from torch's stream seeded as the learner's.
+    run_id = str(points["run_id"].iloc[0])
+    drawn = evaluate_run(load_run(out, run_id), 2, seed=10_000, stochastic=True)
+    assert points["eval_stochastic_return_mean"].iloc[-1] == float(np.mean(drawn))
 
 
 def test_evaluations_fall_on_the_first_rollout_end_past_each_multiple(tmp_path: Path) -> None:

@@ -115,6 +115,9 @@ def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
     argv = ["evaluate", str(store), run_id, "--seed", "10000", "--episodes", "5"]
     assert main(argv) == 0
     assert "return 4726.0 ± 1465.0 over 5 episodes" in capsys.readouterr().out
+    assert f"{last['eval_stochastic_return_mean']:.1f}" == "4183.4"
+    assert main([*argv, "--stochastic"]) == 0
+    assert "return 4183.4 ± 1867.2 over 5 episodes" in capsys.readouterr().out
 
 
 def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
