@@ -31,36 +31,50 @@ from mbtrpo.results.schema import (
 from mbtrpo.results.store import atomic_write_table
 
 
+class ShipError(Exception):
+    """What makes a store unshippable as asked; raised before anything is written."""
+
+
+def finished_runs(source: Path) -> dict[str, tuple[str, str, Path]]:
+    """Run id -> (task, method, its ``runs`` file) of every finished run of ``source``."""
+    finished = {}
+    for path in sorted((source / "runs").rglob("*.parquet")):
+        parts = path.relative_to(source / "runs").parts
+        if len(parts) != 3 or not (parts[0].startswith("task=") and parts[1].startswith("method=")):
+            raise ShipError(f"{path}: not a runs file of a store (runs/task=T/method=M/ID.parquet)")
+        if pq.read_table(path, partitioning=None).column("status").to_pylist() == ["ok"]:
+            finished[path.stem] = (
+                parts[0].removeprefix("task="),
+                parts[1].removeprefix("method="),
+                path,
+            )
+    return finished
+
+
 def ship(source: Path, target: Path, keep_artifacts: frozenset[str] = frozenset()) -> int:
     """Copy the finished runs of ``source`` into ``target``; returns how many runs. The runs in
     ``keep_artifacts`` (run ids) keep their artefacts; each must be a finished run of
-    ``source`` (:class:`ValueError` before anything is written)."""
-    finished_ids = {
-        path.stem
-        for path in (source / "runs").rglob("*.parquet")
-        if pq.read_table(path, partitioning=None).column("status").to_pylist() == ["ok"]
-    }
-    unknown = sorted(keep_artifacts - finished_ids)
-    if unknown:
-        raise ValueError(f"not a finished run of {source}: {', '.join(unknown)}")
+    ``source`` with its artefact folder (:class:`ShipError` before anything is written)."""
+    finished = finished_runs(source)
+    for run_id in sorted(keep_artifacts):
+        if run_id not in finished:
+            raise ShipError(f"--keep-artifacts {run_id}: not a finished run of {source}")
+        task, method, _ = finished[run_id]
+        if not (source / artifacts_folder(task, method, run_id)).is_dir():
+            raise ShipError(f"--keep-artifacts {run_id}: {source} holds no artefacts of it")
     if target.exists():
         shutil.rmtree(target)
     target.mkdir(parents=True)
     shutil.copy2(source / MARKER_FILE, target / MARKER_FILE)
-    finished = set()
-    for path in sorted((source / "runs").rglob("*.parquet")):
-        table = pq.read_table(path, partitioning=None)
-        if table.column("status").to_pylist() != ["ok"]:
-            continue
-        if path.stem in keep_artifacts:  # the row as written: it lists what is copied
-            task, method = (part.split("=", 1)[1] for part in path.parent.parts[-2:])
-            folder = artifacts_folder(task, method, path.stem)
+    for run_id, (task, method, path) in finished.items():
+        row = target / path.relative_to(source)
+        if run_id in keep_artifacts:  # the row as written: it lists what is copied
+            folder = artifacts_folder(task, method, run_id)
             shutil.copytree(source / folder, target / folder)
-            row = target / path.relative_to(source)
             row.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(path, row)
-            finished.add(path.stem)
             continue
+        table = pq.read_table(path, partitioning=None)
         for column in ("artifacts", "artifacts_sha256"):  # no models shipped, none listed
             index = table.schema.get_field_index(column)
             if index >= 0:
@@ -70,8 +84,7 @@ def ship(source: Path, target: Path, keep_artifacts: frozenset[str] = frozenset(
         if ROWS_DIGEST_KEY in metadata:  # a sealed row: sealed again, as it is now
             digest = rows_digest(table).encode()
             table = table.replace_schema_metadata({**metadata, ROWS_DIGEST_KEY: digest})
-        atomic_write_table(table, target / path.relative_to(source))
-        finished.add(path.stem)
+        atomic_write_table(table, row)
     for name in TABLES[1:]:
         for path in sorted((source / name).rglob("*.parquet")):
             if path.stem in finished:
@@ -82,14 +95,21 @@ def ship(source: Path, target: Path, keep_artifacts: frozenset[str] = frozenset(
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    """The command line: ``SRC DST [--keep-artifacts RUN_ID ...]``; exit 2 on a refusal."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("source", type=Path, help="the result store to ship")
     parser.add_argument("target", type=Path, help="the folder under data/ (replaced)")
-    parser.add_argument("--keep-artifacts", action="append", default=[], metavar="RUN_ID")
+    parser.add_argument(
+        "--keep-artifacts",
+        action="append",
+        default=[],
+        metavar="RUN_ID",
+        help="ship this run's artefacts too (repeatable)",
+    )
     args = parser.parse_args(argv)
     try:
         count = ship(args.source, args.target, frozenset(args.keep_artifacts))
-    except ValueError as error:
+    except ShipError as error:
         print(f"ship_store: {error}", file=sys.stderr)
         return 2
     print(f"{count} runs shipped to {args.target}")

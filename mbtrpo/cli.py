@@ -222,7 +222,8 @@ def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
         default=0,
         help="first episode's reset seed (default 0; a learner's recorded evaluations used "
         "10000 + the run's seed, so that seed with --episodes learner.eval_episodes gives the "
-        "run's last curve point, with --stochastic its stochastic one)",
+        "run's last curve point, with --stochastic its stochastic one, for runs evaluated "
+        "after each update: learner.eval_timing after-update, the default)",
     )
     parser.add_argument(
         "--teacher", action="store_true", help="play the teacher (planner) of a learner method"

@@ -78,7 +78,8 @@ def evaluate_run(
     """Returns of ``episodes`` episodes (episode i starts from ``reset(seed=seed + i)``);
     ``on_episode(i, return)`` is called after each (a teacher's episode can take minutes).
     A learner's policy with the learner's evaluation seed (10,000 + the run's seed) and
-    ``learner.eval_episodes`` gives the run's last recorded point of either protocol."""
+    ``learner.eval_episodes`` gives the run's last recorded point of either protocol, for a
+    run evaluated after each update (``learner.eval_timing: after-update``, the default)."""
     act = actor_of(run, teacher, stochastic)
     env = run.task.make_env()
     returns = []

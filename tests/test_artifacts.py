@@ -373,7 +373,14 @@ def test_a_shipped_store_keeps_the_artefacts_of_the_runs_named(
     assert main(["check", str(shipped)]) == 0
     capsys.readouterr()
     assert main(["evaluate", str(shipped), kept, "--episodes", "1"]) == 0
-    # A run id that is not a finished run of the store is refused before anything is written.
-    assert ship_main([str(results), str(tmp_path / "no"), "--keep-artifacts", "0" * 16]) == 2
-    assert "not a finished run" in capsys.readouterr().err
-    assert not (tmp_path / "no").exists()
+    # A run id that is not a finished run of the store, or one without its artefacts, is
+    # refused before anything is written: the earlier target stays as it was.
+    kept_folder = shipped / "artifacts/task=pothole/method=mbtrpo" / kept
+    without = [str(shipped), str(tmp_path / "again"), "--keep-artifacts", other]
+    for argv, said in (
+        ([str(results), str(shipped), "--keep-artifacts", "0" * 16], "not a finished run"),
+        (without, "holds no artefacts"),
+    ):
+        assert ship_main(argv) == 2
+        assert said in capsys.readouterr().err
+        assert kept_folder.is_dir() and not (tmp_path / "again").exists()

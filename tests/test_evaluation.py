@@ -90,6 +90,9 @@ def test_the_last_point_scores_the_saved_policy_and_each_point_the_policy_its_la
     points = _learner_points(tmp_path / "new")
     assert list(points["learner_samples"]) == [0, 256, 512]
     assert points["eval_return_mean"].iloc[-1] == _saved_policy_return(tmp_path / "new", 2)
+    run_id = str(points["run_id"].iloc[0])
+    drawn = evaluate_run(load_run(tmp_path / "new", run_id), 2, seed=10_000, stochastic=True)
+    assert points["eval_stochastic_return_mean"].iloc[-1] == float(np.mean(drawn))
     # The point labelled 256 is the policy after one update of 256 samples: the saved policy
     # of the same run stopped there.
     stopped = ["--set", "learner.timesteps=256"]

@@ -62,11 +62,13 @@ class ForwardVelocityObservation(gym.Wrapper[Obs, Any, Obs, Any]):
 def make_halfcheetah_env(**kwargs: Any) -> gym.Env[Obs, Any]:
     """HalfCheetah-v5 (time limit 1000 steps) with the forward velocity observed.
 
-    Rendered, it films through the model's ``track`` camera, which follows the body's centre
-    of mass: v5's default free camera stays where the cheetah started, which a policy that
-    runs leaves within a second."""
-    if kwargs.get("render_mode") is not None and "camera_id" not in kwargs:
-        kwargs.setdefault("camera_name", "track")
+    Rendered as images (``rgb_array``, ``depth_array``) without a camera chosen (``camera_id``,
+    ``camera_name`` or ``default_camera_config``), it films through the model's ``track``
+    camera, which follows the body's centre of mass: gymnasium 1.4's default free camera stays
+    where the cheetah started, which a policy that runs leaves within a second."""
+    chosen = {"camera_id", "camera_name", "default_camera_config"} & set(kwargs)
+    if kwargs.get("render_mode") in ("rgb_array", "depth_array") and not chosen:
+        kwargs["camera_name"] = "track"
     return ForwardVelocityObservation(gym.make("HalfCheetah-v5", **kwargs))
 
 
