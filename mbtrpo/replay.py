@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from mbtrpo.artifacts import LoadedRun
+from mbtrpo.core.learner import seeded_torch
 
 Actor = Callable[[Any], np.ndarray[Any, Any]]
 
@@ -87,8 +88,7 @@ def evaluate_run(
         # A stochastic policy draws its actions from torch's stream seeded with ``seed``, inside
         # a fork of it, as the learner's stochastic evaluation does
         # (mbtrpo.core.learner.evaluate): the same seed and episodes give its recorded point.
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
+        with seeded_torch(seed):
             for episode in range(episodes):
                 returns.append(play(env, act, seed + episode))
                 if on_episode is not None:
@@ -125,8 +125,7 @@ def render_run(
         frames.append(np.asarray(frame, dtype=np.uint8))
 
     try:
-        with torch.random.fork_rng(devices=[]):  # as evaluate_run: the same episode
-            torch.manual_seed(seed)
+        with seeded_torch(seed):  # as evaluate_run: the same episode
             play(env, act, seed, grab)
     except ValueError:
         raise

@@ -18,7 +18,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,6 +185,16 @@ class LearnerResult:
     learner_samples: int = 0
 
 
+@contextmanager
+def seeded_torch(seed: int) -> Iterator[None]:
+    """Inside: torch's CPU stream seeded with ``seed``; after: as it was before, so that a
+    policy's sampled evaluation leaves training's draws alone (:func:`evaluate`,
+    ``mbtrpo evaluate --stochastic``)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        yield
+
+
 def evaluate(
     model: BaseAlgorithm,
     env: gym.Env[Any, Any],
@@ -202,8 +213,7 @@ def evaluate(
     seeded and the others continue the environment's random stream."""
     if deterministic:
         return _episodes(model, env, episodes, seed, True, seed_every_episode)
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
+    with seeded_torch(seed):
         return _episodes(model, env, episodes, seed, False, seed_every_episode)
 
 
