@@ -19,6 +19,7 @@ from mbtrpo.config.sections import ConfigError
 from mbtrpo.report.variants import Variant, distinguishing, setting_id
 from mbtrpo.results.records import Stage
 from mbtrpo.results.store import ResultsError, ResultStore
+from mbtrpo.tasks import make_task
 
 
 def _labels(runs: pd.DataFrame) -> list[str]:
@@ -46,6 +47,18 @@ def _labels(runs: pd.DataFrame) -> list[str]:
     ]
 
 
+def _measures(config: ExperimentConfig) -> tuple[bool, bool]:
+    """Whether the run's task counts goals and collisions (it has those predicates).
+
+    A task this process has not registered (a plugin not imported) is taken to count both, so
+    that its numbers are shown rather than hidden."""
+    try:
+        task = make_task(config.task, config.task_options)
+    except (KeyError, ValueError, ConfigError):
+        return True, True
+    return task.goal is not None, task.collision is not None
+
+
 def mean_std_text(values: np.ndarray) -> str:
     """``12.3 ± 4.5`` over ``values`` (sample std), the value alone for one, ``–`` for none."""
     if len(values) == 0:
@@ -65,8 +78,10 @@ def summary_table(
     ``steps to goal`` is mean ± std over all goal-reaching episodes of those runs, as in the
     paper's Table I. ``final learner return`` is mean ± std over runs of each run's last
     deterministic evaluation (its ``eval_episodes`` episodes' mean return) and ``learner
-    steps`` the most TRPO steps behind one; "–" and 0 for methods without a learner. Only runs
-    with status ``ok`` count. ``tables``: the store's tables if already read (e.g. by
+    steps`` the most TRPO steps behind one; "–" and 0 for methods without a learner. Goals,
+    steps to goal and collisions are "–" where nothing counted them: a task without a goal or
+    collision predicate (HalfCheetah), or a method without a teacher (TRPO). Only runs with
+    status ``ok`` count. ``tables``: the store's tables if already read (e.g. by
     :func:`mbtrpo.results.check.read_verified`), else read here.
     """
 
@@ -89,6 +104,9 @@ def summary_table(
         ["experiment", "task", "variant"], observed=True, sort=True
     ):
         ids = set(group["run_id"])
+        counts_goals, counts_collisions = _measures(
+            ExperimentConfig.from_stored(str(group["config"].iloc[0]))
+        )
         run_curves = curves[curves["run_id"].isin(ids)]
         run_episodes = episodes[episodes["run_id"].isin(ids)]
         goals_per_run = (
@@ -98,6 +116,8 @@ def summary_table(
             .to_numpy(float)
         )
         to_goal = run_episodes.loc[run_episodes["reached_goal"].astype(bool), "length"]
+        # Learner episodes leave reached_goal empty: only a teacher's episodes count goals.
+        counts_goals = counts_goals and bool(run_episodes["reached_goal"].notna().any())
         collisions = run_curves.groupby("run_id", observed=True)["collisions"].mean()
         # Each run's last evaluation (its learner's final policy, mean action).
         last = (
@@ -113,10 +133,12 @@ def summary_table(
                 "variant": variant,
                 "seeds": len(ids),
                 "epochs": int(run_curves["step"].max()) if len(run_curves) else 0,
-                "goals per run": mean_std_text(goals_per_run),
-                "goals (all runs)": int(goals_per_run.sum()),
+                "goals per run": mean_std_text(goals_per_run) if counts_goals else "–",
+                "goals (all runs)": int(goals_per_run.sum()) if counts_goals else "–",
                 "steps to goal": mean_std_text(to_goal.to_numpy(float)),
-                "collisions per epoch": mean_std_text(collisions.to_numpy(float)),
+                "collisions per epoch": (
+                    mean_std_text(collisions.to_numpy(float)) if counts_collisions else "–"
+                ),
                 "reward per epoch": mean_std_text(
                     run_curves.groupby("run_id", observed=True)["reward"].mean().to_numpy(float)
                 ),
