@@ -171,7 +171,11 @@ def _parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser("evaluate", help="re-evaluate a saved teacher or policy")
     evaluate.set_defaults(command_function=_evaluate)
     _add_replay_arguments(evaluate)
-    evaluate.add_argument("--episodes", type=int, default=5, help="episodes (default: 5)")
+    evaluate.add_argument(
+        "--episodes",
+        type=int,
+        help="episodes (default: the run's learner.eval_episodes for a policy, 5 for a teacher)",
+    )
 
     render = commands.add_parser("render", help="render one episode of a saved run")
     render.set_defaults(command_function=_render)
@@ -219,11 +223,10 @@ def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed",
         type=int,
-        default=0,
-        help="first episode's reset seed (default 0; a learner's recorded evaluations used "
-        "10000 + the run's seed, so that seed with --episodes learner.eval_episodes gives the "
-        "run's last curve point, with --stochastic its stochastic one, for runs evaluated "
-        "after each update: learner.eval_timing after-update, the default)",
+        help="first episode's reset seed (default: the run's evaluation seed, 10000 + its seed, "
+        "which the learner's recorded evaluations used: with the default --episodes, evaluate "
+        "gives the run's last curve point, with --stochastic its stochastic one, for runs "
+        "evaluated after each update, learner.eval_timing after-update, the default)",
     )
     parser.add_argument(
         "--teacher", action="store_true", help="play the teacher (planner) of a learner method"

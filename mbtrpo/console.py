@@ -271,7 +271,7 @@ def _load_for_replay(args: argparse.Namespace) -> LoadedRun:
     from mbtrpo.sweep.files import import_tasks_or_fail
 
     import_tasks_or_fail(args.imports)
-    if not 0 <= args.seed < SEED_LIMIT:  # the bounds of a run's seed
+    if args.seed is not None and not 0 <= args.seed < SEED_LIMIT:  # a run's seed's bounds
         fail(f"--seed {args.seed}: must be >= 0 and < {SEED_LIMIT}")
     try:
         run = load_run(args.results, args.run_id, trust_pickles=args.trust_pickles)
@@ -282,19 +282,31 @@ def _load_for_replay(args: argparse.Namespace) -> LoadedRun:
     return run
 
 
+def _replay_seed(args: argparse.Namespace, run: LoadedRun) -> int:
+    """``--seed``, or the run's evaluation seed: the reset of its learner's recorded
+    evaluations' first episode (10,000 + the run's seed)."""
+    from mbtrpo.methods import Seeds
+
+    return int(args.seed) if args.seed is not None else Seeds.of(run.config.seed).evaluation
+
+
 def evaluate_command(args: argparse.Namespace) -> int:
     """``mbtrpo evaluate``: a saved run's policy (or teacher) over whole episodes."""
     import numpy as np
 
     from mbtrpo.replay import evaluate_run
 
-    if args.episodes <= 0 or args.episodes > 1000:
+    if args.episodes is not None and not 1 <= args.episodes <= 1000:
         fail(f"--episodes {args.episodes}: must be in 1..1000")
     run = _load_for_replay(args)
+    seed = _replay_seed(args, run)
+    episodes = args.episodes
+    if episodes is None:  # the learner's own evaluation: its last curve point comes back
+        episodes = 5 if args.teacher or run.policy is None else run.config.learner.eval_episodes
     try:
         from tqdm import tqdm
 
-        with tqdm(total=args.episodes, desc=f"evaluating {args.run_id}", unit="episode",
+        with tqdm(total=episodes, desc=f"evaluating {args.run_id}", unit="episode",
                   leave=False) as bar:  # fmt: skip
 
             def shown(episode: int, value: float) -> None:
@@ -302,7 +314,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
                 bar.update()
 
             returns = evaluate_run(
-                run, args.episodes, args.seed, args.teacher, args.stochastic, on_episode=shown
+                run, episodes, seed, args.teacher, args.stochastic, on_episode=shown
             )
     except ValueError as error:  # e.g. a teacher-only run whose model was not kept
         fail(str(error))
@@ -311,7 +323,8 @@ def evaluate_command(args: argparse.Namespace) -> int:
     spread = f" ± {np.std(returns, ddof=1):.1f}" if len(returns) > 1 else ""
     print(
         f"run {args.run_id} ({run.config.method} on {run.config.task}, {who}, {mode}): "
-        f"return {np.mean(returns):.1f}{spread} over {len(returns)} episodes"
+        f"return {np.mean(returns):.1f}{spread} over {len(returns)} episodes "
+        f"from reset seed {seed}"
     )
     return EXIT_OK
 
@@ -339,7 +352,7 @@ def render_command(args: argparse.Namespace) -> int:
     choose_headless_gl()  # before MuJoCo loads with the run's task: it reads MUJOCO_GL once
     run = _load_for_replay(args)
     try:
-        frames = render_run(run, out, args.seed, args.teacher, args.stochastic)
+        frames = render_run(run, out, _replay_seed(args, run), args.teacher, args.stochastic)
     except (ValueError, OSError) as error:
         fail(str(error))
     print(f"{out}: one episode of run {args.run_id}, {frames} frames")

@@ -84,7 +84,7 @@ def _saved_policy_return(out: Path, episodes: int) -> float:
 
 
 def test_the_last_point_scores_the_saved_policy_and_each_point_the_policy_its_label_names(
-    tmp_path: Path,
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     _trpo(tmp_path / "new", 256)
     points = _learner_points(tmp_path / "new")
@@ -93,6 +93,13 @@ def test_the_last_point_scores_the_saved_policy_and_each_point_the_policy_its_la
     run_id = str(points["run_id"].iloc[0])
     drawn = evaluate_run(load_run(tmp_path / "new", run_id), 2, seed=10_000, stochastic=True)
     assert points["eval_stochastic_return_mean"].iloc[-1] == float(np.mean(drawn))
+    # mbtrpo evaluate's defaults are the learner's evaluation: its seeds and episode count.
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "new"), run_id]) == 0
+    printed = capsys.readouterr().out
+    last = points["eval_return_mean"].iloc[-1]
+    assert f"return {last:.1f} ± " in printed
+    assert "over 2 episodes from reset seed 10000" in printed
     # The point labelled 256 is the policy after one update of 256 samples: the saved policy
     # of the same run stopped there.
     stopped = ["--set", "learner.timesteps=256"]

@@ -112,9 +112,9 @@ def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
     last = curve[curve["run_id"] == run_id].dropna(subset=["eval_return_mean"]).iloc[-1]
     assert last["learner_samples"] == 301_056
     assert f"{last['eval_return_mean']:.1f}" == "4726.0"
-    argv = ["evaluate", str(store), run_id, "--seed", "10000", "--episodes", "5"]
+    argv = ["evaluate", str(store), run_id]  # its defaults: those seeds and episodes
     assert main(argv) == 0
-    assert "return 4726.0 ± 1465.0 over 5 episodes" in capsys.readouterr().out
+    assert "return 4726.0 ± 1465.0 over 5 episodes from reset seed 10000" in capsys.readouterr().out
     assert f"{last['eval_stochastic_return_mean']:.1f}" == "4183.4"
     assert main([*argv, "--stochastic"]) == 0
     assert "return 4183.4 ± 1867.2 over 5 episodes" in capsys.readouterr().out
