@@ -19,7 +19,7 @@ from mbtrpo.config.sections import ConfigError
 from mbtrpo.report.variants import Variant, distinguishing, setting_id
 from mbtrpo.results.records import Stage
 from mbtrpo.results.store import ResultsError, ResultStore
-from mbtrpo.tasks import make_task
+from mbtrpo.tasks import task_measures
 
 
 def _labels(runs: pd.DataFrame) -> list[str]:
@@ -45,18 +45,6 @@ def _labels(runs: pd.DataFrame) -> list[str]:
         f"{label} [{suffix[setting]}]" if setting in suffix else label
         for label, setting in zip(labels, settings, strict=True)
     ]
-
-
-def _measures(config: ExperimentConfig) -> tuple[bool, bool]:
-    """Whether the run's task counts goals and collisions (it has those predicates).
-
-    A task this process has not registered (a plugin not imported) is taken to count both, so
-    that its numbers are shown rather than hidden."""
-    try:
-        task = make_task(config.task, config.task_options)
-    except (KeyError, ValueError, ConfigError):
-        return True, True
-    return task.goal is not None, task.collision is not None
 
 
 def mean_std_text(values: np.ndarray) -> str:
@@ -104,9 +92,8 @@ def summary_table(
         ["experiment", "task", "variant"], observed=True, sort=True
     ):
         ids = set(group["run_id"])
-        counts_goals, counts_collisions = _measures(
-            ExperimentConfig.from_stored(str(group["config"].iloc[0]))
-        )
+        config = ExperimentConfig.from_stored(str(group["config"].iloc[0]))
+        counts_goals, counts_collisions = task_measures(config.task, config.task_options)
         run_curves = curves[curves["run_id"].isin(ids)]
         run_episodes = episodes[episodes["run_id"].isin(ids)]
         goals_per_run = (

@@ -111,13 +111,9 @@ class SweepLines:
         """Whether ``config``'s task has a goal and collisions (HalfCheetah has neither)."""
         key = f"{config.task} {json.dumps(config.task_options, sort_keys=True)}"
         if key not in self._task_metrics:
-            from mbtrpo.tasks import make_task
+            from mbtrpo.tasks import task_measures
 
-            try:
-                task = make_task(config.task, config.task_options)
-                self._task_metrics[key] = (task.goal is not None, task.collision is not None)
-            except Exception:  # the driver cannot build it (a trial can): show both, not die
-                self._task_metrics[key] = (True, True)
+            self._task_metrics[key] = task_measures(config.task, config.task_options)
         return self._task_metrics[key]
 
     def say(self, config: ExperimentConfig, text: str) -> None:

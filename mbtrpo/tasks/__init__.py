@@ -14,6 +14,7 @@ from mbtrpo.tasks.base import (
     make_task,
     normalise_task_options,
     register_task,
+    task_measures,
     task_names,
     task_options_model,
 )
@@ -60,6 +61,7 @@ __all__ = [
     "normalise_task_options",
     "pothole_task",
     "register_task",
+    "task_measures",
     "task_names",
     "task_options_model",
 ]

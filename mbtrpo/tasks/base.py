@@ -143,3 +143,16 @@ def make_task(name: str, options: Mapping[str, Any] | None = None) -> Task:
     validated = _validated(name, options)
     factory = _registered(name).factory
     return factory() if validated is None else factory(validated)
+
+
+def task_measures(name: str, options: Mapping[str, Any] | None = None) -> tuple[bool, bool]:
+    """``(counts goals, counts collisions)``: whether the task has those predicates
+    (HalfCheetah has neither, so its teacher's zeros are not measurements).
+
+    A task this process cannot build (a plugin not imported, a factory that fails here) is
+    taken to count both, so that its numbers are shown rather than hidden."""
+    try:
+        task = make_task(name, options)
+    except Exception:  # a display choice must never end the caller
+        return True, True
+    return task.goal is not None, task.collision is not None
