@@ -90,6 +90,8 @@ YAML_FILES = [
         "values once aliases expand",
     ),
     ("a: " + "[" * 200 + "]" * 200 + "\n", "nested deeper than 50 levels"),
+    # Past Python's limit on int conversion (4,300 digits): a ValueError from inside PyYAML.
+    ("teacher: {epochs: " + "9" * 5000 + "}\n", "an integer with too many digits (line 1)"),
 ]
 
 
@@ -104,6 +106,15 @@ def test_dangerous_yaml_is_refused_in_one_line(
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_set_value_with_too_many_digits_is_one_line(tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--set", "teacher.epochs=" + "9" * 5000, "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "an integer with too many digits" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r").exists()
 
 

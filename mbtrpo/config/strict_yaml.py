@@ -129,6 +129,14 @@ class _LimitedLoader(yaml.SafeLoader):
                 raise _Refused(f"duplicate key {key!r}", key_node.start_mark)
         return super().construct_mapping(node, deep=deep)
 
+    def construct_yaml_int(self, node: Any) -> Any:
+        try:
+            return super().construct_yaml_int(node)
+        except ValueError:  # Python's limit on converting digits to an int (4,300 by default)
+            raise _Refused("an integer with too many digits", node.start_mark) from None
+
+
+_LimitedLoader.add_constructor("tag:yaml.org,2002:int", _LimitedLoader.construct_yaml_int)
 
 # YAML 1.2's floats (PyYAML's own pattern, with the exponent's dot and sign made optional):
 # without it `1e-4` and `1E-4` are strings and a valid learning rate is refused.
