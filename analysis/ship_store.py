@@ -60,7 +60,7 @@ def _marker(store: Path) -> object:
     """The store's format marker, parsed; a folder without one is no store."""
     try:
         return json.loads((store / MARKER_FILE).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         raise ShipError(f"{store}: not a result store (no readable {MARKER_FILE})") from None
 
 

@@ -749,6 +749,17 @@ def test_a_marker_whose_schema_version_is_no_integer_is_refused(
     )
 
 
+@pytest.mark.parametrize("command", ["summary", "check", "compact"])
+def test_a_marker_nested_past_pythons_stack_is_one_line(
+    command: str, tmp_path: Path, capsys
+) -> None:
+    store = tmp_path / "r"
+    store.mkdir()
+    marker = store / "_mbtrpo.json"
+    marker.write_text("[" * 100_000 + "]" * 100_000)  # json.loads: RecursionError, no ValueError
+    assert _refused([command, str(store)], capsys).endswith(f"{marker} is unreadable or not JSON")
+
+
 def test_check_takes_repair_or_upgrade_not_both(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["check", str(tmp_path), "--repair", "--upgrade"])

@@ -28,13 +28,19 @@ GOAL_LENGTHS = {"eff-planner": [90, 100, 110, 95, 105], "rs-planner": [140, 150,
 
 def _run_row(method: str, seed: int, status: str = "ok", **settings: Any) -> dict[str, Any]:
     config = build_config(
-        overrides={"method": method, "seed": seed, "teacher.epochs": EPOCHS, **settings}
+        overrides={
+            "method": method,
+            "seed": seed,
+            "experiment": "test",
+            "teacher.epochs": EPOCHS,
+            **settings,
+        }
     )
     now = dt.datetime(2025, 1, 1, tzinfo=dt.UTC) + dt.timedelta(minutes=seed)
     return {
         "run_id": config.run_id(),
         "schema_version": 1,
-        "experiment": "test",
+        "experiment": config.experiment,
         "task": config.task,
         "method": method,
         "seed": seed,

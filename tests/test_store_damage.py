@@ -15,6 +15,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from mbtrpo.cli import main
+from mbtrpo.config import build_config
+from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.results import store as results
 from mbtrpo.results.check import check_store, read_verified
 from mbtrpo.results.compact import COMPACT
@@ -23,22 +25,29 @@ from mbtrpo.results.store import ResultsError, ResultStore, StoreWriteError, rea
 from tests.sweep_helpers import write_sweep
 from tests.test_store_check import RUN
 
-RUN_ID = "0123456789abcdef"
 PARTITION = Path("task=pothole", "method=rs-planner")
 
 
-def _row(**changes: Any) -> dict[str, Any]:
-    """A runs row that passes the check (its config names its own task, method and seed)."""
+def _config(seed: int) -> ExperimentConfig:
+    return build_config(overrides={"method": "rs-planner", "seed": seed, "experiment": "x"})
+
+
+RUN_ID = _config(0).run_id()
+
+
+def _row(seed: int = 0, **changes: Any) -> dict[str, Any]:
+    """A runs row that passes the check (its config names its own task, method and seed, and
+    gives its run id)."""
     now = dt.datetime(2026, 1, 1, 12, 30, tzinfo=dt.UTC)
-    config = {"task": "pothole", "method": "rs-planner", "seed": 0}
+    config = _config(seed)
     return {
-        "run_id": RUN_ID,
+        "run_id": config.run_id(),
         "schema_version": 1,
         "experiment": "x",
         "task": "pothole",
         "method": "rs-planner",
-        "seed": 0,
-        "config": json.dumps(config),
+        "seed": seed,
+        "config": config.canonical_json(),
         "code_version": "v",
         "package_versions": "{}",
         "status": "ok",
@@ -123,9 +132,8 @@ def test_no_changed_byte_of_a_store_is_taken_with_changed_values(
     strides = dict.fromkeys(files, stride)
     if compacted:
         # Two runs, so that a row range of the index can point into another run's rows.
-        config = json.dumps({"task": "pothole", "method": "rs-planner", "seed": 1})
         curves = [*CURVES, CURVES[0] | {"step": 2}]
-        store.write_run(_row(run_id="fedcba9876543210", seed=1, config=config), curves, EPISODES)
+        store.write_run(_row(seed=1), curves, EPISODES)
         assert main(["compact", str(root)]) == 0
         # The compacted tables are hashed whole, so every byte is alike: fewer flipped; the
         # index's numbers (row ranges, stamps) are flipped at a quarter of the stride.
@@ -165,6 +173,51 @@ def _unsealed(root: Path) -> None:
     table = pq.read_table(path)
     sealing = [name for name in table.column_names if name.endswith(("_bytes", "_sha256"))]
     pq.write_table(table.drop_columns(sealing).replace_schema_metadata(None), path)
+
+
+def _edit_unsealed_row(root: Path, **values: Any) -> None:
+    """Set columns of the (unsealed) runs row, as a hand edit would."""
+    _unsealed(root)
+    path = _file(root, "runs")
+    table = pq.read_table(path, partitioning=None)
+    for name, value in values.items():
+        index = table.schema.get_field_index(name)
+        table = table.set_column(index, name, pa.array([value], table.schema.field(index).type))
+    pq.write_table(table, path)
+
+
+def _edited_config(**teacher: Any) -> str:
+    config = json.loads(_config(0).canonical_json())
+    config["teacher"] |= teacher
+    return json.dumps(config)
+
+
+@pytest.mark.parametrize(
+    ("values", "said"),
+    [
+        # A setting edited after the run: the row's run id no longer hashes its settings.
+        ({"config": _edited_config(epochs=7)}, "its config gives run id "),
+        ({"config": _edited_config(epochs="x")}, "its config gives run id "),
+        ({"config": "[" * 100_000 + "]" * 100_000}, "its config is not a JSON object"),
+        ({"experiment": None}, "its experiment column is None, its config's x"),
+    ],
+)
+def test_a_runs_row_whose_config_is_not_its_own_is_damage(
+    tmp_path: Path, values: dict[str, Any], said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Rows written before the seals carry no digest: only the config itself can tell.
+    root = tmp_path / "r"
+    _tiny_store(root)
+    _edit_unsealed_row(root, **values)
+    # The row is damage; its run's curves and episodes are then a run's without a row.
+    problem, *rest = check_store(root)
+    assert problem.damage and said in problem.what, problem.what
+    assert [p.what for p in rest] == ["no runs row: rows of an interrupted run"] * 2
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exited:  # refused in one line, never miscounted
+        main(["summary", str(root)])
+    assert exited.value.code == 2
+    assert said in capsys.readouterr().err
 
 
 def _rename_column_by_a_flipped_bit(root: Path, name: str, mask: int) -> Path:

@@ -176,7 +176,7 @@ class ExperimentConfig(StrictModel):
         """
         try:
             values = json.loads(text)
-        except ValueError:
+        except (ValueError, RecursionError):  # RecursionError: nested past Python's stack
             values = None
         if isinstance(values, dict):
             _stored_defaults(values)

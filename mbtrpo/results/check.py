@@ -6,7 +6,9 @@ What a sound store holds (see :mod:`mbtrpo.results.store`): under ``runs/``, ``c
 verified), with its table's columns of schema version 1 (those added since may be absent, no
 column of another name, each of its exact type) and only rows of the run its name says, each
 once; one file per run id and table; for every ``ok`` run its curves and episodes files; and a
-runs row whose configuration names the task and method of the partition it lies in. Where the
+runs row whose configuration names the task and method of the partition it lies in, the row's
+seed and experiment, and gives the row's run id (:meth:`ExperimentConfig.run_id` hashes the
+settings: an edited setting is found in rows written before the seals too). Where the
 runs row seals its files (``curves_sha256``, ...; rows written before the seals have none) each
 file's size and SHA-256 must be those recorded, and the runs file's values must have the SHA-256
 its metadata records: a changed byte is found even where the Parquet still parses. Anything else
@@ -48,6 +50,7 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.errors import error_line
 from mbtrpo.results.artifact_check import (
     artifact_leftovers,
@@ -183,6 +186,25 @@ def _rows_problem(file: RunFile, table: pa.Table) -> str | None:
     return None
 
 
+def _config_problem(row: dict[str, object]) -> str | None:
+    """What is wrong with a runs row's configuration as mbtrpo reads it back: it must be one
+    (a known method, its sections of their shapes), give the row's run id (the id is a hash of
+    its settings: a value edited after the run was written changes it) and name the row's
+    experiment (task and method are the partition's, checked against the config before)."""
+    try:
+        stored = ExperimentConfig.from_stored(str(row["config"]))
+        stored.method_record  # noqa: B018 - an unknown method raises here
+        run_id = stored.run_id()
+    except (ValueError, TypeError, RecursionError) as error:
+        return f"its config is not a configuration ({error_line(error, limit=120)})"
+    if run_id != row["run_id"]:
+        return f"its config gives run id {run_id}, not its own (edited after it was written?)"
+    if row["experiment"] != stored.experiment:
+        said = shown(str(row["experiment"]))
+        return f"its experiment column is {said}, its config's {shown(stored.experiment)}"
+    return None
+
+
 def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> str | None:
     """What is wrong with a runs file's one row; fills ``content`` from it when nothing is."""
     if table.num_rows != 1:
@@ -194,7 +216,7 @@ def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> s
         return f"schema_version {row['schema_version']}, not {SCHEMA_VERSION}"
     try:
         config = json.loads(str(row["config"]))
-    except ValueError:
+    except (ValueError, RecursionError):  # RecursionError: JSON nested past Python's stack
         config = None
     if not isinstance(config, dict):
         return "its config is not a JSON object"
@@ -204,6 +226,9 @@ def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> s
             return f"its config has {key} {said}, but the file lies under {key}={place} (moved?)"
     if config.get("seed") != row["seed"]:
         return f"its config has seed {config.get('seed')}, its row seed {row['seed']}"
+    problem = _config_problem(row)
+    if problem is not None:
+        return problem
     seals = {
         name: (row.get(f"{name}_bytes"), row.get(f"{name}_sha256"))
         for name in SEALED_TABLES

@@ -176,7 +176,10 @@ def _json_value(value: Any) -> str:
 def parse_manifest(text: str) -> dict[str, tuple[int, str]]:
     """``artifacts_sha256`` JSON as ``{file name: (size, sha256)}``; ValueError when it is not
     of that form."""
-    entries = json.loads(text)
+    try:
+        entries = json.loads(text)
+    except RecursionError:  # nested past Python's stack: not of that form either
+        raise ValueError("nested too deeply") from None
     if not isinstance(entries, dict):
         raise ValueError("not a JSON object")
     manifest = {}

@@ -179,7 +179,7 @@ def _check_marker(root: Location) -> None:
     marker = root / MARKER_FILE
     try:
         meta = json.loads(marker.read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # RecursionError: nested past the stack
         raise ResultsError(f"{marker} is unreadable or not JSON") from None
     if not isinstance(meta, dict) or meta.get("format") != MARKER_FORMAT:
         raise ResultsError(f"{root} is not an mbtrpo results directory ({marker} is foreign)")
