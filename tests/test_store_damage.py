@@ -220,6 +220,58 @@ def test_a_runs_row_whose_config_is_not_its_own_is_damage(
     assert said in capsys.readouterr().err
 
 
+def _folder_in_the_runs_file_place(root: Path) -> Path:
+    path = _file(root, "runs")
+    path.unlink()
+    path.mkdir()
+    return path
+
+
+def _file_in_the_runs_table_place(root: Path) -> Path:
+    shutil.rmtree(root / "runs")
+    (root / "runs").write_text("x")
+    return root / "runs"
+
+
+def _file_in_a_partition_place(root: Path) -> Path:
+    shutil.rmtree(root / "runs" / "task=pothole")
+    (root / "runs" / "task=pothole").write_text("x")
+    return root / "runs" / "task=pothole"
+
+
+def _curves_without_rows(root: Path) -> Path:
+    path = _file(root, "curves")
+    table = pq.read_table(path, partitioning=None)
+    pq.write_table(table.slice(0, 0), path)  # the schema as written, no row
+    _unsealed(root)  # a row from before the seals: nothing else tells
+    return path
+
+
+@pytest.mark.parametrize(
+    ("damage", "said"),
+    [
+        (_folder_in_the_runs_file_place, "a folder in a run file's place"),
+        (_file_in_the_runs_table_place, "a file in the runs table's place"),
+        (_file_in_a_partition_place, "a file in a partition folder's place"),
+        (_curves_without_rows, "no rows, though its run is ok"),
+    ],
+)
+def test_what_hides_a_finished_run_is_named_as_damage(
+    tmp_path: Path, damage: Any, said: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Each would otherwise read as one run fewer (an interrupted run) or as a run without
+    # numbers: the check names the place, and --repair moves it aside.
+    root = tmp_path / "r"
+    _tiny_store(root)
+    path = damage(root)
+    damaged = [p for p in check_store(root) if p.damage]
+    assert [(p.path.local, p.what) for p in damaged] == [(path, said)]
+    assert main(["check", str(root), "--repair"]) == 0
+    capsys.readouterr()
+    assert [p for p in check_store(root) if p.damage] == []
+    assert not path.exists()  # moved aside
+
+
 def _rename_column_by_a_flipped_bit(root: Path, name: str, mask: int) -> Path:
     """Flip one bit of the first occurrence of column ``name`` in the curves file's footer."""
     path = _file(root, "curves")

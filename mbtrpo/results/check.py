@@ -110,6 +110,10 @@ def _shape(root: Location, table: str, path: Location) -> RunFile | Problem:
         return Problem(path, "a symbolic link, not a file of the store (never followed)", True)
     if path.name.startswith(".") and path.name.endswith(".tmp"):
         return Problem(path, "temporary file of an unfinished write", damage=False)
+    if len(parts) < 3 and path.name.startswith(("task=", "method=")):
+        # Not stray: the runs of that partition are hidden behind it (or would be written
+        # into it and fail).
+        return Problem(path, "a file in a partition folder's place", damage=True)
     if path.name.startswith((".", "_")) or not path.name.endswith(".parquet"):
         # Every reader of a table reads `*.parquet` files only, and skips hidden ones.
         return Problem(path, "a stray file, not of the store (readers skip it)", damage=False)
@@ -137,7 +141,9 @@ def _content(file: RunFile, keep: bool = False) -> FileContent | Problem:
         problem = _rows_problem(file, table)
     if problem is not None:
         return Problem(file.path, problem, damage=True)
-    content = FileContent(sealed=file_digest(data), table=table if keep else None)
+    content = FileContent(
+        sealed=file_digest(data), table=table if keep else None, rows=table.num_rows
+    )
     if file.table == "runs":
         problem = _runs_row_problem(file, table, content)
         if problem is not None:
@@ -260,6 +266,18 @@ Listed = tuple[RunFile, "Stamp | None", "CompactEntry | None", "FileContent | Pr
 it), and what it holds."""
 
 
+def _folders_in_file_places(directory: Location) -> list[Problem]:
+    """Folders named as a run's file (``task=T/method=M/<run id>.parquet``), locally: a
+    listing of files passes them by, and the run would read as one without that file."""
+    if directory.local is None:  # object storage has no folders, only keys
+        return []
+    return [
+        Problem(Location(local=path), "a folder in a run file's place", damage=True)
+        for path in sorted(directory.local.glob("task=*/method=*/*.parquet"))
+        if path.is_dir() and not path.is_symlink()
+    ]
+
+
 def _table_files(
     root: Location, table: str, compact: Compact | None, keep: bool
 ) -> tuple[list[Listed], list[Problem]]:
@@ -319,10 +337,12 @@ def check_store(
     unread_files = 0
     for table in TABLES:
         directory = root / table
+        if table not in linked and directory.is_file():  # every run's file of it is missing
+            problems.append(Problem(directory, f"a file in the {table} table's place", True))
         if table in linked or not directory.is_dir():
             continue
         listed, shape_problems = _table_files(root, table, compact, keep=tables is not None)
-        problems += shape_problems
+        problems += shape_problems + _folders_in_file_places(directory)
         unread_files += sum(entry is None for _, _, entry, _ in listed)
         for shaped, stamp, entry, content in listed:
             placed[table].add((shaped.task, shaped.method, shaped.run_id))
@@ -355,6 +375,12 @@ def check_store(
                 Problem(run_file.path, f"run {run_id} is ok but its {' and '.join(missing)} "
                         "files are missing", damage=True)
             )  # fmt: skip
+        curves = root / "curves" / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
+        written_curves = contents.get(curves)
+        if content.status == "ok" and written_curves is not None and written_curves.rows == 0:
+            # Every finished run records a curve point (pretraining, step 0): none is a
+            # truncated write or an edit, and its run would be averaged without its numbers.
+            problems.append(Problem(curves, "no rows, though its run is ok", damage=True))
         for table, seal in content.seals.items():
             sealed = root / table / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
             written = contents.get(sealed)

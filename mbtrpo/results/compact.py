@@ -97,6 +97,7 @@ class CompactEntry:
             folder=self.folder,
             manifest=self.manifest,
             seals={table: (size, digest) for table, size, digest in self.seals},
+            rows=self.rows,
         )
 
 

@@ -56,6 +56,8 @@ class FileContent:
     """runs: ``{table: (bytes, sha256)}`` of the curves and episodes files it commits."""
     table: pa.Table | None = None
     """Its rows, when the check was asked to keep what it read (:func:`check_store`)."""
+    rows: int | None = None
+    """How many rows it holds (None: not known; an ``ok`` run's curves hold at least one)."""
 
 
 def shown(name: str) -> str:
