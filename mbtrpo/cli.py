@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -381,10 +383,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)  # argparse's own --help output ignores a closed pipe
     _refuse_control_characters(args)
     command: Callable[[argparse.Namespace], int] = args.command_function
+    previous = None
+    # sweep and tune stop their workers themselves; a signal handler only in the main thread.
+    if (
+        args.command not in ("sweep", "tune")
+        and threading.current_thread() is threading.main_thread()
+    ):
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return command(args)
     except BrokenPipeError:
         return _reader_gone()
+    except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback (sweep says more itself)
+        print(f"mbtrpo {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except _Terminated:
+        print(f"mbtrpo {args.command}: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+EXIT_TERMINATED = 143
+"""128 + SIGTERM."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM (``kill``, ``timeout``), raised where the command is so that its ``finally``
+    blocks run: a temporary file of a write under way is removed, not left behind."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise _Terminated
 
 
 SIGPIPE_EXIT = 141

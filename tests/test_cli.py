@@ -186,3 +186,40 @@ def test_a_reader_that_goes_away_ends_the_command_quietly(argv: list[str]) -> No
     stderr = process.stderr.read()
     assert process.wait(timeout=120) == 141, stderr
     assert "Traceback" not in stderr and "Error" not in stderr, stderr
+
+
+def test_ctrl_c_ends_a_command_in_one_line(monkeypatch, capsys) -> None:
+    # Ctrl-C in a reading command (summary of a large store, say): a line, exit 130.
+    import mbtrpo.cli
+
+    def interrupted(args) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mbtrpo.cli, "_summary", interrupted)
+    assert main(["summary", "data/table1"]) == 130
+    assert capsys.readouterr().err == "mbtrpo summary: interrupted\n"
+
+
+def test_sigterm_ends_a_command_in_one_line_and_its_cleanup_runs(monkeypatch, capsys) -> None:
+    # `timeout 60 mbtrpo render ...`: the command's `finally` blocks (which remove a temporary
+    # file under way) run, and it ends with a line and 128 + SIGTERM.
+    import os
+    import signal
+
+    import mbtrpo.cli
+
+    cleaned = []
+
+    def terminated(args) -> int:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            raise AssertionError("SIGTERM did not interrupt the command")
+        finally:
+            cleaned.append(True)
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(mbtrpo.cli, "_summary", terminated)
+    assert main(["summary", "data/table1"]) == 143
+    assert cleaned == [True]
+    assert capsys.readouterr().err == "mbtrpo summary: terminated\n"
+    assert signal.getsignal(signal.SIGTERM) == before  # the caller's handler is back
