@@ -54,6 +54,7 @@ from sb3_contrib import TRPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from mbtrpo.config.experiment import ExperimentConfig
+from mbtrpo.config.sections import ConfigError
 from mbtrpo.core.dynamics import DeltaDynamicsModel
 from mbtrpo.core.planning_model import PlanningModel, Precision
 from mbtrpo.core.policy_files import NORMALISER_FILE, POLICY_FILE, load_policy, save_policy
@@ -252,8 +253,6 @@ def load_run(results: str | Path, run_id: str, trust_pickles: bool = False) -> L
     :class:`~mbtrpo.config.experiment.ConfigError` when its task is not registered in this process
     (import the module that registers it first).
     """
-    from mbtrpo.config.sections import ConfigError
-
     try:
         return _load_run(results, run_id, trust_pickles)
     except (ResultsError, ConfigError):
@@ -347,8 +346,23 @@ def _load_folder(run_id: str, directory: Path, row: pd.Series, trust_pickles: bo
     """The run's objects from its local artefact folder (everything is read into memory).
 
     Only files read without unpickling are opened, unless ``trust_pickles``."""
-    config = ExperimentConfig.from_stored((directory / "config.json").read_text())
+    try:
+        config = ExperimentConfig.from_stored((directory / "config.json").read_text())
+    except (ConfigError, OSError, UnicodeDecodeError) as error:
+        raise ResultsError(f"run {run_id}: its artefacts' config.json: {error}") from None
     _registered(config.task)
+    missing = [
+        name
+        for name, needed in (
+            ("dynamics.pt", config.method_record.planner is not None),
+            ("cloned_policy.pt", config.method_record.transfers),
+        )
+        if needed and not (directory / name).is_file()
+    ]
+    if missing:  # artefacts written before their manifest: nothing else says so
+        raise ResultsError(
+            f"run {run_id}: its artefacts lack {', '.join(missing)} (mbtrpo check names the damage)"
+        )
     try:
         task = task_of(config)
     except ValueError as error:
@@ -423,7 +437,6 @@ def _precision_that_ran(row: Any, config: ExperimentConfig) -> Precision:
 
 
 def _registered(task: str) -> str:
-    from mbtrpo.config.sections import ConfigError
     from mbtrpo.tasks import task_names
 
     if task not in task_names():

@@ -249,6 +249,38 @@ def _aged(store: Path, run_id: str) -> None:
     pq.write_table(table.drop_columns(sealing).replace_schema_metadata(None), runs_file)
 
 
+@pytest.mark.parametrize(
+    ("damage", "evaluate_says", "check_says"),
+    [
+        ("dynamics.pt", "its artefacts lack dynamics.pt", "artefacts without dynamics.pt"),
+        ("config.json", "its artefacts' config.json: stored configuration: Invalid JSON",
+         "config.json: not a configuration"),
+    ],
+)  # fmt: skip
+def test_damaged_artefacts_of_a_row_before_the_manifest_are_named(
+    damage: str, evaluate_says: str, check_says: str, results: Path, tmp_path: Path, capsys
+) -> None:
+    # A row written before artifacts_sha256: only the files themselves can tell.
+    import shutil
+
+    store = tmp_path / "r"
+    shutil.copytree(results, store)
+    run_id = _run_id(store, "mbtrpo")
+    _aged(store, run_id)
+    folder = store / "artifacts" / "task=pothole" / "method=mbtrpo" / run_id
+    if damage == "dynamics.pt":
+        (folder / damage).unlink()
+    else:
+        (folder / damage).write_text("not json")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", str(store), run_id])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"run {run_id}: {evaluate_says}" in err and len(err.strip().splitlines()) == 1, err
+    assert main(["check", str(store)]) == 1
+    assert check_says in capsys.readouterr().out
+
+
 def _in_the_old_format(results: Path, tmp_path: Path) -> tuple[Path, str, Path]:
     """A copy of ``results`` whose mbtrpo run keeps its policy as earlier mbtrpo wrote it: sb3's
     own ``trpo.zip`` and a pickled VecNormalize (the writer those runs used, kept here)."""

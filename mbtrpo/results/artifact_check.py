@@ -5,6 +5,7 @@ artefact folders of unfinished writes, and the checkpoints of runs (:mod:`mbtrpo
 from __future__ import annotations
 
 from mbtrpo.config.method_table import METHODS
+from mbtrpo.errors import error_line
 from mbtrpo.results.problems import FileContent, Problem, RunFile, link_problem, shown
 from mbtrpo.results.schema import (
     ARTIFACTS,
@@ -55,8 +56,8 @@ def artifact_problems(
         missing.append(_POLICY_FILES[0])
     if missing:
         return [Problem(path, f"artefacts without {', '.join(missing)}", damage=True)]
-    if content.manifest is None:  # written before artifacts_sha256: names only
-        return []
+    if content.manifest is None:  # written before artifacts_sha256: names, and the config
+        return _config_problem(path / "config.json", file.run_id) if hashes else []
     try:
         manifest = parse_manifest(content.manifest)
     except ValueError as error:
@@ -70,6 +71,20 @@ def artifact_problems(
             if file_digest((path / name).read_bytes()) != manifest[name]:
                 what = f"artefact {name} is not as written (its size or SHA-256 differs)"
                 return [Problem(path, what, damage=True)]
+    return []
+
+
+def _config_problem(config_file: Location, run_id: str) -> list[Problem]:
+    """Artefacts without a manifest: their ``config.json`` must at least be the run's own
+    configuration (it gives the run id), or loading them would fail or load another run."""
+    from mbtrpo.config.experiment import ExperimentConfig
+
+    try:
+        found = ExperimentConfig.from_stored(config_file.read_bytes().decode()).run_id()
+    except (OSError, ValueError, TypeError, RecursionError) as error:
+        return [Problem(config_file, f"not a configuration ({error_line(error, limit=80)})", True)]
+    if found != run_id:
+        return [Problem(config_file, f"the configuration of run {found}, not {run_id}", True)]
     return []
 
 
