@@ -760,6 +760,13 @@ def test_a_marker_nested_past_pythons_stack_is_one_line(
     assert _refused([command, str(store)], capsys).endswith(f"{marker} is unreadable or not JSON")
 
 
+def test_a_folder_in_the_markers_place_is_named(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "r"
+    (store / "_mbtrpo.json").mkdir(parents=True)
+    message = _refused(["summary", str(store)], capsys)
+    assert message.endswith(f"{store / '_mbtrpo.json'} is a folder, not the store's format marker")
+
+
 def test_check_takes_repair_or_upgrade_not_both(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["check", str(tmp_path), "--repair", "--upgrade"])

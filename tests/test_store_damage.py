@@ -200,6 +200,8 @@ def _edited_config(**teacher: Any) -> str:
         ({"config": _edited_config(epochs="x")}, "its config gives run id "),
         ({"config": "[" * 100_000 + "]" * 100_000}, "its config is not a JSON object"),
         ({"experiment": None}, "its experiment column is None, its config's x"),
+        ({"wall_time_s": float("inf")}, "its wall_time_s is inf, not a time"),
+        ({"wall_time_s": -1.0}, "its wall_time_s is -1.0, not a time"),
     ],
 )
 def test_a_runs_row_whose_config_is_not_its_own_is_damage(

@@ -41,6 +41,7 @@ uploaded by a killed run: an artefact folder whose run has no ``runs`` row is a 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
@@ -235,6 +236,10 @@ def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> s
     problem = _config_problem(row)
     if problem is not None:
         return problem
+    for column in ("wall_time_s", "cpu_time_s"):  # a time is a finite number of seconds
+        seconds = row.get(column)
+        if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+            return f"its {column} is {seconds}, not a time"
     seals = {
         name: (row.get(f"{name}_bytes"), row.get(f"{name}_sha256"))
         for name in SEALED_TABLES

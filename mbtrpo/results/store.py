@@ -235,6 +235,8 @@ class ResultStore:
             if bucket == pafs.FileType.NotFound:
                 raise ResultsError(f"results directory {root}: bucket {root.bucket} does not exist")
             raise ResultsError(f"results directory {root} does not exist")
+        if (root / MARKER_FILE).is_dir():
+            raise ResultsError(f"{root / MARKER_FILE} is a folder, not the store's format marker")
         if not (root / MARKER_FILE).is_file():
             # Another process's probe object is not content.
             if any(not c.name.startswith(PROBE_PREFIX) for c in root.children()):
