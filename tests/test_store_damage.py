@@ -385,8 +385,7 @@ def test_a_run_killed_before_its_first_table_file_leaves_a_store_that_opens(
         raise KeyboardInterrupt  # as a kill between the artefacts and the tables
 
     monkeypatch.setattr(ResultStore, "write_run", killed)
-    with pytest.raises(KeyboardInterrupt):
-        main([*RUN, "--seed", "0", "--out", str(out)])
+    assert main([*RUN, "--seed", "0", "--out", str(out)]) == 130  # Ctrl-C: one line, exit 130
     assert (out / "_mbtrpo.json").is_file() and (out / "artifacts").is_dir()
     assert not (out / "runs").exists()
     monkeypatch.undo()
