@@ -17,23 +17,25 @@ DATA = REPO / "data"
 SWEEPS = REPO / "sweeps"
 
 README_READINGS = [
-    # (claim, reading, cell of readings.md) as quoted in docs/findings/readings.md
+    # (claim, reading, cell of readings.md of data/readings-10) as quoted in the README and
+    # docs/findings/readings.md
     ("The effective-action planner reaches the goal more often", "default",
      "20.0 [16.8, 23.2] supported"),
     ("The effective-action planner collides less", "fresh re-planning",
      "0.52 [0.02, 1.03] undecided (8 seeds needed)"),
     ("MB-TRPO has a jumpstart over TRPO (pothole)", "default",
-     "-3213.0 [-6319.0, -107.0] undecided (5 seeds needed)"),
-    ("MB-TRPO has a jumpstart over TRPO (pothole)", "stochastic evaluation",
-     "4117.5 [-12483.0, 20718.0] undecided (41 seeds needed)"),
+     "-3216.1 [-4698.0, -1734.3] opposite"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset",
+     "-206.2 [-437.9, 25.5] undecided (37 seeds needed)"),
     ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "default",
-     "36.5 [33.7, 39.3] supported"),
+     "18.4 [-0.2, 37.0] undecided (34 seeds needed)"),
+    ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "layout wall",
+     "29.2 [20.2, 38.2] supported"),
+    ("MB-TRPO reaches the threshold sooner than TRPO (pothole)", "layout offset",
+     "-76872.0 [-87231.5, -66512.5] supported"),
     ("The effective-action planner reaches the goal more often", "reward timed",
      "33.3 [30.2, 36.5] supported"),
     ("The effective-action planner collides less", "layout wall", "0.08 [-0.00, 0.16] equivalent"),
-    ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset", "53.6 [49.2, 58.0] supported"),
-    ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "layout wall",
-     "34.6 [18.8, 50.5] undecided (4 seeds needed)"),
 ]  # fmt: skip
 
 
@@ -88,12 +90,36 @@ def test_the_shipped_readings_regenerate_table1_under_each_reading(readings_repo
     assert quoted[-1] == "| paper (Table I) |  | 63 | 129 | 2.05 | 234 | 114 | 0.49 |"
 
 
-def test_the_shipped_readings_regenerate_the_readme_verdicts(readings_report: Path) -> None:
-    # docs/findings/readings.md "What depends on the choices the paper leaves open",
-    # from readings.md.
-    readings = pd.read_csv(readings_report / "readings.csv").set_index("claim (paper)")
+@pytest.fixture(scope="module")
+def readings_10_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _report("readings-10", tmp_path_factory)
+
+
+def test_the_shipped_readings_regenerate_the_readme_verdicts(readings_10_report: Path) -> None:
+    # The README's bullet and docs/findings/readings.md, from data/readings-10's readings.md
+    # (the planners' 3 seeds of data/readings, the learners' 10 under the corrected evaluation).
+    readings = pd.read_csv(readings_10_report / "readings.csv").set_index("claim (paper)")
     for claim, reading, cell in README_READINGS:
         assert readings.loc[claim, reading] == cell, (claim, reading)
+    # docs/findings/readings.md shows the regenerated table row for row.
+    regenerated = [
+        line
+        for line in (readings_10_report / "readings.md").read_text().splitlines()
+        if line.startswith("|")
+    ]
+    page = (REPO / "docs" / "findings" / "readings.md").read_text().splitlines()
+    start = page.index(regenerated[0])
+    assert page[start : start + len(regenerated)] == regenerated
+
+
+def test_data_readings_10_holds_both_ten_seed_sweeps_and_the_planners() -> None:
+    runs = ResultStore(DATA / "readings-10").read("runs")
+    for name in ("readings_learners_10_a.yaml", "readings_learners_10_b.yaml"):
+        wanted = {config.run_id() for config in load_sweep(SWEEPS / name).configs}
+        assert wanted <= set(runs["run_id"]), name
+    planners = ResultStore(DATA / "readings").read("runs")
+    planners = planners[planners["method"].isin(["rs-planner", "eff-planner"])]
+    assert set(planners["run_id"]) <= set(runs["run_id"])
 
 
 def test_the_rendered_episode_comes_from_a_shipped_run(capsys) -> None:
