@@ -98,7 +98,7 @@ def _upgrade(root: Location, damaged: bool, named: str) -> int:
 def compact_command(args: argparse.Namespace) -> int:
     """``mbtrpo compact RESULTS_DIR``: check every file, refuse damage, write the compact."""
     from mbtrpo.results.check import check_store, refuse_damage
-    from mbtrpo.results.compact import COMPACT, write_compact
+    from mbtrpo.results.compact import COMPACT, INDEX, write_compact
     from mbtrpo.results.kept import KeptRows
     from mbtrpo.results.store import ResultsError, ResultStore
 
@@ -108,6 +108,11 @@ def compact_command(args: argparse.Namespace) -> int:
         place = store.root / COMPACT
         if place.exists() and not place.is_dir():  # before the minutes of reading, not after
             fail(f"{place}: a file in the compact's place; `mbtrpo check --repair` moves it aside")
+        if (place / INDEX).is_dir():  # the new index could not replace it
+            fail(
+                f"{place / INDEX}: a folder in the index's place; "
+                "`mbtrpo check --repair` moves the compact aside"
+            )
         print(f"{store.root}: reading and checking every file", file=sys.stderr)
         kept = KeptRows()
         refuse_damage(args.results, check_store(store.root, artifact_hashes=False, tables=kept))

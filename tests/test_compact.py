@@ -327,3 +327,17 @@ def test_a_file_in_the_compacts_place_is_named_and_moved_aside(store: Path, caps
     assert "a file in the compact's place, not a folder" in capsys.readouterr().out
     assert main(["check", str(store), "--repair"]) == 0
     assert main(["compact", str(store)]) == 0 and (store / "_compact" / "index.json").is_file()
+
+
+def test_a_folder_in_the_index_place_is_named_and_moved_aside(store: Path, capsys) -> None:
+    (store / COMPACT / INDEX).mkdir(parents=True)
+    with pytest.raises(SystemExit) as exit_info:  # refused before the reading, not after it
+        main(["compact", str(store)])
+    assert exit_info.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.endswith("index.json: a folder in the index's place; "
+                         "`mbtrpo check --repair` moves the compact aside")  # fmt: skip
+    assert main(["check", str(store)]) == 0
+    assert "index.json is a folder, not a file" in capsys.readouterr().out
+    assert main(["check", str(store), "--repair"]) == 0
+    assert main(["compact", str(store)]) == 0 and (store / COMPACT / INDEX).is_file()

@@ -170,8 +170,12 @@ def _is_link(location: Location) -> bool:
 
 def _regular(location: Location) -> Location:
     """``location`` if it is a regular file (a link, a FIFO or a device is never read)."""
-    if location.local is not None and not stat.S_ISREG(location.local.lstat().st_mode):
-        raise CompactError(f"{location.name} is not a regular file (a symbolic link?)")
+    if location.local is not None:
+        mode = location.local.lstat().st_mode
+        if stat.S_ISDIR(mode):
+            raise CompactError(f"{location.name} is a folder, not a file")
+        if not stat.S_ISREG(mode):
+            raise CompactError(f"{location.name} is not a regular file (a symbolic link?)")
     return location
 
 
