@@ -1,7 +1,5 @@
 """``python -m mbtrpo`` is the ``mbtrpo`` command."""
 
-import sys
+from mbtrpo.cli import console_main
 
-from mbtrpo.cli import main
-
-sys.exit(main())
+console_main()

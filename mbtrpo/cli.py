@@ -379,17 +379,18 @@ def _refuse_control_characters(args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``mbtrpo`` console script; returns the exit code."""
+    """The ``mbtrpo`` command; returns the exit code (:func:`console_main` is the script)."""
     args = _parser().parse_args(argv)  # argparse's own --help output ignores a closed pipe
     _refuse_control_characters(args)
     command: Callable[[argparse.Namespace], int] = args.command_function
-    previous = None
-    # sweep and tune stop their workers themselves; a signal handler only in the main thread.
-    if (
+    # sweep and tune stop their workers themselves; a handler only in the main thread, and
+    # never over a SIGTERM the caller chose to ignore.
+    handle_term = (
         args.command not in ("sweep", "tune")
         and threading.current_thread() is threading.main_thread()
-    ):
-        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN
+    )
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if handle_term else None
     try:
         return command(args)
     except BrokenPipeError:
@@ -401,8 +402,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"mbtrpo {args.command}: terminated", file=sys.stderr)
         return EXIT_TERMINATED
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if handle_term:  # a handler installed from C reads back as None: the default then
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 EXIT_TERMINATED = 143
@@ -416,6 +417,23 @@ class _Terminated(BaseException):
 
 def _raise_terminated(signum: int, frame: object) -> None:
     raise _Terminated
+
+
+_ENDED_BY = {EXIT_INTERRUPTED: signal.SIGINT, EXIT_TERMINATED: signal.SIGTERM}
+
+
+def console_main() -> None:
+    """The ``mbtrpo`` console script: :func:`main`, and after Ctrl-C or SIGTERM the process
+    ends *by that signal*, as a tool without handlers would, so that a shell loop over
+    ``mbtrpo run`` stops at Ctrl-C instead of going on with the next one."""
+    code = main()
+    ended_by = _ENDED_BY.get(code)
+    if ended_by is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        signal.signal(ended_by, signal.SIG_DFL)
+        os.kill(os.getpid(), ended_by)
+    sys.exit(code)
 
 
 SIGPIPE_EXIT = 141
@@ -435,4 +453,4 @@ def _reader_gone() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -274,6 +274,26 @@ def test_what_hides_a_finished_run_is_named_as_damage(
     assert not path.exists()  # moved aside
 
 
+def test_runs_mbtrpo_writes_without_times_or_curve_points_are_sound(tmp_path: Path) -> None:
+    # A trial that failed for good has no wall time (NaN), and an ok TRPO run with
+    # learner.eval_every 0 has no curve point: neither is damage.
+    from mbtrpo.pipeline import record_failure
+
+    store = ResultStore.open(tmp_path / "r")
+    failed = build_config(overrides={"method": "trpo", "seed": 3})
+    record_failure(failed, store, "worker kept dying")
+    never = build_config(overrides={"method": "trpo", "seed": 4, "learner.eval_every": 0})
+    row = _row() | {
+        "run_id": never.run_id(),
+        "experiment": never.experiment,
+        "method": "trpo",
+        "seed": 4,
+        "config": never.canonical_json(),
+    }
+    store.write_run(row, [], [])
+    assert check_store(tmp_path / "r") == []
+
+
 def _rename_column_by_a_flipped_bit(root: Path, name: str, mask: int) -> Path:
     """Flip one bit of the first occurrence of column ``name`` in the curves file's footer."""
     path = _file(root, "curves")

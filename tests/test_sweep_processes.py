@@ -283,7 +283,8 @@ def test_ctrl_c_stops_the_sweep_in_one_line_and_resume_finishes(tmp_path: Path) 
         assert not alive, alive
     finally:
         kill_tree(driver.pid)
-    assert driver.returncode == 130, lines.text[-3000:]
+    # Ended by SIGINT itself after its line (the shell reports 130): a loop over sweeps stops.
+    assert driver.returncode == -signal.SIGINT, lines.text[-3000:]
     assert "Traceback" not in lines.text and "KeyboardInterrupt" not in lines.text, lines.text
     assert lines.lines[-1] == (
         "mbtrpo: sweep interrupted; finished runs are kept and runs under way go on from their "

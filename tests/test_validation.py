@@ -92,6 +92,8 @@ YAML_FILES = [
     ("a: " + "[" * 200 + "]" * 200 + "\n", "nested deeper than 50 levels"),
     # Past Python's limit on int conversion (4,300 digits): a ValueError from inside PyYAML.
     ("teacher: {epochs: " + "9" * 5000 + "}\n", "an integer with too many digits (line 1)"),
+    ("teacher: {epochs: !!int abc}\n", "not an integer (line 1)"),
+    ('teacher: {epochs: !!int ""}\n', "not an integer (line 1)"),
 ]
 
 

@@ -132,8 +132,11 @@ class _LimitedLoader(yaml.SafeLoader):
     def construct_yaml_int(self, node: Any) -> Any:
         try:
             return super().construct_yaml_int(node)
-        except ValueError:  # Python's limit on converting digits to an int (4,300 by default)
-            raise _Refused("an integer with too many digits", node.start_mark) from None
+        except (ValueError, IndexError) as error:  # `!!int abc`, `!!int ""`, 5,000 digits
+            # Python limits converting digits to an int (4,300 by default).
+            too_long = "digits" in str(error)
+            problem = "an integer with too many digits" if too_long else "not an integer"
+            raise _Refused(problem, node.start_mark) from None
 
 
 _LimitedLoader.add_constructor("tag:yaml.org,2002:int", _LimitedLoader.construct_yaml_int)

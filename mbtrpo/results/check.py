@@ -42,6 +42,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import sys
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
@@ -104,6 +106,10 @@ _ROW_KEYS = {"curves": ("stage", "step"), "episodes": ("stage", "episode")}
 """What names a row within a run's file: two rows with the same key are one row twice."""
 
 
+_PARTITION = re.compile(r"(task|method)=[\w.-]+")
+"""A partition folder's name (a Hadoop marker such as ``task=x_$folder$`` is a stray, not one)."""
+
+
 def _shape(root: Location, table: str, path: Location) -> RunFile | Problem:
     """The run a file belongs to by its place in the tree, or why it does not belong there."""
     parts = path.parts_below(root / table)
@@ -111,7 +117,7 @@ def _shape(root: Location, table: str, path: Location) -> RunFile | Problem:
         return Problem(path, "a symbolic link, not a file of the store (never followed)", True)
     if path.name.startswith(".") and path.name.endswith(".tmp"):
         return Problem(path, "temporary file of an unfinished write", damage=False)
-    if len(parts) < 3 and path.name.startswith(("task=", "method=")):
+    if len(parts) < 3 and _PARTITION.fullmatch(path.name):
         # Not stray: the runs of that partition are hidden behind it (or would be written
         # into it and fail).
         return Problem(path, "a file in a partition folder's place", damage=True)
@@ -193,11 +199,12 @@ def _rows_problem(file: RunFile, table: pa.Table) -> str | None:
     return None
 
 
-def _config_problem(row: dict[str, object]) -> str | None:
-    """What is wrong with a runs row's configuration as mbtrpo reads it back: it must be one
-    (a known method, its sections of their shapes), give the row's run id (the id is a hash of
-    its settings: a value edited after the run was written changes it) and name the row's
-    experiment (task and method are the partition's, checked against the config before)."""
+def _config_problem(row: dict[str, object]) -> str | ExperimentConfig:
+    """What is wrong with a runs row's configuration as mbtrpo reads it back, or the
+    configuration: it must be one (a known method, its sections of their shapes), give the
+    row's run id (the id is a hash of its settings: a value edited after the run was written
+    changes it) and name the row's experiment (task and method are the partition's, checked
+    against the config before)."""
     try:
         stored = ExperimentConfig.from_stored(str(row["config"]))
         stored.method_record  # noqa: B018 - an unknown method raises here
@@ -209,7 +216,16 @@ def _config_problem(row: dict[str, object]) -> str | None:
     if row["experiment"] != stored.experiment:
         said = shown(str(row["experiment"]))
         return f"its experiment column is {said}, its config's {shown(stored.experiment)}"
-    return None
+    return stored
+
+
+def _records_curve_points(config: ExperimentConfig) -> bool:
+    """Whether a finished run of ``config`` has curve rows: a teacher's epochs, or a learner's
+    evaluations (``learner.eval_every: 0`` is none; TRPO has no teacher)."""
+    method = config.method_record
+    if method.planner is not None and config.teacher.epochs > 0:
+        return True
+    return method.learner and config.learner.eval_every > 0
 
 
 def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> str | None:
@@ -233,13 +249,15 @@ def _runs_row_problem(file: RunFile, table: pa.Table, content: FileContent) -> s
             return f"its config has {key} {said}, but the file lies under {key}={place} (moved?)"
     if config.get("seed") != row["seed"]:
         return f"its config has seed {config.get('seed')}, its row seed {row['seed']}"
-    problem = _config_problem(row)
-    if problem is not None:
-        return problem
-    for column in ("wall_time_s", "cpu_time_s"):  # a time is a finite number of seconds
-        seconds = row.get(column)
-        if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+    stored = _config_problem(row)
+    if isinstance(stored, str):
+        return stored
+    for column in ("wall_time_s", "cpu_time_s"):  # a finished run's times are seconds
+        seconds = row.get(column)  # (a run that failed for good may have none: NaN)
+        ok = row["status"] == "ok"
+        if ok and seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
             return f"its {column} is {seconds}, not a time"
+    content.records_curves = row["status"] == "ok" and _records_curve_points(stored)
     seals = {
         name: (row.get(f"{name}_bytes"), row.get(f"{name}_sha256"))
         for name in SEALED_TABLES
@@ -273,13 +291,26 @@ it), and what it holds."""
 
 def _folders_in_file_places(directory: Location) -> list[Problem]:
     """Folders named as a run's file (``task=T/method=M/<run id>.parquet``), locally: a
-    listing of files passes them by, and the run would read as one without that file."""
+    listing of files passes them by, and the run would read as one without that file. No
+    symbolic link is followed (a linked partition is named as a link elsewhere)."""
     if directory.local is None:  # object storage has no folders, only keys
         return []
+
+    def folders(path: Path | str) -> list[os.DirEntry[str]]:
+        try:
+            with os.scandir(path) as entries:
+                return [e for e in entries if e.is_dir(follow_symlinks=False)]
+        except OSError:  # gone since, or unreadable: the listing of files names it
+            return []
+
     return [
-        Problem(Location(local=path), "a folder in a run file's place", damage=True)
-        for path in sorted(directory.local.glob("task=*/method=*/*.parquet"))
-        if path.is_dir() and not path.is_symlink()
+        Problem(Location(local=Path(entry.path)), "a folder in a run file's place", damage=True)
+        for task in folders(directory.local)
+        if task.name.startswith("task=")
+        for method in folders(task.path)
+        if method.name.startswith("method=")
+        for entry in sorted(folders(method.path), key=lambda e: e.name)
+        if entry.name.endswith(".parquet")
     ]
 
 
@@ -382,9 +413,10 @@ def check_store(
             )  # fmt: skip
         curves = root / "curves" / f"task={task}" / f"method={method}" / f"{run_id}.parquet"
         written_curves = contents.get(curves)
-        if content.status == "ok" and written_curves is not None and written_curves.rows == 0:
-            # Every finished run records a curve point (pretraining, step 0): none is a
-            # truncated write or an edit, and its run would be averaged without its numbers.
+        if content.records_curves and written_curves is not None and written_curves.rows == 0:
+            # A finished run of its settings records curve points (teacher epochs, learner
+            # evaluations): none is a truncated write or an edit, and its run would be
+            # averaged without its numbers.
             problems.append(Problem(curves, "no rows, though its run is ok", damage=True))
         for table, seal in content.seals.items():
             sealed = root / table / f"task={task}" / f"method={method}" / f"{run_id}.parquet"

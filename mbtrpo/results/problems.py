@@ -57,7 +57,10 @@ class FileContent:
     table: pa.Table | None = None
     """Its rows, when the check was asked to keep what it read (:func:`check_store`)."""
     rows: int | None = None
-    """How many rows it holds (None: not known; an ``ok`` run's curves hold at least one)."""
+    """How many rows it holds (None: not known)."""
+    records_curves: bool = False
+    """runs: the run is ``ok`` and its settings record curve points (its curves file must
+    hold some); False where not known (a file the compact vouches for)."""
 
 
 def shown(name: str) -> str:
