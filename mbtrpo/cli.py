@@ -26,10 +26,7 @@ and endpoint from the environment).
 from __future__ import annotations
 
 import argparse
-import os
-import signal
 import sys
-import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -380,76 +377,32 @@ def _refuse_control_characters(args: argparse.Namespace) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``mbtrpo`` command; returns the exit code (:func:`console_main` is the script)."""
+    from mbtrpo.endings import EXIT_TERMINATED, Terminated, reader_gone, sigterm_raises
+
     args = _parser().parse_args(argv)  # argparse's own --help output ignores a closed pipe
     _refuse_control_characters(args)
     command: Callable[[argparse.Namespace], int] = args.command_function
-    # sweep and tune stop their workers themselves; a handler only in the main thread, and
-    # never over a SIGTERM the caller chose to ignore.
-    handle_term = (
-        args.command not in ("sweep", "tune")
-        and threading.current_thread() is threading.main_thread()
-        and signal.getsignal(signal.SIGTERM) is not signal.SIG_IGN
-    )
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if handle_term else None
     try:
-        return command(args)
+        # sweep and tune stop their workers themselves.
+        with sigterm_raises(args.command not in ("sweep", "tune")):
+            return command(args)
     except BrokenPipeError:
-        return _reader_gone()
+        return reader_gone()
     except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback (sweep says more itself)
         print(f"mbtrpo {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except _Terminated:
+    except Terminated:
         print(f"mbtrpo {args.command}: terminated", file=sys.stderr)
         return EXIT_TERMINATED
-    finally:
-        if handle_term:  # a handler installed from C reads back as None: the default then
-            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
-
-
-EXIT_TERMINATED = 143
-"""128 + SIGTERM."""
-
-
-class _Terminated(BaseException):
-    """SIGTERM (``kill``, ``timeout``), raised where the command is so that its ``finally``
-    blocks run: a temporary file of a write under way is removed, not left behind."""
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise _Terminated
-
-
-_ENDED_BY = {EXIT_INTERRUPTED: signal.SIGINT, EXIT_TERMINATED: signal.SIGTERM}
 
 
 def console_main() -> None:
-    """The ``mbtrpo`` console script: :func:`main`, and after Ctrl-C or SIGTERM the process
-    ends *by that signal*, as a tool without handlers would, so that a shell loop over
-    ``mbtrpo run`` stops at Ctrl-C instead of going on with the next one."""
+    """The ``mbtrpo`` console script: :func:`main`, ended as :mod:`mbtrpo.endings` says."""
+    from mbtrpo.endings import end_by_signal
+
     code = main()
-    ended_by = _ENDED_BY.get(code)
-    if ended_by is not None:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        signal.signal(ended_by, signal.SIG_DFL)
-        os.kill(os.getpid(), ended_by)
+    end_by_signal(code)
     sys.exit(code)
-
-
-SIGPIPE_EXIT = 141
-"""128 + SIGPIPE: what a shell reports for a tool ended by a closed pipe."""
-
-
-def _reader_gone() -> int:
-    """The reader of standard output went away (``mbtrpo summary | head``): stop quietly, as a
-    Unix tool ended by SIGPIPE does, instead of a traceback. Python flushes stdout once more at
-    exit, which would fail again, so stdout is pointed at /dev/null first."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):  # stdout is no file (a test's capture): nothing to flush
-        pass
-    return SIGPIPE_EXIT
 
 
 if __name__ == "__main__":

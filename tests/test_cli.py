@@ -228,6 +228,7 @@ def test_sigterm_ends_a_command_in_one_line_and_its_cleanup_runs(monkeypatch, ca
 def test_the_console_script_ends_by_the_signal_after_its_line(monkeypatch) -> None:
     # `for s in 0 1 2; do mbtrpo run --seed $s; done`: bash stops the loop at Ctrl-C only when
     # the child died by SIGINT, so the script re-raises it after main's one line (130, 143).
+    import os
     import signal
 
     import mbtrpo.cli
@@ -236,8 +237,8 @@ def test_the_console_script_ends_by_the_signal_after_its_line(monkeypatch) -> No
     for code, wanted in ((130, signal.SIGINT), (143, signal.SIGTERM), (2, None)):
         killed.clear()
         monkeypatch.setattr(mbtrpo.cli, "main", lambda code=code: code)
-        monkeypatch.setattr(mbtrpo.cli.os, "kill", lambda pid, sig: killed.append(sig))
-        monkeypatch.setattr(mbtrpo.cli.signal, "signal", lambda sig, handler: None)
+        monkeypatch.setattr(os, "kill", lambda pid, sig: killed.append(sig))
+        monkeypatch.setattr(signal, "signal", lambda sig, handler: None)
         with pytest.raises(SystemExit) as exited:
             mbtrpo.cli.console_main()
         assert exited.value.code == code
