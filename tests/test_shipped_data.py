@@ -124,7 +124,8 @@ def test_data_readings_10_holds_both_ten_seed_sweeps_and_the_planners() -> None:
 
 def test_the_rendered_episode_comes_from_a_shipped_run(capsys) -> None:
     run_id = "86a1d7e53a80c051"
-    assert main(["evaluate", str(DATA / "pothole-episode"), run_id, "--episodes", "3"]) == 0
+    argv = ["evaluate", str(DATA / "pothole-episode"), run_id, "--seed", "0", "--episodes", "3"]
+    assert main(argv) == 0  # as docs/tracking.md runs it
     assert "return 54.9 ± 0.4 over 3 episodes" in capsys.readouterr().out
 
 
