@@ -56,11 +56,11 @@ def record_file_reads(
     from mbtrpo.results import check as checking
 
     read: list[str] = []
-    original = checking._content
+    original = checking.file_content
 
     def counted(file: Any, keep: bool = False) -> Any:
         read.append(label(file))
         return original(file, keep)
 
-    monkeypatch.setattr(checking, "_content", counted)
+    monkeypatch.setattr(checking, "file_content", counted)
     return read
