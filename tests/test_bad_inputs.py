@@ -735,15 +735,21 @@ def test_a_name_too_long_for_the_file_system_is_one_line(
     assert not (tmp_path / "o").exists()
 
 
+def _store_with_marker(tmp_path: Path, text: str) -> Path:
+    """A store folder whose format marker holds ``text``; returns the marker."""
+    marker = tmp_path / "r" / "_mbtrpo.json"
+    marker.parent.mkdir()
+    marker.write_text(text)
+    return marker
+
+
 @pytest.mark.parametrize("version", ["true", '"1"', "1.0"])
 def test_a_marker_whose_schema_version_is_no_integer_is_refused(
     version: str, tmp_path: Path, capsys
 ) -> None:
-    store = tmp_path / "r"
-    store.mkdir()
-    marker = store / "_mbtrpo.json"
-    marker.write_text(f'{{"format": "mbtrpo-results", "schema_version": {version}}}')
-    message = _refused(["summary", str(store)], capsys)
+    text = f'{{"format": "mbtrpo-results", "schema_version": {version}}}'
+    marker = _store_with_marker(tmp_path, text)
+    message = _refused(["summary", str(marker.parent)], capsys)
     assert message.endswith(
         f"{marker}: schema_version {json.dumps(json.loads(version))} is not an integer"
     )
@@ -753,11 +759,10 @@ def test_a_marker_whose_schema_version_is_no_integer_is_refused(
 def test_a_marker_nested_past_pythons_stack_is_one_line(
     command: str, tmp_path: Path, capsys
 ) -> None:
-    store = tmp_path / "r"
-    store.mkdir()
-    marker = store / "_mbtrpo.json"
-    marker.write_text("[" * 100_000 + "]" * 100_000)  # json.loads: RecursionError, no ValueError
-    assert _refused([command, str(store)], capsys).endswith(f"{marker} is unreadable or not JSON")
+    # json.loads raises RecursionError, not ValueError, on this.
+    marker = _store_with_marker(tmp_path, "[" * 100_000 + "]" * 100_000)
+    message = _refused([command, str(marker.parent)], capsys)
+    assert message.endswith(f"{marker} is unreadable or not JSON")
 
 
 def test_a_folder_in_the_markers_place_is_named(tmp_path: Path, capsys) -> None:
