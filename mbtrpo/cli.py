@@ -365,12 +365,16 @@ _NAMED_ARGUMENTS = {
 """The arguments that name a file, a folder or a run, by their attribute, as the user wrote them."""
 
 
-def _refuse_control_characters(args: argparse.Namespace) -> None:
-    """A path or name with a control character (a newline, a carriage return) is bad input:
-    the many messages that name it would no longer be one line each."""
+def _refuse_unusable_names(args: argparse.Namespace) -> None:
+    """A path or name that is empty, or has a control character (a newline, a carriage return),
+    is bad input: an empty path means the current folder to the OS (``--tensorboard ''`` wrote
+    there; ``sweep ''`` said "cannot read (Is a directory)"), and a control character would
+    break the many messages that name it out of one line each."""
     for attribute, flag in _NAMED_ARGUMENTS.items():
         value = getattr(args, attribute, None)
         for text in value if isinstance(value, list) else [value]:
+            if text == "":
+                fail(f"{flag}: an empty argument")
             if isinstance(text, str) and not text.isprintable():
                 fail(f"{flag} {printable(text)}: control characters are not accepted")
 
@@ -380,7 +384,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mbtrpo.endings import EXIT_TERMINATED, Terminated, reader_gone, sigterm_raises
 
     args = _parser().parse_args(argv)  # argparse's own --help output ignores a closed pipe
-    _refuse_control_characters(args)
+    _refuse_unusable_names(args)
     command: Callable[[argparse.Namespace], int] = args.command_function
     try:
         # sweep and tune stop their workers themselves.

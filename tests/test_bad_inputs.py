@@ -334,6 +334,28 @@ def test_a_boolean_is_no_number_in_a_sweep_file(
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"cpus_per_trial": 1e-7}, "cpus_per_trial 1e-07: below Ray's 0.0001"),
+        ({"gpus_per_trial": 1e-7}, "gpus_per_trial 1e-07: a fraction of one GPU"),
+        ({"gpus_per_trial": 1.5}, "gpus_per_trial 1.5: a fraction of one GPU"),
+    ],
+)
+@pytest.mark.parametrize("kind", ["sweep", "tune"])
+def test_a_resource_ray_cannot_represent_is_refused(
+    fields: dict[str, Any], message: str, kind: str, tmp_path: Path, capsys, no_work
+) -> None:
+    # Before, `cpus_per_trial: 1e-7` was priced as 20,000,000 trials at a time.
+    if kind == "sweep":
+        path = write_sweep(tmp_path / "s.yaml", [ONE_RUN], **fields)
+    else:
+        path = _tune_file(tmp_path / "t.yaml", **fields)
+    argv = [kind, str(path), "--out", str(tmp_path / "o")]
+    assert message in _refused(argv, capsys)
+    assert not (tmp_path / "o").exists()
+
+
 HORIZON = "search_space.effective_action.horizon"
 
 
@@ -549,6 +571,27 @@ def test_a_control_character_stays_inside_one_line(
     message = _refused(argv, capsys)
     assert repr(text[1])[1:-1] in message  # shown escaped, never raw
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]  # nothing else written
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["run", "--out", "", *TINY_RUN], "--out"),
+        (["run", "--config", "", *TINY_RUN], "--config"),
+        (["run", "--tensorboard", "", *TINY_RUN], "--tensorboard"),
+        (["run", "--import", "", *TINY_RUN], "--import"),
+        (["sweep", ""], "FILE.yaml"),
+        (["summary", ""], "RESULTS_DIR"),
+        (["evaluate", "results", ""], "RUN_ID"),
+    ],
+)
+def test_an_empty_name_is_refused(
+    argv: list[str], flag: str, tmp_path: Path, capsys, no_work, monkeypatch
+) -> None:
+    # An empty path is the current folder to the OS: `--tensorboard ''` wrote its events there.
+    monkeypatch.chdir(tmp_path)
+    assert _refused(argv, capsys).endswith(f"{flag}: an empty argument")
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("field", ["include", "imports"])

@@ -261,3 +261,20 @@ def test_a_dry_run_says_when_a_trial_needs_more_cpus_than_the_machine_has(
     printed = capsys.readouterr().out
     assert f"this machine has {usable_cpus()} CPUs, so no run could start here" in printed
     assert not (tmp_path / "o").exists()
+
+
+def test_a_dry_run_starts_no_more_trials_than_it_has_runs_to_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mbtrpo.sweep.processes import usable_cpus
+
+    spec = {
+        "name": "small",
+        "cpus_per_trial": 0.25,  # room for 4 trials per core: only the one run starts
+        "base": TINY,
+        "grids": [{"tasks": ["pothole"], "methods": ["rs-planner"], "seeds": [0]}],
+    }
+    path = tmp_path / "small.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
+    assert f"(1 trial at a time on {usable_cpus()} cores)" in capsys.readouterr().out

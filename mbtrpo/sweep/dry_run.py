@@ -27,7 +27,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     rates = rates_from(runs, pretrain)
     # Runs that differ in the seed alone have the same estimate: computed once per settings.
     estimates: dict[str, tuple[float, list[str]]] = {}
-    total, sources, rows = 0.0, set(), []
+    total, sources, rows, to_run = 0.0, set(), [], 0
     for config, run_id in zip(sweep.configs, run_ids, strict=True):
         done = status.get(run_id) == "ok"
         seconds = 0.0
@@ -37,6 +37,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
                 estimates[key] = estimate_seconds(config, rates, pretrain[config.task])
             seconds, used = estimates[key]
             sources |= set(used)
+            to_run += 1
         total += seconds
         state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
         rows.append(f"  {config.task}/{config.method}/seed{config.seed} ({run_id}): {state}")
@@ -47,7 +48,8 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     for source in sorted(sources):
         print(f"  rate: {source}")
     cores = usable_cpus()
-    slots = max(1, int(cores // sweep.cpus_per_trial))
+    # As the sweep would start them: no more workers than runs (nor than fit on the cores).
+    slots = max(1, min(to_run, int(cores // sweep.cpus_per_trial)))
     if sweep.cpus_per_trial > cores:  # a dry run may be for a cluster: said, not refused
         print(
             f"note: cpus_per_trial {sweep.cpus_per_trial:g}: this machine has {cores} CPUs, so "
@@ -56,5 +58,6 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     print(
         f"estimate: {total / 3600:.1f} CPU-hours, about "
         f"{total / 3600 / min(cores, slots * sweep.cpus_per_trial):.1f} h here "
-        f"({slots} trials at a time on {cores} cores); rough: see mbtrpo/sweep/estimate.py"
+        f"({slots} trial{'s' if slots != 1 else ''} at a time on {cores} cores); "
+        "rough: see mbtrpo/sweep/estimate.py"
     )

@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 from typing import Any, TypeVar
 
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from mbtrpo.config.building import build_from_base
 from mbtrpo.config.experiment import ExperimentConfig
@@ -63,6 +63,9 @@ class Grid(StrictModel):
     """Dotted configuration overrides applied to this grid's runs."""
 
 
+RESOURCE_STEP = 0.0001
+"""The smallest resource amount Ray represents (its fractional precision)."""
+
 SAFE_NAME = r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$"
 """What a sweep or search name may be: it names directories (``results/<name>``, Tune's)."""
 
@@ -82,6 +85,19 @@ class TrialsSpec(StrictModel):
     """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``, ``wandb``."""
     mlflow_tracking_uri: str | None = None
     """MLflow's tracking URI; default ``MLFLOW_TRACKING_URI``, else a file store in OUT/mlruns."""
+
+    @model_validator(mode="after")
+    def _ray_can_hold_the_resources(self) -> TrialsSpec:
+        # Ray counts resources in steps of 0.0001 and gives whole GPUs above one; a request it
+        # cannot represent would otherwise reach it (or, locally, start a worker per run).
+        if self.cpus_per_trial < RESOURCE_STEP:
+            raise ValueError(f"cpus_per_trial {self.cpus_per_trial:g}: below Ray's 0.0001")
+        gpus = self.gpus_per_trial
+        if 0 < gpus < RESOURCE_STEP or (gpus > 1 and not gpus.is_integer()):
+            raise ValueError(
+                f"gpus_per_trial {gpus:g}: a fraction of one GPU (at least 0.0001) or whole GPUs"
+            )
+        return self
 
 
 class SweepSpec(TrialsSpec):
