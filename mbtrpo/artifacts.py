@@ -61,6 +61,7 @@ from mbtrpo.core.policy_files import NORMALISER_FILE, POLICY_FILE, load_policy, 
 from mbtrpo.core.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 from mbtrpo.errors import error_line
 from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of, task_of
+from mbtrpo.results.artifact_check import ARCHIVES, archive_damage
 from mbtrpo.results.schema import artifacts_folder, file_digest, parse_manifest
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError, ResultStore
@@ -307,8 +308,13 @@ def _refuse_links(root: Path, folder: Path, run_id: str) -> None:
 
 def _verify_manifest(run_id: str, directory: Path, recorded: Any) -> None:
     """Refuse artefacts whose files are not the ones the ``runs`` row recorded (by name, size
-    and SHA-256); a row from before the ``artifacts_sha256`` column is not checked."""
+    and SHA-256); of a row from before the ``artifacts_sha256`` column, only the zip archives'
+    own CRC-32s are checked."""
     if recorded is None or (isinstance(recorded, float) and np.isnan(recorded)):
+        for name in sorted(p.name for p in directory.iterdir() if p.name.endswith(ARCHIVES)):
+            damage = archive_damage((directory / name).read_bytes())  # all the files can tell
+            if damage is not None:
+                raise ResultsError(f"run {run_id}: its artefact {name} is {damage}: refused")
         return
     try:
         manifest = parse_manifest(str(recorded))

@@ -255,12 +255,23 @@ def _aged(store: Path, run_id: str) -> None:
         ("dynamics.pt", "its artefacts lack dynamics.pt", "artefacts without dynamics.pt"),
         ("config.json", "its artefacts' config.json: stored configuration: Invalid JSON",
          "config.json: not a configuration"),
+        ("truncated dynamics.pt", "its artefact dynamics.pt is not a whole archive",
+         "dynamics.pt: not a whole archive"),
+        ("truncated cloned_policy.pt", "its artefact cloned_policy.pt is not a whole archive",
+         "cloned_policy.pt: not a whole archive"),
+        ("truncated trpo_policy.pt", "its artefact trpo_policy.pt is not a whole archive",
+         "trpo_policy.pt: not a whole archive"),
+        ("truncated vecnormalize.npz", "its artefact vecnormalize.npz is not a whole archive",
+         "vecnormalize.npz: not a whole archive"),
+        ("altered dynamics.pt", "its artefact dynamics.pt is not a whole archive (member",
+         "dynamics.pt: not a whole archive (member"),
     ],
 )  # fmt: skip
 def test_damaged_artefacts_of_a_row_before_the_manifest_are_named(
     damage: str, evaluate_says: str, check_says: str, results: Path, tmp_path: Path, capsys
 ) -> None:
-    # A row written before artifacts_sha256: only the files themselves can tell.
+    # A row written before artifacts_sha256: only the files themselves can tell (a truncated
+    # archive passed the check, and evaluate did not say which file it could not read).
     import shutil
 
     store = tmp_path / "r"
@@ -270,6 +281,14 @@ def test_damaged_artefacts_of_a_row_before_the_manifest_are_named(
     folder = store / "artifacts" / "task=pothole" / "method=mbtrpo" / run_id
     if damage == "dynamics.pt":
         (folder / damage).unlink()
+    elif damage.startswith("truncated "):
+        file = folder / damage.split()[1]
+        file.write_bytes(file.read_bytes()[: file.stat().st_size // 2])
+    elif damage.startswith("altered "):  # one byte of the weights: the member's CRC-32 tells
+        file = folder / damage.split()[1]
+        data = bytearray(file.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        file.write_bytes(bytes(data))
     else:
         (folder / damage).write_text("not json")
     with pytest.raises(SystemExit) as exit_info:

@@ -417,6 +417,14 @@ HORIZON = "search_space.effective_action.horizon"
             "search_space.seed: the tune file's seed sets it",
         ),
         (
+            {"search_space": {HORIZON[13:]: {"type": "categorical", "choices": [3, 4, 3]}}},
+            f"{HORIZON}: choices 3 and 3 repeat",
+        ),
+        (
+            {"search_space": {"artifacts": {"type": "categorical", "choices": [1, True]}}},
+            "search_space.artifacts: choices 1 and True repeat: Optuna tells choices apart by ==",
+        ),
+        (
             {
                 "search_space": {
                     "dynamics.hidden_sizes": {"type": "categorical", "choices": [[16], [32]]}

@@ -4,6 +4,10 @@ artefact folders of unfinished writes, and the checkpoints of runs (:mod:`mbtrpo
 
 from __future__ import annotations
 
+import io
+import zipfile
+import zlib
+
 from mbtrpo.config.method_table import METHODS
 from mbtrpo.errors import error_line
 from mbtrpo.results.problems import FileContent, Problem, RunFile, link_problem, shown
@@ -56,8 +60,13 @@ def artifact_problems(
         missing.append(_POLICY_FILES[0])
     if missing:
         return [Problem(path, f"artefacts without {', '.join(missing)}", damage=True)]
-    if content.manifest is None:  # written before artifacts_sha256: names, and the config
-        return _config_problem(path / "config.json", file.run_id) if hashes else []
+    if content.manifest is None:  # written before artifacts_sha256: what the files can tell
+        if not hashes:
+            return []
+        archives = [path / name for name in sorted(present) if name.endswith(ARCHIVES)]
+        return _config_problem(path / "config.json", file.run_id) + [
+            problem for archive in archives for problem in _archive_problem(archive)
+        ]
     try:
         manifest = parse_manifest(content.manifest)
     except ValueError as error:
@@ -86,6 +95,27 @@ def _config_problem(config_file: Location, run_id: str) -> list[Problem]:
     if found != run_id:
         return [Problem(config_file, f"the configuration of run {found}, not {run_id}", True)]
     return []
+
+
+ARCHIVES = (".pt", ".npz", ".zip")
+"""Artefacts that are zip archives (torch.save's format, numpy's and sb3's): each member carries
+a CRC-32, so a truncated or altered file shows without a manifest."""
+
+
+def archive_damage(data: bytes) -> str | None:
+    """What is wrong with ``data`` as a zip archive (a central directory or a member's CRC-32
+    that does not match), in a few words; None for a whole archive."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as opened:
+            broken = opened.testzip()
+    except (zipfile.BadZipFile, zlib.error, EOFError, ValueError, NotImplementedError) as error:
+        return f"not a whole archive ({error_line(error, limit=80)})"
+    return None if broken is None else f"not a whole archive (member {shown(broken)} is damaged)"
+
+
+def _archive_problem(archive: Location) -> list[Problem]:
+    damage = archive_damage(archive.read_bytes())
+    return [] if damage is None else [Problem(archive, damage, damage=True)]
 
 
 def checkpoint_folders(root: Location) -> list[Location]:

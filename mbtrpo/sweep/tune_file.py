@@ -57,6 +57,15 @@ class Distribution(StrictModel):
                         f"choice {choice!r}: choices are single values (numbers, strings, "
                         "true/false, null), which Optuna can store; a list is not"
                     )
+            for i, choice in enumerate(self.choices):
+                # Optuna finds a choice by == (its index): of [1, true] or [2, 2.0] it would
+                # store the second as the first.
+                for earlier in self.choices[:i]:
+                    if earlier == choice:
+                        raise ValueError(
+                            f"choices {earlier!r} and {choice!r} repeat: Optuna tells choices "
+                            "apart by ==, so each must be different"
+                        )
             return optuna.distributions.CategoricalDistribution(self.choices)
         if self.low is None or self.high is None or self.low >= self.high:
             raise ValueError("needs low < high")
