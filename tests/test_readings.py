@@ -179,3 +179,39 @@ def test_table1_under_each_reading_sits_beside_the_papers(tmp_path: Path) -> Non
     assert "| layout offset | 3 / 3 | 5.0 [5.0, 5.0] | 3.0 [3.0, 3.0] | 0.60 [0.60, 0.60] |" in text
     assert "Table I under each reading" in (out / "report.md").read_text()
     assert pd.read_csv(out / "table1_readings.csv")["reading"].tolist() == list(numbers.index)
+
+
+def test_a_combined_reading_is_one_column_paired_with_the_runs_of_its_task_options(
+    tmp_path: Path,
+) -> None:
+    # The reading the paper's Table I points to: the timed reward with fresh re-planning.
+    # Random shooting has no re-planning, so the combined column compares the combined
+    # effective-action runs with random shooting's timed-reward runs; the timed-reward column
+    # (pool re-planning) is a reading of its own.
+    timed = {"task_options.reward": "timed"}
+    store = ResultStore.open(tmp_path / "r")
+    for seed in range(3):
+        store.write_run(_run_row("rs-planner", seed, **timed), *_teacher("rs-planner", seed, 1, 1))
+        # Timed alone: eff no better than rs (3 goals per run each).
+        store.write_run(
+            _run_row("eff-planner", seed, **timed), *_teacher("rs-planner", seed, 100.0, 1)
+        )
+        # Timed with fresh re-planning: eff reaches the goal 5 times per run.
+        store.write_run(
+            _run_row("eff-planner", seed, **timed, **FRESH), *_teacher("eff-planner", seed, 200, 1)
+        )
+    data = load(tmp_path / "r")
+    names = [reading.name for reading in readings_in(data)]
+    assert "reward timed" in names and "reward timed, fresh re-planning" in names
+    combined = under(data, Reading(task_options='{"reward": "timed"}', replanning="fresh"))
+    assert combined.runs.groupby("method").size().to_dict() == {"eff-planner": 3, "rs-planner": 3}
+    table = readings_table(data).set_index("claim (paper)")
+    goals = table.loc["The effective-action planner reaches the goal more often"]
+    assert goals["reward timed, fresh re-planning"] == "2.0 [2.0, 2.0] supported"
+    assert goals["reward timed"] == "0.00 [0.00, 0.00] equivalent"
+    from mbtrpo.report.table1_readings import table1_by_reading
+
+    numbers = table1_by_reading(data).set_index("reading")
+    row = numbers.loc["reward timed, fresh re-planning"]
+    assert (row["goals_rs"], row["goals_eff"]) == (3.0, 5.0)
+    assert (row["seeds_rs"], row["seeds_eff"]) == (3, 3)
