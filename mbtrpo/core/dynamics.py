@@ -111,9 +111,10 @@ class DeltaDynamicsModel(nn.Module):
         saved = torch.load(path, weights_only=True, map_location="cpu")
         if not isinstance(saved, dict) or not isinstance(saved.get("state_dict"), dict):
             raise ValueError(f"{Path(path).name} holds no state_dict")
-        sizes = (saved.get("state_dim"), saved.get("action_dim"), *saved.get("hidden_sizes", ()))
-        if not all(isinstance(size, int) and size > 0 for size in sizes):
-            raise ValueError(f"{Path(path).name}: sizes {sizes} are not positive integers")
+        found = (saved.get("state_dim"), saved.get("action_dim"), *saved.get("hidden_sizes", ()))
+        sizes = [size for size in found if isinstance(size, int) and size > 0]
+        if len(sizes) != len(found):
+            raise ValueError(f"{Path(path).name}: sizes {found} are not positive integers")
         state_dim, action_dim, *hidden = sizes
         widths = [state_dim + action_dim, *hidden, state_dim]
         declared = sum((i + 1) * o for i, o in itertools.pairwise(widths))
