@@ -361,8 +361,10 @@ _NAMED_ARGUMENTS = {
     "config": "--config",
     "tensorboard": "--tensorboard",
     "imports": "--import",
+    "address": "--address",
 }
-"""The arguments that name a file, a folder or a run, by their attribute, as the user wrote them."""
+"""The arguments that name a file, a folder, a run or a Ray cluster, by their attribute, as the
+user wrote them."""
 
 
 def _refuse_unusable_names(args: argparse.Namespace) -> None:

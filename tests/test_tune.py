@@ -96,6 +96,19 @@ def test_shipped_tune_files_are_valid(name: str) -> None:
         ),
         ({"objective": {"metric": "eval_return"}}, "needs a learner method"),
         ({"budget": {"trials": 0}}, "budget.trials"),
+        # Ray's ASHA asserts its grace period fits the trial: refused before Ray starts.
+        (
+            {"scheduler": {"type": "asha", "grace_period": 50}},
+            "scheduler.grace_period 50: longer than a trial, which reports teacher_goals",
+        ),
+        (
+            {
+                "method": "mbtrpo",
+                "base": {**SEARCH["base"], "learner": {"eval_every": 0}},
+                "objective": {"metric": "eval_return"},
+            },
+            "objective.metric eval_return: learner.eval_every 0 reports none",
+        ),
     ],
 )
 def test_bad_tune_files(change: dict, message: str, tmp_path: Path) -> None:

@@ -26,6 +26,7 @@ from mbtrpo.results.store import ResultStore
 from mbtrpo.sweep.errors import SweepError
 from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import usable_cpus
+from mbtrpo.sweep.ray_address import check_address
 from mbtrpo.sweep.reports import SweepLines
 from mbtrpo.sweep.tracking import tune_callbacks
 from mbtrpo.sweep.trial import run_sweep_trial
@@ -56,11 +57,15 @@ def connect(address: str | None, cpus_per_trial: float = 0.0, gpus_per_trial: fl
     if ray.is_initialized():
         return address or "local"
     if address:
+        check_address(address)  # ray.init would wait minutes where nothing listens
         if _is_loopback_address(address):
             # Cluster mode would replace 127.0.0.1 by the outward address, where a head that
             # listens on loopback only (one started in single-machine mode) is not reached.
             _single_machine_mode()
-        ray.init(address=address, log_to_driver=False)
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as error:  # e.g. no cluster for auto
+            raise SweepError(f"Ray at {address}: {error_line(error)}") from None
         return address
     check_machine(cpus_per_trial, gpus_per_trial)
     # address="local": always a Ray of our own, never another one running on this machine.

@@ -37,6 +37,7 @@ from mbtrpo.results.store import ResultStore
 from mbtrpo.sweep.errors import SweepError
 from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import run_in_processes, usable_cpus
+from mbtrpo.sweep.ray_address import check_address
 from mbtrpo.sweep.reports import SweepLines
 from mbtrpo.sweep.tracking import mlflow_store_problem
 
@@ -83,6 +84,8 @@ def run_sweep(
     """Run every unfinished experiment of ``sweep``; rows go to ``out`` (a local path or an
     object-storage URI). ``executor``: see :func:`choose_executor`."""
     chosen = choose_executor(executor, sweep, address)
+    if chosen == "ray":
+        check_address(address, reach=False)  # its form now; whether it answers, when joined
     try:
         location = Location.of(out)
         out = str(location if location.remote else location.path.resolve())

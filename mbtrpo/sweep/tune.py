@@ -39,6 +39,7 @@ from mbtrpo.sweep.errors import SweepError
 from mbtrpo.sweep.files import (
     resolve_imports,
 )
+from mbtrpo.sweep.ray_address import check_address
 from mbtrpo.sweep.ray_tune import check_resources, check_storage, connect
 from mbtrpo.sweep.tracking import mlflow_store_problem, tune_callbacks
 from mbtrpo.sweep.trial import run_trial
@@ -148,6 +149,7 @@ def run_tune(
     from ray.tune.search.optuna import OptunaSearch
 
     spec, space = load_tune_file(path)
+    check_address(address)  # before the store and the journal are made
     try:
         location = Location.of(out or f"results/{spec.name}")
         store = ResultStore.open(location if location.remote else location.path.resolve())

@@ -192,4 +192,16 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
         raise SweepFileError(
             f"tune file {shown}: objective.metric {spec.objective.metric} needs a learner method"
         )
+    reports = config.teacher.epochs if not learner_metric else config.learner.max_evaluations()
+    if reports == 0:
+        switch = "learner.eval_every 0" if learner_metric else "teacher.epochs 0"
+        raise SweepFileError(
+            f"tune file {shown}: objective.metric {spec.objective.metric}: {switch} reports none"
+        )
+    # ASHA's rungs lie within the reports a trial makes (plus Tune's last one); Ray asserts it.
+    if spec.scheduler.type == "asha" and spec.scheduler.grace_period > reports + 1:
+        raise SweepFileError(
+            f"tune file {shown}: scheduler.grace_period {spec.scheduler.grace_period}: longer "
+            f"than a trial, which reports {spec.objective.metric} {reports} times"
+        )
     return spec, space
