@@ -61,8 +61,8 @@ from mbtrpo.core.policy_files import NORMALISER_FILE, POLICY_FILE, load_policy, 
 from mbtrpo.core.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 from mbtrpo.errors import error_line
 from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of, task_of
-from mbtrpo.results.artifact_check import ARCHIVES, archive_damage
-from mbtrpo.results.schema import artifacts_folder, file_digest, parse_manifest
+from mbtrpo.results.artifact_verify import refuse_links, verify_files
+from mbtrpo.results.schema import artifacts_folder, file_digest
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError, ResultStore
 from mbtrpo.tasks import Task
@@ -279,61 +279,12 @@ def _load_run(results: str | Path, run_id: str, trust_pickles: bool) -> LoadedRu
         )
     stored = store.root / str(folder)
     if not stored.remote:
-        _refuse_links(store.root.path, stored.path, run_id)
+        refuse_links(store.root.path, stored.path, run_id)
     if not stored.is_dir():
         raise ResultsError(f"run {run_id}: its artefacts {stored} are missing")
     with _local_copy(stored) as directory:
-        _verify_manifest(run_id, directory, row.get("artifacts_sha256"))
+        verify_files(run_id, directory, row.get("artifacts_sha256"))
         return _load_folder(run_id, directory, row, trust_pickles)
-
-
-def _refuse_links(root: Path, folder: Path, run_id: str) -> None:
-    """Refuse artefacts reached through a symbolic link, or holding one: a store must not make
-    its reader open files elsewhere (the check names them as damage)."""
-    below = folder.relative_to(root).parts
-    for depth in range(1, len(below) + 1):
-        step = root.joinpath(*below[:depth])
-        if step.is_symlink():
-            raise ResultsError(
-                f"run {run_id}: {step} is a symbolic link: refused (mbtrpo check names the damage)"
-            )
-    if folder.is_dir():
-        for entry in folder.iterdir():
-            if entry.is_symlink() or not entry.is_file():
-                raise ResultsError(
-                    f"run {run_id}: its artefact {entry} is not a plain file: refused "
-                    "(mbtrpo check names the damage)"
-                )
-
-
-def _verify_manifest(run_id: str, directory: Path, recorded: Any) -> None:
-    """Refuse artefacts whose files are not the ones the ``runs`` row recorded (by name, size
-    and SHA-256); of a row from before the ``artifacts_sha256`` column, only the zip archives'
-    own CRC-32s are checked."""
-    if recorded is None or (isinstance(recorded, float) and np.isnan(recorded)):
-        for name in sorted(p.name for p in directory.iterdir() if p.name.endswith(ARCHIVES)):
-            damage = archive_damage((directory / name).read_bytes())  # all the files can tell
-            if damage is not None:
-                raise ResultsError(f"run {run_id}: its artefact {name} is {damage}: refused")
-        return
-    try:
-        manifest = parse_manifest(str(recorded))
-    except ValueError as error:
-        raise ResultsError(f"run {run_id}: its artifacts_sha256 is damaged ({error})") from None
-    present = sorted(p.name for p in directory.iterdir() if not p.name.startswith("."))
-    if present != sorted(manifest):
-        extra = sorted(set(present) - set(manifest)) or ["-"]
-        lost = sorted(set(manifest) - set(present)) or ["-"]
-        raise ResultsError(
-            f"run {run_id}: its artefacts are not the files its runs row recorded (not recorded: "
-            f"{', '.join(extra)}; missing: {', '.join(lost)}): refused"
-        )
-    for name in present:
-        if file_digest((directory / name).read_bytes()) != manifest[name]:
-            raise ResultsError(
-                f"run {run_id}: its artefact {name} is not the file its runs row recorded "
-                "(size or SHA-256 differs): refused"
-            )
 
 
 @contextlib.contextmanager

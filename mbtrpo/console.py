@@ -52,16 +52,19 @@ def run_command(args: argparse.Namespace) -> int:
     board = None
     trackers: list[RunTracker] = []
     if not finished:
+        if args.trackers:  # first: one that cannot be opened ends the run before any write
+            from mbtrpo.trackers import open_trackers
+
+            local_out = None if store.root.remote else store.root.path
+            try:
+                trackers = open_trackers(args.trackers, config, local_out)
+            except ValueError as error:
+                fail(str(error))
         if args.tensorboard:
             from mbtrpo.sweep.tracking import RunBoard
 
             run_name = f"{config.task}-{config.method}-seed{config.seed}-{config.run_id()}"
             board = RunBoard(Path(args.tensorboard), run_name)
-        if args.trackers:
-            from mbtrpo.trackers import open_trackers
-
-            local_out = None if store.root.remote else store.root.path
-            trackers = open_trackers(args.trackers, config, local_out)
     listeners: list[_Listener] = [*([board] if board is not None else []), *trackers]
     bar = _ProgressBar(config, task, listeners, disable=args.quiet or finished)
     ok = False

@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 from mbtrpo.config.experiment import ExperimentConfig
+from mbtrpo.errors import error_line
 from mbtrpo.sweep.tracking import TEACHER_SCALARS
 
 if TYPE_CHECKING:
@@ -173,16 +175,30 @@ def open_trackers(
     run_name = f"{config.task}-{config.method}-seed{config.seed}-{config.run_id()}"
     trackers: list[RunTracker] = []
     for name in names:
-        if name == "mlflow":
-            uri = default_mlflow_uri(out)
-            if uri is None:
-                raise ValueError(
-                    "--track mlflow: set MLFLOW_TRACKING_URI for a store on object storage"
-                )
-            trackers.append(MLflowRun(config, run_name, uri))
-        else:
-            directory = Path(os.environ["WANDB_DIR"]) if "WANDB_DIR" in os.environ else out
-            if directory is not None:
-                directory.mkdir(parents=True, exist_ok=True)
-            trackers.append(WandbRun(config, run_name, directory))
+        try:
+            trackers.append(_open_tracker(name, config, run_name, out))
+        except Exception as error:  # a library's own: credentials, a bad mode, a server
+            for opened in trackers:
+                opened.close(ok=False)
+            raise ValueError(f"--track {name}: {error_line(error)}") from None
     return trackers
+
+
+def _open_tracker(
+    name: RunTrackerName, config: ExperimentConfig, run_name: str, out: Path | None
+) -> RunTracker:
+    if name == "mlflow":
+        uri = default_mlflow_uri(out)
+        if uri is None:
+            raise ValueError("set MLFLOW_TRACKING_URI for a store on object storage")
+        return MLflowRun(config, run_name, uri)
+    directory = Path(os.environ["WANDB_DIR"]) if "WANDB_DIR" in os.environ else out
+    made = directory is not None and not directory.exists()
+    if directory is not None:
+        directory.mkdir(parents=True, exist_ok=True)
+    try:
+        return WandbRun(config, run_name, directory)
+    except Exception:
+        if made and directory is not None:  # nothing of a run that never started is left
+            shutil.rmtree(directory, ignore_errors=True)
+        raise

@@ -1,5 +1,6 @@
 """What a run trained is kept, loads back, and plays: artefacts, evaluate, render, --import."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -253,8 +254,11 @@ def _aged(store: Path, run_id: str) -> None:
     ("damage", "evaluate_says", "check_says"),
     [
         ("dynamics.pt", "its artefacts lack dynamics.pt", "artefacts without dynamics.pt"),
-        ("config.json", "its artefacts' config.json: stored configuration: Invalid JSON",
+        ("config.json", "its artefact config.json is not a configuration",
          "config.json: not a configuration"),
+        # Another run's settings under this run's id: evaluate used them without a word.
+        ("edited config.json", "its artefact config.json is the configuration of run",
+         "config.json: the configuration of run"),
         ("truncated dynamics.pt", "its artefact dynamics.pt is not a whole archive",
          "dynamics.pt: not a whole archive"),
         ("truncated cloned_policy.pt", "its artefact cloned_policy.pt is not a whole archive",
@@ -289,6 +293,10 @@ def test_damaged_artefacts_of_a_row_before_the_manifest_are_named(
         data = bytearray(file.read_bytes())
         data[len(data) // 2] ^= 0xFF
         file.write_bytes(bytes(data))
+    elif damage == "edited config.json":
+        settings = json.loads((folder / "config.json").read_text())
+        settings["seed"] = settings["seed"] + 5
+        (folder / "config.json").write_text(json.dumps(settings))
     else:
         (folder / damage).write_text("not json")
     with pytest.raises(SystemExit) as exit_info:
@@ -403,7 +411,8 @@ def test_a_pickle_payload_in_artefacts_never_runs(results: Path, tmp_path: Path,
             (folder / name).write_bytes(pickle.dumps(_Payload(marker)))
         else:  # a torch file whose pickle names os.system
             torch.save({"state_dict": {}, "state_dim": _Payload(marker)}, folder / name)
-        with pytest.raises(ResultsError, match="cannot be read"):
+        # A bare pickle is no zip archive: refused before torch opens it.
+        with pytest.raises(ResultsError, match=r"cannot be read|is not a whole archive"):
             load_run(store, run_id)
         assert not marker.exists(), name
 

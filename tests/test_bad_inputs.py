@@ -157,7 +157,7 @@ def test_a_uri_with_its_slashes_missing_is_refused(
 @pytest.mark.parametrize(
     ("out", "message"),
     [
-        ("", "'': an empty path; name a results directory or URI"),
+        ("", ": an empty argument"),  # refused with every other empty name, by the CLI
         ("  ", "'  ': an empty path; name a results directory or URI"),
         ("s3://bad bucket/x", "s3://bad bucket/x: 'bad bucket' is no bucket name"),
         ("gs://b/x", "gs://b/x: 'b' is no bucket name"),

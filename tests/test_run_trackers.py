@@ -184,3 +184,84 @@ def test_a_file_store_named_by_the_user_is_refused_before_the_run(tmp_path, monk
     err = capsys.readouterr().err.strip()
     assert "file store" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "r").exists()
+
+
+def _closed_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+@pytest.mark.parametrize(
+    ("uri", "message"),
+    [
+        ("nonsense://x", "not a tracking store MLflow knows"),
+        ("http://127.0.0.1:CLOSED", "no server answers there ([Errno 111]"),
+        ("postgresql://127.0.0.1:CLOSED/db", "no server answers there ([Errno 111]"),
+        ("http://127.0.0.1:99999", "Port out of range"),
+        ("http://[::1", "Invalid IPv6 URL"),
+        ("sqlite:////proc/mbtrpo/x.db", "its folder /proc/mbtrpo takes no file"),
+        ("https://", "names no server"),
+    ],
+)
+def test_a_tracking_store_mlflow_cannot_reach_is_refused_before_the_run(
+    uri: str, message: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    # MLflow itself retried these for minutes (a silent server, an unwritable SQLite file) or
+    # raised a traceback; each is now one line and exit 2, and no store is made.
+    from mbtrpo.cli import main
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri.replace("CLOSED", str(_closed_port())))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--method", "rs-planner", "--out", str(tmp_path / "r"), "--track", "mlflow"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_reachable_or_local_tracking_store_passes_the_check(tmp_path: Path) -> None:
+    import socket
+
+    from mbtrpo.sweep.tracking import mlflow_store_problem
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        assert mlflow_store_problem(["mlflow"], f"http://127.0.0.1:{port}", "r", False) is None
+    assert mlflow_store_problem(["mlflow"], f"sqlite:///{tmp_path / 'm.db'}", "r", False) is None
+    assert mlflow_store_problem(["mlflow"], "databricks", "r", False) is None
+    assert not (tmp_path / "m.db").exists()  # the check writes nothing
+
+
+@pytest.mark.parametrize("failure", ["mode", "init"])
+def test_a_wandb_run_that_cannot_start_is_one_line_and_leaves_nothing(
+    failure: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import wandb
+
+    from mbtrpo.cli import main
+
+    monkeypatch.delenv("WANDB_DIR", raising=False)
+    if failure == "mode":
+        monkeypatch.setenv("WANDB_MODE", "bogus")
+        message = "--track WANDB_MODE bogus is not one of online, offline"
+    else:  # what W&B raises online without an API key, after mbtrpo made its folder
+
+        def no_key(*args: object, **kwargs: object) -> None:
+            raise wandb.errors.UsageError("No API key configured.\nUse `wandb login`.")
+
+        monkeypatch.setenv("WANDB_MODE", "online")
+        monkeypatch.setattr(wandb, "init", no_key)
+        message = "--track wandb: No API key configured."
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", *["--method", "rs-planner", "--epochs", "0", "--quiet"],
+              "--out", str(tmp_path / "r"), "--track", "wandb"])  # fmt: skip
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"mbtrpo: error: {message}" or err.startswith(f"mbtrpo: error: {message}"), err
+    assert len(err.splitlines()) == 1
+    assert not (tmp_path / "r").exists()

@@ -83,18 +83,27 @@ def artifact_problems(
     return []
 
 
-def _config_problem(config_file: Location, run_id: str) -> list[Problem]:
-    """Artefacts without a manifest: their ``config.json`` must at least be the run's own
-    configuration (it gives the run id), or loading them would fail or load another run."""
+def config_damage(data: bytes, run_id: str) -> str | None:
+    """What is wrong with ``data`` as run ``run_id``'s ``config.json`` (not a configuration, or
+    another run's), in a few words; None for the run's own. Without a manifest this is what
+    keeps a loader from loading another run's settings under this run's id."""
     from mbtrpo.config.experiment import ExperimentConfig
 
     try:
-        found = ExperimentConfig.from_stored(config_file.read_bytes().decode()).run_id()
-    except (OSError, ValueError, TypeError, RecursionError) as error:
-        return [Problem(config_file, f"not a configuration ({error_line(error, limit=80)})", True)]
-    if found != run_id:
-        return [Problem(config_file, f"the configuration of run {found}, not {run_id}", True)]
-    return []
+        found = ExperimentConfig.from_stored(data.decode()).run_id()
+    except (ValueError, TypeError, RecursionError) as error:  # UnicodeDecodeError: a ValueError
+        return f"not a configuration ({error_line(error, limit=80)})"
+    return None if found == run_id else f"the configuration of run {found}, not {run_id}"
+
+
+def _config_problem(config_file: Location, run_id: str) -> list[Problem]:
+    """Artefacts without a manifest: their ``config.json`` must at least be the run's own
+    configuration (:func:`config_damage`)."""
+    try:
+        damage = config_damage(config_file.read_bytes(), run_id)
+    except OSError as error:
+        damage = f"not a configuration ({error_line(error, limit=80)})"
+    return [] if damage is None else [Problem(config_file, damage, damage=True)]
 
 
 ARCHIVES = (".pt", ".npz", ".zip")

@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import os
 import re
-import socket
 
-from mbtrpo.errors import error_line, printable
+from mbtrpo.errors import printable
 from mbtrpo.sweep.errors import SweepError
-
-CONNECT_TIMEOUT_S = 5.0
-"""How long a head's port may take to accept a connection before the address is refused."""
+from mbtrpo.sweep.servers import connection_problem
 
 AUTO = "auto"
 """Ray's address for the cluster already running on this machine (``ray start --head``)."""
@@ -46,8 +43,8 @@ def host_and_port(address: str) -> tuple[str, int] | None:
 def check_address(address: str | None, reach: bool = True) -> None:
     """Refuse (:class:`SweepError`, one line) an address Ray cannot join: empty, not of the
     form ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``, or (``reach``) one where no server
-    accepts a connection within :data:`CONNECT_TIMEOUT_S`. ``auto`` is left to Ray, which
-    answers at once when no cluster runs here."""
+    accepts a connection within :data:`~mbtrpo.sweep.servers.CONNECT_TIMEOUT_S`. ``auto`` is
+    left to Ray, which answers at once when no cluster runs here."""
     found = address_in_use(address)
     if found is None:
         return
@@ -62,10 +59,6 @@ def check_address(address: str | None, reach: bool = True) -> None:
         raise SweepError(f"{shown}: not a Ray address (HOST:PORT, ray://HOST:PORT or auto)")
     if not reach:
         return
-    try:
-        with socket.create_connection(target, timeout=CONNECT_TIMEOUT_S):
-            pass
-    except OSError as error:
-        raise SweepError(
-            f"{shown}: no Ray head answers there ({error_line(error) or 'timed out'})"
-        ) from None
+    problem = connection_problem(*target)
+    if problem is not None:
+        raise SweepError(f"{shown}: no Ray head answers there ({problem})")

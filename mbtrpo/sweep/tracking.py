@@ -20,12 +20,13 @@ The packages come with ``pip install 'mbtrpo[tracking]'`` (tensorboard, mlflow-s
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 from urllib.parse import urlsplit
 
-from mbtrpo.errors import printable
+from mbtrpo.errors import error_line, printable
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
@@ -143,18 +144,70 @@ def mlflow_store_problem(
             f"tracking: mlflow's default store is a folder under --out, which {out} is not; "
             "set mlflow_tracking_uri (or MLFLOW_TRACKING_URI)"
         )
+    source = "mlflow_tracking_uri" if uri else "MLFLOW_TRACKING_URI"
+    shown = f"tracking: {source} {printable(chosen)}"
+    try:
+        scheme = urlsplit(chosen).scheme.lower()
+        urlsplit(chosen).port  # noqa: B018 (raises on a port out of range)
+    except ValueError as error:  # e.g. "Invalid IPv6 URL"
+        return f"{shown}: {error}"
+    if chosen == "databricks":  # Databricks' own profile: MLflow's credentials decide
+        return None
     allowed = os.environ.get("MLFLOW_ALLOW_FILE_STORE", "").strip().lower() in ("true", "1")
-    if urlsplit(chosen).scheme.lower() in ("", "file") and not allowed:
-        source = "mlflow_tracking_uri" if uri else "MLFLOW_TRACKING_URI"
+    if scheme in ("", "file") and not allowed:
         return (
-            f"tracking: {source} {printable(chosen)} is a file store, which MLflow refuses "
+            f"{shown} is a file store, which MLflow refuses "
             "unless MLFLOW_ALLOW_FILE_STORE=true; set that, or use sqlite:///mlflow.db"
         )
-    return None
+    problem = _tracking_server_problem(chosen, scheme)
+    return None if problem is None else f"{shown}: {problem}"
+
+
+DATABASE_PORTS = {"postgresql": 5432, "mysql": 3306, "mssql": 1433}
+"""The database engines MLflow tracks to (``ENGINE+driver://``), with their default ports."""
+
+
+def _tracking_server_problem(uri: str, scheme: str) -> str | None:
+    """Why MLflow could not reach the tracking store at ``uri`` (of ``scheme``), said before any
+    work: MLflow retries a silent server or an unwritable SQLite file for minutes."""
+    from importlib.metadata import entry_points
+
+    from mbtrpo.sweep.servers import connection_problem
+
+    parts = urlsplit(uri)
+    engine = scheme.split("+")[0]
+    if scheme in ("", "file", "databricks", "databricks-uc", "uc"):
+        return None
+    if engine == "sqlite":
+        database = Path(parts.path.removeprefix("/")) if parts.path not in ("", "/") else None
+        if database is None or str(database) == ":memory:":
+            return None
+        folder = database.absolute().parent
+        try:  # a file made and removed: os.access says yes to root, even in /proc
+            with tempfile.TemporaryFile(dir=folder):
+                pass
+        except OSError as error:
+            return f"its folder {printable(str(folder))} takes no file ({error_line(error)})"
+        return None
+    if scheme in ("http", "https") or engine in DATABASE_PORTS:
+        if not parts.hostname:
+            return "names no server"
+        port = parts.port or {"http": 80, "https": 443}.get(scheme) or DATABASE_PORTS[engine]
+        problem = connection_problem(parts.hostname, port)
+        return None if problem is None else f"no server answers there ({problem})"
+    plugins = {entry.name for entry in entry_points(group="mlflow.tracking_store")}
+    if scheme in plugins:
+        return None
+    return "not a tracking store MLflow knows (http(s)://, sqlite:///, postgresql://, file:, …)"
+
+
+WANDB_MODES = ("online", "offline", "disabled", "shared", "dryrun", "run")
+"""The values of ``WANDB_MODE`` W&B takes (its ``Settings.mode``)."""
 
 
 def check_available(trackers: list[str]) -> str | None:
-    """Why ``trackers`` cannot be used here (a missing package), or None."""
+    """Why ``trackers`` cannot be used here (a missing package, a ``WANDB_MODE`` W&B refuses),
+    or None."""
     modules = {"tensorboard": "tensorboard", "mlflow": "mlflow", "wandb": "wandb"}
     import importlib.util
 
@@ -164,4 +217,7 @@ def check_available(trackers: list[str]) -> str | None:
                 f"tracking: {tracker} needs the {modules[tracker]} package "
                 "(pip install 'mbtrpo[tracking]')"
             )
+    mode = os.environ.get("WANDB_MODE")
+    if "wandb" in trackers and mode is not None and mode not in WANDB_MODES:
+        return f"tracking: WANDB_MODE {printable(mode)} is not one of {', '.join(WANDB_MODES)}"
     return None
