@@ -88,6 +88,17 @@ def test_the_shipped_readings_regenerate_table1_under_each_reading(readings_repo
     made = [line for line in regenerated.splitlines() if line.startswith("| ")]
     assert quoted == made
     assert quoted[-1] == "| paper (Table I) |  | 63 | 129 | 2.05 | 234 | 114 | 0.49 |"
+    # The README's Table I bullet: the combined reading and the defaults beside the paper's.
+    numbers = pd.read_csv(readings_report / "table1_readings.csv").set_index("reading")
+    readme = (REPO / "README.md").read_text()
+    for reading, label in (
+        ("reward timed, fresh re-planning", "ours, timed reward + fresh re-planning"),
+        ("default", "ours, defaults"),
+    ):
+        row = numbers.loc[reading]
+        cells = [f"{row['goals_rs']:.1f}", f"{row['goals_eff']:.1f}", f"{row['goals_ratio']:.2f}"]
+        cells += [f"{row['steps_rs']:.1f}", f"{row['steps_eff']:.1f}", f"{row['steps_ratio']:.2f}"]
+        assert f"| {label} | {' | '.join(cells)} |" in readme, reading
 
 
 @pytest.fixture(scope="module")
