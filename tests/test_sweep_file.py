@@ -278,3 +278,29 @@ def test_a_dry_run_starts_no_more_trials_than_it_has_runs_to_run(
     path.write_text(yaml.safe_dump(spec))
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--dry-run"]) == 0
     assert f"(1 trial at a time on {usable_cpus()} cores)" in capsys.readouterr().out
+
+
+def test_a_file_included_many_times_is_read_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # d0 includes d1 twice, d1 includes d2 twice, ...: 2^20 inclusions of d20 by path, which
+    # were each read again (the load took hours past 15 levels); each file is read once now.
+    import mbtrpo.sweep.files
+
+    depth = 20
+    for level in range(depth):
+        below = f"d{level + 1}.yaml"
+        (tmp_path / f"d{level}.yaml").write_text(f"name: d{level}\ninclude: [{below}, {below}]\n")
+    write_sweep(tmp_path / f"d{depth}.yaml", [{"tasks": ["pothole"], "methods": ["rs-planner"],
+                                              "seeds": [0, 1]}])  # fmt: skip
+    reads: list[str] = []
+    real_read = mbtrpo.sweep.files.read_spec
+
+    def counted(path: Path, *args: object, **kwargs: object) -> object:
+        reads.append(Path(path).name)
+        return real_read(path, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(mbtrpo.sweep.files, "read_spec", counted)
+    sweep = load_sweep(tmp_path / "d0.yaml")
+    assert sorted(reads) == sorted(f"d{level}.yaml" for level in range(depth + 1))
+    assert [config.seed for config in sweep.configs] == [0, 1]

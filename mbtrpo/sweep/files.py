@@ -228,24 +228,34 @@ def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:
     return configs
 
 
-def load_sweep(path: str | Path, _chain: tuple[Path, ...] = ()) -> Sweep:
+def load_sweep(
+    path: str | Path,
+    _chain: tuple[Path, ...] = (),
+    _loaded: dict[Path, Sweep] | None = None,
+) -> Sweep:
     """Read, validate and expand a sweep file and the files it includes.
 
     ``_chain``: the files whose includes led here, outermost first; a file already in it is
     an include loop, refused with the whole chain named (``a.yaml -> b.yaml -> a.yaml``).
+    ``_loaded``: the files already read in this load, by resolved path: a file included many
+    times (a diamond, allowed) is read once, where re-reading it made the time exponential
+    in the depth of the includes.
     """
     path = Path(path)
+    loaded: dict[Path, Sweep] = {} if _loaded is None else _loaded
     resolved = [link.resolve() for link in _chain]
     if path.resolve() in resolved:
         loop = (*_chain[resolved.index(path.resolve()) :], path)
         names = " -> ".join(printable(str(link)) for link in loop)
         raise SweepFileError(f"sweep file {printable(str(_chain[-1]))}: include loop {names}")
+    if path.resolve() in loaded:
+        return loaded[path.resolve()]
     spec = read_spec(path, "sweep file", SweepSpec)
     imports = resolve_imports(spec.imports, path.parent)
     import_task_modules(imports, path.parent)
     configs = _expand(spec, path)
     for included in spec.include:
-        child = load_sweep(path.parent / included, (*_chain, path))
+        child = load_sweep(path.parent / included, (*_chain, path), loaded)
         configs += child.configs
         imports += [entry for entry in child.imports if entry not in imports]
     if not configs:
@@ -255,7 +265,7 @@ def load_sweep(path: str | Path, _chain: tuple[Path, ...] = ()) -> Sweep:
     unique: dict[str, ExperimentConfig] = {}
     for config in configs:
         unique.setdefault(config.run_id(), config)
-    return Sweep(
+    loaded[path.resolve()] = sweep = Sweep(
         spec.name,
         list(unique.values()),
         imports,
@@ -265,6 +275,7 @@ def load_sweep(path: str | Path, _chain: tuple[Path, ...] = ()) -> Sweep:
         list(spec.tracking),
         spec.mlflow_tracking_uri,
     )
+    return sweep
 
 
 def import_tasks_or_fail(imports: list[str]) -> None:
