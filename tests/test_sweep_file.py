@@ -101,6 +101,22 @@ BAD = [
     ("name: x\ninclude: [missing.yaml]\n", "cannot read"),
     ("name: [unclosed\n", "not valid YAML at line"),
     ("- a list\n", "expected a mapping"),
+    # What the grids set for each run, set again: 9 runs became 1, or the value was dropped.
+    (
+        "name: x\ngrids:\n  - {tasks: [pothole], methods: [rs-planner, trpo], seeds: [0, 1, 2],"
+        " set: {seed: 5}}\n",
+        "grids[0].set.seed: the grid's seeds set it",
+    ),
+    (
+        "name: x\ngrids:\n  - {tasks: [pothole], methods: [trpo], seeds: [0],"
+        " set: {method: mbtrpo}}\n",
+        "grids[0].set.method: the grid's methods set it",
+    ),
+    (
+        "name: x\nbase: {task: halfcheetah}\ngrids:\n"
+        "  - {tasks: [pothole], methods: [trpo], seeds: [0]}\n",
+        "base.task: the file sets it for each run, not its base",
+    ),
 ]
 
 

@@ -96,6 +96,7 @@ def test_shipped_tune_files_are_valid(name: str) -> None:
         ),
         ({"objective": {"metric": "eval_return"}}, "needs a learner method"),
         ({"budget": {"trials": 0}}, "budget.trials"),
+        ({"base": {"seed": 7}}, "base.seed: the file sets it for each run, not its base"),
         # Ray's ASHA asserts its grace period fits the trial: refused before Ray starts.
         (
             {"scheduler": {"type": "asha", "grace_period": 50}},

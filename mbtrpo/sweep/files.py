@@ -18,6 +18,10 @@ A sweep file looks like::
     max_failures: 2                 # retries of a trial whose worker dies
     tracking: [mlflow]              # live tracking: tensorboard, mlflow, wandb (Tune's callbacks)
 
+The grids set each run's task, method and seed, and ``experiment`` (else ``name``) its
+experiment: those four are refused in ``base`` and in a grid's ``set``. A file included many
+times is read once.
+
 Every problem — a missing or unreadable file, bad YAML, an unknown key, a bad value, a config
 value that the experiment configuration rejects — raises :class:`SweepFileError` with a one-line
 message naming the file and the place.
@@ -53,6 +57,12 @@ class SweepFileError(InputError):
     """A sweep or tune file that cannot be used; the message is one line and names the place."""
 
 
+RUN_IDENTITY = {"experiment": "name", "task": "tasks", "method": "methods", "seed": "seeds"}
+"""What a sweep file sets for each run itself (by its ``experiment`` or ``name`` and its grids'
+lists), so never in ``base`` or a grid's ``set``: there it overrode the grid's lists without a
+word (nine runs became one) or was dropped."""
+
+
 class Grid(StrictModel):
     """One block of the grid: every combination of its tasks, methods and seeds."""
 
@@ -85,6 +95,13 @@ class TrialsSpec(StrictModel):
     """Live tracking through Ray Tune's callbacks: ``tensorboard``, ``mlflow``, ``wandb``."""
     mlflow_tracking_uri: str | None = None
     """MLflow's tracking URI; default ``MLFLOW_TRACKING_URI``, else a file store in OUT/mlruns."""
+
+    @model_validator(mode="after")
+    def _base_sets_no_run_identity(self) -> TrialsSpec:
+        for key in self.base:
+            if key in RUN_IDENTITY:
+                raise ValueError(f"base.{key}: the file sets it for each run, not its base")
+        return self
 
     @model_validator(mode="after")
     def _ray_can_hold_the_resources(self) -> TrialsSpec:
@@ -209,6 +226,17 @@ class Sweep:
 def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:
     configs = []
     for index, grid in enumerate(spec.grids):
+        for key in grid.set:
+            if key in RUN_IDENTITY:
+                setter = (
+                    "the file's experiment (or name)"
+                    if key == "experiment"
+                    else (f"the grid's {RUN_IDENTITY[key]}")
+                )
+                raise SweepFileError(
+                    f"sweep file {printable(str(path))}: grids[{index}].set.{key}: {setter} "
+                    + ("sets it" if key == "experiment" else "set it")
+                )
         for task in grid.tasks:
             for method in grid.methods:
                 for seed in grid.seeds:
