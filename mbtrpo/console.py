@@ -134,6 +134,11 @@ def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultS
         from mbtrpo.methods import device_of  # torch: only once the configuration is valid
 
         device_of(config)  # a device this machine lacks is bad input, before any write
+        from mbtrpo.tasks import task_problem
+
+        task_refused = task_problem(config.task, config.task_options)  # a plugin's mistake
+        if task_refused is not None:
+            fail(task_refused)
         store = ResultStore.open(args.out)
         verify_store(store.root)
     except (ConfigError, ResultsError) as error:

@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from mbtrpo.pipeline import run_experiment
 from mbtrpo.report import build_report
@@ -85,3 +86,53 @@ def test_a_user_task_gets_curves_and_a_comparison_table_from_the_report(tmp_path
     assert re.fullmatch(
         r"-?\d+\.\d \[-?\d+\.\d, -?\d+\.\d\] (supported|opposite|undecided.*)", cell
     )
+
+
+PLUGIN = """
+import torch
+from mbtrpo.tasks import Task, register_task
+
+def no_reward(states, actions, next_states):
+    return torch.zeros(states.shape[0])
+
+register_task("raises", lambda: 1 / 0)
+register_task("not_a_task", lambda: 5)
+register_task("unknown_env", lambda: Task(name="unknown_env", env_id="Nope-v9", reward=no_reward))
+register_task("discrete_env", lambda: Task(name="discrete_env", env_id="CartPole-v1",
+                                           reward=no_reward))
+"""
+
+
+@pytest.mark.parametrize(
+    ("task", "message"),
+    [
+        ("raises", "task raises: its factory failed (ZeroDivisionError: division by zero)"),
+        ("not_a_task", "task not_a_task: its factory returned a int, not a Task"),
+        ("unknown_env", "task unknown_env: its environment Nope-v9: NameNotFound"),
+        ("discrete_env", "its environment CartPole-v1: TypeError: task 'discrete_env': planners"),
+    ],
+)
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_a_user_task_that_cannot_be_built_is_refused_before_any_work(
+    task: str, message: str, command: str, tmp_path: Path, capsys
+) -> None:
+    # Each was a traceback (a failing factory) or a store with a failed run (an environment
+    # gymnasium cannot make, or not a Box); each is one line and exit 2 now, nothing written.
+    from mbtrpo.cli import main
+
+    (tmp_path / "plugin.py").write_text(PLUGIN)
+    out = tmp_path / "out"
+    if command == "run":
+        argv = ["run", "--import", str(tmp_path / "plugin.py"), "--task", task]
+        argv += ["--method", "rs-planner", "--epochs", "0", "--quiet", "--out", str(out)]
+    else:
+        sweep = tmp_path / "s.yaml"
+        grid = {"tasks": [task], "methods": ["rs-planner"], "seeds": [0]}
+        sweep.write_text(yaml.safe_dump({"name": "s", "imports": ["plugin.py"], "grids": [grid]}))
+        argv = ["sweep", str(sweep), "--out", str(out)]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import sys
 from pathlib import Path
 from typing import Any, TypeVar
@@ -293,6 +294,8 @@ def load_sweep(
     unique: dict[str, ExperimentConfig] = {}
     for config in configs:
         unique.setdefault(config.run_id(), config)
+    if not _chain:  # the whole sweep is known: a user's task must build (once per options)
+        refuse_unbuildable_tasks(list(unique.values()), f"sweep file {printable(str(path))}")
     loaded[path.resolve()] = sweep = Sweep(
         spec.name,
         list(unique.values()),
@@ -304,6 +307,23 @@ def load_sweep(
         spec.mlflow_tracking_uri,
     )
     return sweep
+
+
+def refuse_unbuildable_tasks(configs: list[ExperimentConfig], where: str) -> None:
+    """Raise :class:`SweepFileError` for the first task of ``configs`` registered by a user's
+    module that cannot be built here (:func:`mbtrpo.tasks.task_problem`); the built-in tasks
+    are left alone (building Pothole imports torch, which a sweep's driver does not need)."""
+    from mbtrpo.tasks import BUILT_IN_TASKS, task_problem
+
+    asked: set[tuple[str, str]] = set()
+    for config in configs:
+        key = (config.task, json.dumps(config.task_options, sort_keys=True))
+        if config.task in BUILT_IN_TASKS or key in asked:
+            continue
+        asked.add(key)
+        problem = task_problem(config.task, config.task_options)
+        if problem is not None:
+            raise SweepFileError(f"{where}: {problem}")
 
 
 def import_tasks_or_fail(imports: list[str]) -> None:

@@ -31,7 +31,13 @@ from mbtrpo.config.method_table import MethodName
 from mbtrpo.config.sections import SEED_LIMIT, ConfigError
 from mbtrpo.config.strict_yaml import Bool, Float, Int, StrictModel
 from mbtrpo.errors import printable
-from mbtrpo.sweep.files import SweepFileError, TrialsSpec, import_task_modules, read_spec
+from mbtrpo.sweep.files import (
+    SweepFileError,
+    TrialsSpec,
+    import_task_modules,
+    read_spec,
+    refuse_unbuildable_tasks,
+)
 
 TEACHER_METRICS = ("teacher_goals", "teacher_reward")
 LEARNER_METRICS = ("eval_return", "eval_return_mean")
@@ -151,6 +157,7 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
         config = tune_config(spec, {})
     except ConfigError as error:
         raise SweepFileError(f"tune file {shown}: {error}") from None
+    refuse_unbuildable_tasks([config], f"tune file {shown}")
     # Every searched key must be a real setting, and every value the search may sample a valid
     # one: both ends of a range (a limit cuts a range at one of them), every choice, and the
     # corners where all ranges are at their low or all at their high ends (limits on a product,

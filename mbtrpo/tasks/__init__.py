@@ -17,6 +17,7 @@ from mbtrpo.tasks.base import (
     task_measures,
     task_names,
     task_options_model,
+    task_problem,
 )
 from mbtrpo.tasks.halfcheetah import ENV_ID as HALFCHEETAH_ENV_ID
 from mbtrpo.tasks.halfcheetah import halfcheetah_task
@@ -44,6 +45,8 @@ def __getattr__(name: str) -> Any:
 
 register_task("pothole", _pothole_task, PotholeOptions)
 register_task("halfcheetah", halfcheetah_task)
+BUILT_IN_TASKS = ("pothole", "halfcheetah")
+"""The tasks this package registers; any other comes from a user's module (``--import``)."""
 
 __all__ = [
     "HALFCHEETAH_ENV_ID",
@@ -64,4 +67,5 @@ __all__ = [
     "task_measures",
     "task_names",
     "task_options_model",
+    "task_problem",
 ]

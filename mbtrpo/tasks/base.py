@@ -19,6 +19,7 @@ import gymnasium as gym
 from pydantic import BaseModel, ValidationError
 
 from mbtrpo.config.strict_yaml import describe
+from mbtrpo.errors import error_line
 from mbtrpo.types import BatchedPredicate, BatchedReward
 
 if TYPE_CHECKING:  # torch only where a task is built: validating a config needs none of it
@@ -143,6 +144,24 @@ def make_task(name: str, options: Mapping[str, Any] | None = None) -> Task:
     validated = _validated(name, options)
     factory = _registered(name).factory
     return factory() if validated is None else factory(validated)
+
+
+def task_problem(name: str, options: Mapping[str, Any] | None = None) -> str | None:
+    """Why the registered task ``name`` cannot be run here, in one line, or None: its factory
+    fails or returns no :class:`Task`, or its environment cannot be made (an id gymnasium does
+    not know, an action space that is not a ``Box``). Asked before any work, so that a plugin's
+    mistake is not found inside a run that has already made a store and recorded a failure."""
+    try:
+        task = make_task(name, options)
+    except Exception as error:  # a plugin's factory fails in its own way
+        return f"task {name}: its factory failed ({error_line(error, typed=True)})"
+    if not isinstance(task, Task):
+        return f"task {name}: its factory returned a {type(task).__name__}, not a Task"
+    try:
+        task.make_env().close()
+    except Exception as error:  # gymnasium's NameNotFound, our TypeError for a Discrete space
+        return f"task {name}: its environment {task.env_id}: {error_line(error, typed=True)}"
+    return None
 
 
 def task_measures(name: str, options: Mapping[str, Any] | None = None) -> tuple[bool, bool]:
