@@ -209,7 +209,10 @@ USER_FILES = {
 }
 
 
-@pytest.mark.parametrize("case", ["a file", "under a file", "user files", "the results dir"])
+@pytest.mark.parametrize(
+    "case",
+    ["a file", "under a file", "user files", "the results dir", "its runs", "its quarantine"],
+)
 def test_a_report_never_overwrites_what_it_did_not_write(
     case: str, results: Path, tmp_path: Path, capsys
 ) -> None:
@@ -223,6 +226,9 @@ def test_a_report_never_overwrites_what_it_did_not_write(
         "under a file": (tmp_path / "a_file" / "rep", "is a file, not a directory"),
         "user files": (mine, "holds files that no report wrote (no .mbtrpo-report)"),
         "the results dir": (results, "holds files that no report wrote"),
+        # A new folder inside the store's own: its check then counted the report as leftovers.
+        "its runs": (results / "runs" / "rep", "inside the store's own folder runs"),
+        "its quarantine": (results / "_quarantine" / "rep", "own folder _quarantine"),
     }[case]
     before = sorted(results.rglob("*"))
     assert message in _refused(["report", str(results), "--out", str(out)], capsys)
@@ -833,3 +839,45 @@ def test_check_takes_repair_or_upgrade_not_both(tmp_path: Path, capsys) -> None:
 def test_an_episode_seed_beyond_a_runs_seeds_is_refused(capsys) -> None:
     argv = ["evaluate", "data/pothole-episode", "86a1d7e53a80c051", "--seed", str(2**31)]
     assert _refused(argv, capsys).endswith(f"--seed {2**31}: must be >= 0 and < {2**31}")
+
+
+# -- What the last of two would have won without a word ---------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["run", "--set", "teacher.epochs=1", "--set", "teacher.epochs=2", *TINY_RUN],
+         "--set teacher.epochs: given twice ('teacher.epochs=1', 'teacher.epochs=2')"),
+        (["report", "RESULTS", "--threshold", "pothole=5", "--threshold", "pothole=6"],
+         "--threshold pothole: given twice (5, 6)"),
+    ],
+)  # fmt: skip
+@pytest.mark.usefixtures("no_work")
+def test_a_setting_given_twice_with_two_values_is_refused(
+    argv: list[str], message: str, results: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    argv = [str(results) if arg == "RESULTS" else arg for arg in argv]
+    assert _refused(argv, capsys) == f"mbtrpo: error: {message}"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("distribution", "message"),
+    [
+        ({"type": "int", "low": 1, "high": 3, "choices": [1, 2]},
+         "choices: an int distribution has low and high, not choices"),
+        ({"type": "categorical", "choices": [3, 4], "low": 0},
+         "low: a categorical distribution has choices only"),
+        ({"type": "categorical", "choices": [3, 4], "log": True},
+         "log: a categorical distribution has choices only"),
+    ],
+)  # fmt: skip
+def test_a_tune_distribution_with_a_field_of_another_kind_is_refused(
+    distribution: dict[str, Any], message: str, tmp_path: Path, capsys, no_work
+) -> None:
+    space = {"effective_action.horizon": distribution}
+    path = _tune_file(tmp_path / "t.yaml", search_space=space)
+    assert message in _refused(["tune", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert not (tmp_path / "out").exists()

@@ -80,15 +80,23 @@ def run(args: argparse.Namespace, prog: str = "mbtrpo report") -> int:
     from mbtrpo.report.build import build_report  # matplotlib and scipy load here
 
     results: str | Path = args.results if is_uri(args.results) else Path(args.results)
+    thresholds: dict[str, float] = {}
+    for task, value in args.threshold:
+        if thresholds.get(task, value) != value:  # the last would win without a word
+            twice = f"given twice ({thresholds[task]:g}, {value:g})"
+            print(f"{prog}: error: --threshold {printable(task)}: {twice}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        thresholds[task] = value
     try:
         out = Location.of(args.out) if args.out else default_out(Location.of(results))
+        check_out_of_store(out, Location.of(results))
         check_out(out)  # before the report is built, not after
         if not out.remote:
-            path = build_report(results, out.path, dict(args.threshold), args.baseline)
+            path = build_report(results, out.path, thresholds, args.baseline)
             shown = str(path)
         else:
             with tempfile.TemporaryDirectory(prefix="mbtrpo-report-") as scratch:
-                path = build_report(results, Path(scratch), dict(args.threshold), args.baseline)
+                path = build_report(results, Path(scratch), thresholds, args.baseline)
                 _upload(Path(scratch), out)
             shown = str(out / path.name)
     except (ResultsError, OSError) as error:  # OSError: the folder failed after the checks
@@ -98,6 +106,33 @@ def run(args: argparse.Namespace, prog: str = "mbtrpo report") -> int:
         return EXIT_BAD_INPUT
     print(f"report: {shown} (and {path.with_suffix('.html').name} beside it)")
     return EXIT_OK
+
+
+def check_out_of_store(out: Location, results: Location) -> None:
+    """Refuse a report folder inside one of the store's own folders (its tables, artefacts,
+    checkpoints, ``_quarantine``, ``_compact``, Tune's ``_tune``): the store's check would take
+    the report's files for leftovers of its own (a folder beside them, ``STORE/report``, is
+    the user's and passes)."""
+    from mbtrpo.results.schema import ARTIFACTS, CHECKPOINTS, TABLES
+
+    if out.remote != results.remote:
+        return
+    if out.remote:
+        out_parts, store_parts = (
+            str(out).rstrip("/").split("/"),
+            str(results).rstrip("/").split("/"),
+        )
+    else:
+        out_parts = list(out.path.absolute().resolve().parts)
+        store_parts = list(results.path.absolute().resolve().parts)
+    below = out_parts[len(store_parts) :]
+    if out_parts[: len(store_parts)] != store_parts or not below:
+        return
+    if below[0] in (*TABLES, ARTIFACTS, CHECKPOINTS) or below[0].startswith("_"):
+        raise ResultsError(
+            f"--out {out}: inside the store's own folder {below[0]}, whose check would count "
+            "the report's files as its own; give a folder outside it"
+        )
 
 
 def check_out(out: Location) -> None:

@@ -23,7 +23,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from mbtrpo.config.building import build_from_base
 from mbtrpo.config.experiment import ExperimentConfig
@@ -50,6 +50,21 @@ class Distribution(StrictModel):
     high: Float | None = None
     log: Bool = False
     choices: list[Any] | None = None
+
+    @model_validator(mode="after")
+    def _fields_of_its_type(self) -> Distribution:
+        # A field of the other kind was ignored without a word (an int range with choices).
+        if self.type == "categorical":
+            extra = [name for name in ("low", "high") if getattr(self, name) is not None]
+            extra += ["log"] if self.log else []
+            if extra:
+                raise ValueError(f"{', '.join(extra)}: a categorical distribution has choices only")
+        elif self.choices is not None:
+            article = "an" if self.type == "int" else "a"
+            raise ValueError(
+                f"choices: {article} {self.type} distribution has low and high, not choices"
+            )
+        return self
 
     def to_optuna(self) -> Any:
         import optuna
