@@ -86,7 +86,8 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override one value, e.g. --set effective_action.max_replans=10 (repeatable)",
+        help="override one value, e.g. --set effective_action.max_replans=10 (repeatable; of one "
+        "key set twice, the later wins)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument(

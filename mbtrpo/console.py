@@ -112,11 +112,6 @@ def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultS
     try:  # the configuration first: refusing it needs neither pandas nor torch (well under 1 s)
         file_values = read_config_file(args.config) if args.config else {}
         assignments = [parse_assignment(text) for text in args.assignments]
-        given: dict[str, str] = {}
-        for (key, _), text in zip(assignments, args.assignments, strict=True):
-            if key in given:  # the last would win without a word
-                raise ConfigError(f"--set {key}: given twice ({given[key]!r}, {text!r})")
-            given[key] = text
         config = build_config(file_values, overrides, assignments)
     except ConfigError as error:
         fail(str(error))

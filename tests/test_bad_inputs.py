@@ -841,26 +841,26 @@ def test_an_episode_seed_beyond_a_runs_seeds_is_refused(capsys) -> None:
     assert _refused(argv, capsys).endswith(f"--seed {2**31}: must be >= 0 and < {2**31}")
 
 
-# -- What the last of two would have won without a word ---------------------------------------
+# -- A repeated flag: the last wins, said; a field of another kind: refused ------------------
 
 
 @pytest.mark.parametrize(
-    ("argv", "message"),
+    ("argv", "warning"),
     [
-        (["run", "--set", "teacher.epochs=1", "--set", "teacher.epochs=2", *TINY_RUN],
-         "--set teacher.epochs: given twice ('teacher.epochs=1', 'teacher.epochs=2')"),
         (["report", "RESULTS", "--threshold", "pothole=5", "--threshold", "pothole=6"],
-         "--threshold pothole: given twice (5, 6)"),
+         "warning: --threshold pothole given twice: 6 replaces 5"),
     ],
 )  # fmt: skip
-@pytest.mark.usefixtures("no_work")
-def test_a_setting_given_twice_with_two_values_is_refused(
-    argv: list[str], message: str, results: Path, tmp_path: Path, capsys, monkeypatch
+def test_a_flag_given_twice_with_two_values_says_which_wins(
+    argv: list[str], warning: str, results: Path, tmp_path: Path, capsys, monkeypatch
 ) -> None:
+    # A repeated flag overrides (as --set does: a preset's, then one's own), said once.
+    monkeypatch.setattr(mbtrpo.pipeline, "run_method", lambda *args, **kwargs: MethodRows())
     monkeypatch.chdir(tmp_path)
     argv = [str(results) if arg == "RESULTS" else arg for arg in argv]
-    assert _refused(argv, capsys) == f"mbtrpo: error: {message}"
-    assert list(tmp_path.iterdir()) == []
+    argv += ["--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    assert warning in capsys.readouterr().err.splitlines()
 
 
 @pytest.mark.parametrize(

@@ -5,6 +5,7 @@ whose artefacts were deleted, a run killed before its first table file, a full d
 import datetime as dt
 import errno
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -241,6 +242,14 @@ def _file_in_a_partition_place(root: Path) -> Path:
     return root / "runs" / "task=pothole"
 
 
+def _named_pipe_in_the_runs_file_place(root: Path) -> Path:
+    # A pipe is no file to a listing (the run read as interrupted) and hangs whoever opens it.
+    path = _file(root, "runs")
+    path.unlink()
+    os.mkfifo(path)
+    return path
+
+
 def _curves_without_rows(root: Path) -> Path:
     path = _file(root, "curves")
     table = pq.read_table(path, partitioning=None)
@@ -256,6 +265,7 @@ def _curves_without_rows(root: Path) -> Path:
         (_file_in_the_runs_table_place, "a file in the runs table's place"),
         (_file_in_a_partition_place, "a file in a partition folder's place"),
         (_curves_without_rows, "no rows, though its run is ok"),
+        (_named_pipe_in_the_runs_file_place, "a named pipe, not a file (never opened)"),
     ],
 )
 def test_what_hides_a_finished_run_is_named_as_damage(

@@ -82,10 +82,9 @@ def run(args: argparse.Namespace, prog: str = "mbtrpo report") -> int:
     results: str | Path = args.results if is_uri(args.results) else Path(args.results)
     thresholds: dict[str, float] = {}
     for task, value in args.threshold:
-        if thresholds.get(task, value) != value:  # the last would win without a word
-            twice = f"given twice ({thresholds[task]:g}, {value:g})"
-            print(f"{prog}: error: --threshold {printable(task)}: {twice}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        if thresholds.get(task, value) != value:  # the last wins, as with any repeated flag
+            twice = f"{value:g} replaces {thresholds[task]:g}"
+            print(f"warning: --threshold {printable(task)} given twice: {twice}", file=sys.stderr)
         thresholds[task] = value
     try:
         out = Location.of(args.out) if args.out else default_out(Location.of(results))

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import sys
 from collections import defaultdict
 from concurrent.futures import ThreadPoolExecutor
@@ -125,28 +126,50 @@ it), and what it holds."""
 
 
 def _folders_in_file_places(directory: Location) -> list[Problem]:
-    """Folders named as a run's file (``task=T/method=M/<run id>.parquet``), locally: a
-    listing of files passes them by, and the run would read as one without that file. No
-    symbolic link is followed (a linked partition is named as a link elsewhere)."""
+    """Folders named as a run's file (``task=T/method=M/<run id>.parquet``), and entries in a
+    partition that are neither files, folders nor links (a named pipe, a socket, a device),
+    locally: a listing of files passes them by, and the run would read as one without that
+    file (a pipe would hang its reader: it is never opened). No symbolic link is followed (a
+    linked partition is named as a link elsewhere)."""
     if directory.local is None:  # object storage has no folders, only keys
         return []
 
-    def folders(path: Path | str) -> list[os.DirEntry[str]]:
+    def entries(path: Path | str) -> list[os.DirEntry[str]]:
         try:
-            with os.scandir(path) as entries:
-                return [e for e in entries if e.is_dir(follow_symlinks=False)]
+            with os.scandir(path) as found:
+                return sorted(found, key=lambda e: e.name)
         except OSError:  # gone since, or unreadable: the listing of files names it
             return []
 
-    return [
-        Problem(Location(local=Path(entry.path)), "a folder in a run file's place", damage=True)
-        for task in folders(directory.local)
-        if task.name.startswith("task=")
-        for method in folders(task.path)
-        if method.name.startswith("method=")
-        for entry in sorted(folders(method.path), key=lambda e: e.name)
-        if entry.name.endswith(".parquet")
-    ]
+    def folders(path: Path | str) -> list[os.DirEntry[str]]:
+        return [e for e in entries(path) if e.is_dir(follow_symlinks=False)]
+
+    problems = []
+    for task in folders(directory.local):
+        if not task.name.startswith("task="):
+            continue
+        for method in folders(task.path):
+            if not method.name.startswith("method="):
+                continue
+            for entry in entries(method.path):
+                place = Location(local=Path(entry.path))
+                if entry.is_dir(follow_symlinks=False):
+                    if entry.name.endswith(".parquet"):
+                        problems.append(Problem(place, "a folder in a run file's place", True))
+                elif not entry.is_file(follow_symlinks=False) and not entry.is_symlink():
+                    kind = _special_kind(entry)
+                    problems.append(Problem(place, f"{kind}, not a file (never opened)", True))
+    return problems
+
+
+def _special_kind(entry: os.DirEntry[str]) -> str:
+    """What a directory entry that is no file, folder or link is, in words."""
+    mode = entry.stat(follow_symlinks=False).st_mode
+    if stat.S_ISFIFO(mode):
+        return "a named pipe"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "a device"
 
 
 def _table_files(
