@@ -26,6 +26,7 @@ and endpoint from the environment).
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -409,6 +410,10 @@ def console_main() -> None:
 
     code = main()
     end_by_signal(code)
+    # Arrow's reader threads left by an abandoned read (a damaged file) are joined here, while
+    # Arrow is alive: at interpreter teardown they aborted the process about 1 run in 15
+    # ("terminate called without an active exception", exit 134; apache/arrow#34314).
+    gc.collect()
     sys.exit(code)
 
 
