@@ -104,15 +104,20 @@ register_task("discrete_env", lambda: Task(name="discrete_env", env_id="CartPole
 
 
 @pytest.mark.parametrize(
-    ("task", "message"),
+    ("command", "task", "message"),
     [
-        ("raises", "task raises: its factory failed (ZeroDivisionError: division by zero)"),
-        ("not_a_task", "task not_a_task: its factory returned a int, not a Task"),
-        ("unknown_env", "task unknown_env: its environment Nope-v9: NameNotFound"),
-        ("discrete_env", "its environment CartPole-v1: TypeError: task 'discrete_env': planners"),
-    ],
+        (command, task, message)
+        for command in ("run", "sweep")
+        for task, message in [
+            ("raises", "task raises: its factory failed (ZeroDivisionError: division by zero)"),
+            ("not_a_task", "task not_a_task: its factory returned a int, not a Task"),
+            ("unknown_env", "task unknown_env: its environment Nope-v9: NameNotFound"),
+        ]
+    ]
+    # The action space shows only once the environment is made: `run` makes it first, a
+    # sweep's driver never does (tests/fixtures/dying_task.py's would kill the driver).
+    + [("run", "discrete_env", "its environment CartPole-v1: TypeError: task 'discrete_env'")],
 )
-@pytest.mark.parametrize("command", ["run", "sweep"])
 def test_a_user_task_that_cannot_be_built_is_refused_before_any_work(
     task: str, message: str, command: str, tmp_path: Path, capsys
 ) -> None:

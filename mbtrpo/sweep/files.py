@@ -321,7 +321,7 @@ def refuse_unbuildable_tasks(configs: list[ExperimentConfig], where: str) -> Non
         if config.task in BUILT_IN_TASKS or key in asked:
             continue
         asked.add(key)
-        problem = task_problem(config.task, config.task_options)
+        problem = task_problem(config.task, config.task_options, make_env=False)
         if problem is not None:
             raise SweepFileError(f"{where}: {problem}")
 

@@ -146,11 +146,15 @@ def make_task(name: str, options: Mapping[str, Any] | None = None) -> Task:
     return factory() if validated is None else factory(validated)
 
 
-def task_problem(name: str, options: Mapping[str, Any] | None = None) -> str | None:
+def task_problem(
+    name: str, options: Mapping[str, Any] | None = None, make_env: bool = True
+) -> str | None:
     """Why the registered task ``name`` cannot be run here, in one line, or None: its factory
-    fails or returns no :class:`Task`, or its environment cannot be made (an id gymnasium does
-    not know, an action space that is not a ``Box``). Asked before any work, so that a plugin's
-    mistake is not found inside a run that has already made a store and recorded a failure."""
+    fails or returns no :class:`Task`, its environment id is one gymnasium does not know, or
+    (``make_env``) its environment cannot be made or has no ``Box`` action space. Asked before
+    any work, so that a plugin's mistake is not found inside a run that has already made a
+    store and recorded a failure. A sweep's driver asks without ``make_env``: an environment
+    may be costly to make, or makeable only where trials run."""
     try:
         task = make_task(name, options)
     except Exception as error:  # a plugin's factory fails in its own way
@@ -158,7 +162,10 @@ def task_problem(name: str, options: Mapping[str, Any] | None = None) -> str | N
     if not isinstance(task, Task):
         return f"task {name}: its factory returned a {type(task).__name__}, not a Task"
     try:
-        task.make_env().close()
+        if make_env:
+            task.make_env().close()
+        else:
+            gym.spec(task.env_id)
     except Exception as error:  # gymnasium's NameNotFound, our TypeError for a Discrete space
         return f"task {name}: its environment {task.env_id}: {error_line(error, typed=True)}"
     return None
