@@ -26,9 +26,9 @@ README_READINGS = [
     ("MB-TRPO has a jumpstart over TRPO (pothole)", "default",
      "-3216.1 [-4698.0, -1734.3] opposite"),
     ("MB-TRPO has a jumpstart over TRPO (pothole)", "layout offset",
-     "-206.2 [-437.9, 25.5] undecided (37 seeds needed)"),
+     "-206.2 [-437.9, 25.5] undecided (38 seeds needed)"),
     ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "default",
-     "18.4 [-0.2, 37.0] undecided (34 seeds needed)"),
+     "18.4 [-0.2, 37.0] undecided (35 seeds needed)"),
     ("MB-TRPO has better asymptotic performance than TRPO (pothole)", "layout wall",
      "29.2 [20.2, 38.2] supported"),
     ("MB-TRPO reaches the threshold sooner than TRPO (pothole)", "layout offset",
@@ -36,6 +36,10 @@ README_READINGS = [
     ("The effective-action planner reaches the goal more often", "reward timed",
      "33.3 [30.2, 36.5] supported"),
     ("The effective-action planner collides less", "layout wall", "0.08 [-0.00, 0.16] equivalent"),
+    ("MB-TRPO has better asymptotic performance than TRPO (pothole)",
+     "reward timed, fresh re-planning", "155.7 [101.1, 210.3] supported"),
+    ("MB-TRPO has a jumpstart over TRPO (pothole)", "reward timed, fresh re-planning",
+     "-2506.7 [-3309.9, -1703.5] opposite"),
 ]  # fmt: skip
 
 
