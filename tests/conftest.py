@@ -64,3 +64,12 @@ def record_file_reads(
 
     monkeypatch.setattr(checking, "file_content", counted)
     return read
+
+
+def closed_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])

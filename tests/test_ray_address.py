@@ -2,21 +2,14 @@
 a malformed one was a traceback from ``ray.init``, and ``HOST:PORT`` with nothing listening
 kept ``ray.init`` retrying for minutes."""
 
-import socket
 from pathlib import Path
 
 import pytest
 
 from mbtrpo.sweep.ray_address import host_and_port
+from tests.conftest import closed_port
 from tests.sweep_helpers import write_sweep
 from tests.test_bad_inputs import ONE_RUN, _refused, _tune_file, no_work  # noqa: F401
-
-
-def _closed_port() -> int:
-    """A loopback port nothing listens on (bound, then released)."""
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def _command(kind: str, tmp_path: Path) -> list[str]:
@@ -41,7 +34,7 @@ def _command(kind: str, tmp_path: Path) -> list[str]:
 def test_an_address_ray_cannot_join_is_refused_before_the_store_is_made(
     kind: str, address: str, message: str, tmp_path: Path, capsys
 ) -> None:
-    address = address.replace("CLOSED", str(_closed_port()))
+    address = address.replace("CLOSED", str(closed_port()))
     out = tmp_path / "out"
     line = _refused([*_command(kind, tmp_path), "--out", str(out), "--address", address], capsys)
     assert message in line

@@ -12,6 +12,7 @@ from mbtrpo.config import build_config
 from mbtrpo.core.learner import Evaluation
 from mbtrpo.core.teacher_state import EpochMetrics
 from mbtrpo.trackers import flat_parameters, open_trackers
+from tests.conftest import closed_port
 
 CONFIG = build_config(
     overrides={"method": "mbtrpo", "teacher.epochs": 2, "experiment": "tracked", "seed": 3}
@@ -186,14 +187,6 @@ def test_a_file_store_named_by_the_user_is_refused_before_the_run(tmp_path, monk
     assert not (tmp_path / "r").exists()
 
 
-def _closed_port() -> int:
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
 @pytest.mark.parametrize(
     ("uri", "message"),
     [
@@ -213,7 +206,7 @@ def test_a_tracking_store_mlflow_cannot_reach_is_refused_before_the_run(
     # raised a traceback; each is now one line and exit 2, and no store is made.
     from mbtrpo.cli import main
 
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri.replace("CLOSED", str(_closed_port())))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri.replace("CLOSED", str(closed_port())))
     with pytest.raises(SystemExit) as exit_info:
         main(["run", "--method", "rs-planner", "--out", str(tmp_path / "r"), "--track", "mlflow"])
     assert exit_info.value.code == 2

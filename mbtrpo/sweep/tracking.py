@@ -147,10 +147,11 @@ def mlflow_store_problem(
     source = "mlflow_tracking_uri" if uri else "MLFLOW_TRACKING_URI"
     shown = f"tracking: {source} {printable(chosen)}"
     try:
-        scheme = urlsplit(chosen).scheme.lower()
-        urlsplit(chosen).port  # noqa: B018 (raises on a port out of range)
+        parts = urlsplit(chosen)
+        parts.port  # noqa: B018 (raises on a port out of range)
     except ValueError as error:  # e.g. "Invalid IPv6 URL"
         return f"{shown}: {error}"
+    scheme = parts.scheme.lower()
     if chosen == "databricks":  # Databricks' own profile: MLflow's credentials decide
         return None
     allowed = os.environ.get("MLFLOW_ALLOW_FILE_STORE", "").strip().lower() in ("true", "1")
