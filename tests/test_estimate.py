@@ -8,7 +8,13 @@ import pandas as pd
 import pytest
 
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.sweep.estimate import estimate_seconds, planner_steps, rates_from
+from mbtrpo.sweep.estimate import (
+    PRETRAIN_SECONDS,
+    estimate_seconds,
+    planner_steps,
+    pretrain_seconds,
+    rates_from,
+)
 
 PRETRAIN = {"pothole": 3000}
 
@@ -50,34 +56,57 @@ def test_a_run_with_the_same_settings_but_the_seed_takes_their_mean_time() -> No
     ]
 
 
+def _teacher_seconds(config: ExperimentConfig, per_step: float) -> float:
+    """A teacher-only run's time: its pretraining and ``per_step`` per planning step."""
+    return pretrain_seconds(config, 3000) + per_step * planner_steps(config)
+
+
 def test_the_planner_rate_comes_from_runs_with_the_same_teacher_settings() -> None:
     short = _config(method="eff-planner", teacher={"epochs": 2})
     fresh = _config(method="eff-planner", effective_action={"replanning": "fresh"})
-    runs = _runs(
-        (short, 0.5 * planner_steps(short, 3000)), (fresh, 9.0 * planner_steps(fresh, 3000))
-    )
+    runs = _runs((short, _teacher_seconds(short, 0.5)), (fresh, _teacher_seconds(fresh, 9.0)))
     rates = rates_from(runs, PRETRAIN)
 
     # Another budget of epochs, the same teacher settings: short's rate, not fresh's.
     longer = _config(method="eff-planner", seed=3, teacher={"epochs": 10})
     seconds, sources = estimate_seconds(longer, rates, 3000)
-    assert seconds == pytest.approx(0.5 * planner_steps(longer, 3000))
+    assert seconds == pytest.approx(_teacher_seconds(longer, 0.5))
     assert sources == [
-        "effective_action on pothole: 500.0 ms/step (1 run with these teacher settings)"
+        "effective_action on pothole: 500.0 ms/step (1 run with these teacher settings)",
+        "pretraining on pothole: 0.024 ms per random sample and epoch (default)",
     ]
 
     # Settings no finished run has: every run of the kind, said to be other settings.
     timed = _config(method="eff-planner", task_options={"reward": "timed"})
     seconds, sources = estimate_seconds(timed, rates, 3000)
-    pooled = (0.5 * planner_steps(short, 3000) + 9.0 * planner_steps(fresh, 3000)) / (
-        planner_steps(short, 3000) + planner_steps(fresh, 3000)
+    pooled = (0.5 * planner_steps(short) + 9.0 * planner_steps(fresh)) / (
+        planner_steps(short) + planner_steps(fresh)
     )
-    assert seconds == pytest.approx(pooled * planner_steps(timed, 3000))
+    assert seconds == pytest.approx(_teacher_seconds(timed, pooled))
     assert "2 runs of other teacher settings, none of these: may be far off" in sources[0]
 
     # Nothing of the kind: the default, said so.
     _, sources = estimate_seconds(_config(method="rs-planner"), rates, 3000)
-    assert sources == ["random_shooting on pothole: 15.0 ms/step (default)"]
+    assert sources[0] == "random_shooting on pothole: 24.0 ms/step (default)"
+
+
+def test_random_samples_are_counted_as_pretraining_not_as_planning_steps() -> None:
+    # HalfCheetah's 50,000 random samples against 30 or 100 planning epochs: counted at the
+    # planner's rate, they had made the 30-epoch teacher twice as long as measured.
+    rates = rates_from(_runs(), {"halfcheetah": 50_000})
+    fig5 = _config(task="halfcheetah", method="rs-planner", teacher={"epochs": 30})
+    fig9 = _config(task="halfcheetah", method="rs-planner", teacher={"epochs": 100})
+    pretrain = 50_000 * 60 * PRETRAIN_SECONDS
+    assert estimate_seconds(fig5, rates, 50_000)[0] == pytest.approx(pretrain + 15_360 * 0.042)
+    assert estimate_seconds(fig9, rates, 50_000)[0] == pytest.approx(pretrain + 51_200 * 0.042)
+    # Fewer pretraining passes, less pretraining; none without a teacher.
+    quick = _config(task="halfcheetah", method="rs-planner", dynamics={"pretrain_epochs": 6})
+    assert pretrain_seconds(quick, 50_000) == pytest.approx(pretrain / 10)
+    assert pretrain_seconds(_config(task="halfcheetah", method="trpo"), 50_000) == 0.0
+
+    # A store's teacher run measures the planning rate net of its pretraining.
+    measured = rates_from(_runs((fig5, pretrain + 15_360 * 0.05)), {"halfcheetah": 50_000})
+    assert estimate_seconds(fig9, measured, 50_000)[0] == pytest.approx(pretrain + 51_200 * 0.05)
 
 
 def test_a_learner_run_adds_the_trpo_rate_of_its_learner_settings() -> None:
@@ -86,7 +115,7 @@ def test_a_learner_run_adds_the_trpo_rate_of_its_learner_settings() -> None:
     # The rollout's 2048 steps × 2 environments: 4096 steps at 2 ms each, plus the teacher's.
     mbtrpo = _config(method="mbtrpo", learner={"timesteps": 8192, "n_envs": 2})
     seconds, sources = estimate_seconds(mbtrpo, rates, 3000)
-    assert seconds == pytest.approx(8192 * 0.002 + planner_steps(mbtrpo, 3000) * 0.012)
+    assert seconds == pytest.approx(8192 * 0.002 + _teacher_seconds(mbtrpo, 0.014))
     assert "TRPO on pothole: 2.00 ms/step (1 run with these learner settings)" in sources
     other = _config(method="trpo", learner={"timesteps": 8192})  # one environment
     assert "1 run of other learner settings" in estimate_seconds(other, rates, 3000)[1][0]
@@ -94,14 +123,14 @@ def test_a_learner_run_adds_the_trpo_rate_of_its_learner_settings() -> None:
 
 def test_a_default_rate_for_settings_away_from_the_papers_says_so() -> None:
     rates = rates_from(_runs(), PRETRAIN)
-    assert estimate_seconds(_config(method="eff-planner"), rates, 3000)[1] == [
-        "effective_action on pothole: 12.0 ms/step (default)"
-    ]
+    assert estimate_seconds(_config(method="eff-planner"), rates, 3000)[1][0] == (
+        "effective_action on pothole: 14.0 ms/step (default)"
+    )
     fresh = _config(
         method="mbtrpo", effective_action={"replanning": "fresh"}, learner={"timesteps": 4096}
     )
     assert estimate_seconds(fresh, rates, 3000)[1][0] == (
-        "effective_action on pothole: 12.0 ms/step (default, of the paper's teacher settings, "
+        "effective_action on pothole: 14.0 ms/step (default, of the paper's teacher settings, "
         "not these: may be far off)"
     )
 

@@ -6,13 +6,15 @@ A run is estimated from the store's finished runs (status ``ok``), most specific
    time of those runs. This is what a resumed or extended sweep (more seeds of a reading) meets,
    and the only level that sees how settings interact, such as fresh re-planning under the timed
    reward, which costs many times what either switch costs alone;
-2. otherwise ``planner steps × s_planner + learner steps × s_learner``: the teacher's real
-   steps (random pretraining samples counted with them, fine-tuning included in the rate) and
-   TRPO's steps. Each rate is the total time over the total steps of runs of that kind
-   alone (teacher-only runs for the planner rate, ``trpo`` runs for the learner rate), taken
-   from the runs whose settings that stage reads are the same (task, task options, the model,
-   the planner's constants, the teacher's other settings; or the learner's settings) where there
-   are any, else from every run of that kind and task, labelled as other settings;
+2. otherwise ``random samples × pretraining epochs × s_pretrain + planning steps × s_planner
+   + learner steps × s_learner``: the model's pretraining on D_rand (a fixed figure per sample
+   and pass, :data:`PRETRAIN_SECONDS`), the teacher's planning steps (fine-tuning included in
+   the rate) and TRPO's steps. Each rate is the total time over the total steps of runs of
+   that kind alone (teacher-only runs, less their pretraining, for the planner rate; ``trpo``
+   runs for the learner rate), taken from the runs whose settings that stage reads are the
+   same (task, task options, the model, the planner's constants, the teacher's other
+   settings; or the learner's settings) where there are any, else from every run of that kind
+   and task, labelled as other settings;
 3. otherwise the defaults below, measured on this project's 2-core machine (one thread per run).
 
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
@@ -32,27 +34,49 @@ from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.method_table import PlannerKind
 
 DEFAULT_PLANNER_SECONDS: dict[tuple[str, PlannerKind], float] = {
-    ("pothole", PlannerKind.RANDOM_SHOOTING): 0.015,
-    ("pothole", PlannerKind.EFFECTIVE_ACTION): 0.012,
-    ("halfcheetah", PlannerKind.RANDOM_SHOOTING): 0.020,
-    ("halfcheetah", PlannerKind.EFFECTIVE_ACTION): 0.019,
+    ("pothole", PlannerKind.RANDOM_SHOOTING): 0.024,
+    ("pothole", PlannerKind.EFFECTIVE_ACTION): 0.014,
+    ("halfcheetah", PlannerKind.RANDOM_SHOOTING): 0.042,
+    ("halfcheetah", PlannerKind.EFFECTIVE_ACTION): 0.031,
 }
-"""Seconds per real teacher step (fine-tuning included), at the paper's constants."""
+"""Seconds per planning step (its share of the epoch's fine-tuning included), at the paper's
+constants: the teacher epochs' wall times in ``data/table1`` (Pothole, 30 epochs: 24.4 and 13.8
+ms) and ``data/cheetah-fig5`` / ``data/cheetah-fig9`` (HalfCheetah, 30 and 100 epochs: random
+shooting 39.1 and 46.3 ms, the effective-action pool reading 27.8 and 34.7 ms; fine-tuning
+grows with the aggregated data)."""
 DEFAULT_LEARNER_SECONDS: dict[str, float] = {"pothole": 0.00067, "halfcheetah": 0.00084}
 """Seconds per TRPO step (evaluation included)."""
 FALLBACK_PLANNER_SECONDS, FALLBACK_LEARNER_SECONDS = 0.04, 0.001
+PRETRAIN_SECONDS = 2.4e-5
+"""Seconds per random sample per pretraining epoch (the model's pass over D_rand before the
+first planning epoch, the random steps with it): a run's time outside its teacher epochs and
+learner was 69-75 s for HalfCheetah's 50,000 samples and 4 s for Pothole's 3,000 at 60
+epochs (``data/cheetah-fig5``, ``data/table1``). Counting those samples at the planner's rate
+instead made a 30-epoch HalfCheetah teacher twice as long as it is."""
 
 _TEACHER_BUDGET = ("epochs", "steps_per_epoch", "pretrain_samples")
 """Teacher settings that set how many steps a run takes, not what one step costs."""
 
 
-def planner_steps(config: ExperimentConfig, task_pretrain_samples: int) -> int:
-    """Real steps of the teacher: D_rand and the planning epochs (0 without a teacher)."""
+def random_samples(config: ExperimentConfig, task_pretrain_samples: int) -> int:
+    """Random samples the model is pretrained on, D_rand (0 without a teacher)."""
     if config.method_record.planner is None:
         return 0
     pretrain = config.teacher.pretrain_samples
-    random = task_pretrain_samples if pretrain is None else pretrain
-    return random + config.teacher.epochs * config.teacher.steps_per_epoch
+    return task_pretrain_samples if pretrain is None else pretrain
+
+
+def pretrain_seconds(config: ExperimentConfig, task_pretrain_samples: int) -> float:
+    """The model's pretraining on D_rand, by :data:`PRETRAIN_SECONDS`."""
+    samples = random_samples(config, task_pretrain_samples)
+    return samples * config.dynamics.pretrain_epochs * PRETRAIN_SECONDS
+
+
+def planner_steps(config: ExperimentConfig) -> int:
+    """Real steps the teacher plans: its epochs × steps per epoch (0 without a teacher)."""
+    if config.method_record.planner is None:
+        return 0
+    return config.teacher.epochs * config.teacher.steps_per_epoch
 
 
 def learner_steps(config: ExperimentConfig) -> int:
@@ -192,9 +216,12 @@ def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
         rates.same_settings.setdefault(settings_key(config), _Total()).add(seconds, 1)
         method = config.method_record
         if method.planner is not None and not method.learner:
-            steps = planner_steps(config, pretrain_samples.get(config.task, 0))
+            steps = planner_steps(config)
+            if steps == 0:  # pretraining only: no planning step to measure
+                continue
+            planning = seconds - pretrain_seconds(config, pretrain_samples.get(config.task, 0))
             key = (config.task, method.planner, teacher_key(config))
-            rates.planner.setdefault(key, _Total()).add(seconds, steps)
+            rates.planner.setdefault(key, _Total()).add(max(planning, 0.0), steps)
         elif method.planner is None and method.learner:
             rates.learner.setdefault((config.task, learner_key(config)), _Total()).add(
                 seconds, learner_steps(config)
@@ -217,8 +244,14 @@ def estimate_seconds(
     kind = config.method_record.planner
     if kind is not None:
         rate, source = rates.planner_rate(config, kind)
-        seconds += planner_steps(config, task_pretrain_samples) * rate
+        seconds += pretrain_seconds(config, task_pretrain_samples)
+        seconds += planner_steps(config) * rate
         sources.append(f"{kind.value} on {config.task}: {rate * 1000:.1f} ms/step ({source})")
+        if random_samples(config, task_pretrain_samples):
+            sources.append(
+                f"pretraining on {config.task}: {PRETRAIN_SECONDS * 1000:.3f} ms per random "
+                "sample and epoch (default)"
+            )
     if config.method_record.learner:
         rate, source = rates.learner_rate(config)
         seconds += learner_steps(config) * rate
