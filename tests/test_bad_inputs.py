@@ -829,6 +829,21 @@ def test_a_folder_in_the_markers_place_is_named(tmp_path: Path, capsys) -> None:
     assert message.endswith(f"{store / '_mbtrpo.json'} is a folder, not the store's format marker")
 
 
+@pytest.mark.parametrize("command", ["summary", "check", "compact"])
+def test_a_named_pipe_in_the_markers_place_is_named_not_opened(
+    command: str, tmp_path: Path, capsys
+) -> None:
+    # Opened, the pipe would block the reader for good; it used to read as "no _mbtrpo.json".
+    store = tmp_path / "r"
+    (store / "runs").mkdir(parents=True)
+    os.mkfifo(store / "_mbtrpo.json")
+    message = _refused([command, str(store)], capsys)
+    assert message.endswith(
+        f"{store / '_mbtrpo.json'} is not a regular file (a named pipe, socket or device), "
+        "not the store's format marker"
+    )
+
+
 def test_check_takes_repair_or_upgrade_not_both(tmp_path: Path, capsys) -> None:
     with pytest.raises(SystemExit) as exit_info:
         main(["check", str(tmp_path), "--repair", "--upgrade"])
