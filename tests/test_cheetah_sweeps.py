@@ -77,3 +77,35 @@ def test_figure_9_pieces_make_three_seeds_of_every_learner() -> None:
     assert all(c.learner.log_std_init == c.transfer.log_std for c in configs)
     teachers = [c for c in configs if c.method != "trpo"]
     assert {(c.teacher.epochs, c.transfer.samples) for c in teachers} == {(100, 100_000)}
+
+
+def test_figure_9_ten_seed_files_make_seeds_0_to_9_of_every_learner_once() -> None:
+    files = [load_sweep(path) for path in sorted(SWEEPS.glob("fig9_10seeds_seeds*.yaml"))]
+    configs = [config for sweep in files for config in sweep.configs]
+    assert len({config.run_id() for config in configs}) == len(configs) == 30
+    assert Counter((c.method, c.seed) for c in configs) == {
+        (method, seed): 1 for method in ("mbmf", "mbtrpo", "trpo") for seed in range(10)
+    }
+    assert {(c.experiment, c.learner.eval_timing) for c in configs} == {
+        ("cheetah-fig9-10", "after-update")
+    }
+
+
+def test_the_transfer_budget_reading_moves_only_the_teachers_epochs() -> None:
+    reading = load_sweep(SWEEPS / "fig9_budget100k.yaml").configs
+    ten = {
+        c.run_id(): c
+        for p in SWEEPS.glob("fig9_10seeds_seeds*.yaml")
+        for c in load_sweep(p).configs
+    }
+    assert Counter(c.method for c in reading) == {"mbmf": 3, "mbtrpo": 3, "trpo": 3}
+    for config in reading:
+        if config.method == "trpo":  # no teacher: the ten-seed study's own runs
+            assert config.run_id() in ten
+            continue
+        # 196 epochs of 512: 100,352 planner samples, the paper's 100,000 of them transferred.
+        assert (config.teacher.epochs, config.transfer.samples) == (196, 100_000)
+        same = config.model_copy(
+            update={"teacher": config.teacher.model_copy(update={"epochs": 100})}
+        )
+        assert same.run_id() in ten
