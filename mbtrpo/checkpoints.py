@@ -3,18 +3,21 @@
     STORE/checkpoints/task=T/method=M/RUN_ID/teacher.pt   after the teacher's latest epoch
                                              learner.pt   after the learner's latest update
 
-Each file is one ``torch.save`` of ``{"format", "run_id", "code_version",
-"planning_precision", "state"}`` with a stage's :data:`~mbtrpo.core.checkpoint.State`, written
-whole (locally under a temporary name, then renamed; on object storage one upload), and read
-with ``weights_only=True``: tensors, numbers, strings and containers only, so a crafted file
-cannot run code. They live in the store, so a run restarted on another machine (a sweep's
-retried trial, a preempted cluster node) finds them wherever the store is: local disk, S3 or
-GCS.
+Each file is one ``torch.save`` of ``{"format", "run_id", "code_version", "source",
+"planning_precision", "spent_s", "state"}`` with a stage's
+:data:`~mbtrpo.core.checkpoint.State`, written whole (locally under a temporary name, then
+renamed; on object storage one upload), and read with ``weights_only=True``: tensors, numbers,
+strings and containers only, so a crafted file cannot run code. They live in the store, so a
+run restarted on another machine (a sweep's retried trial, a preempted cluster node) finds them
+wherever the store is: local disk, S3 or GCS.
 
-A checkpoint is used only by the run that wrote it (same run id) under the same code version
-(``git describe``; another version may compute differently). Anything else (a damaged file, a
-foreign one, another version) is set aside with one line, and the run starts from its
-beginning. A finished run's checkpoints are deleted: what it trained is in its artefacts.
+A checkpoint is used only by the run that wrote it (same run id) under the same source
+(:func:`~mbtrpo.provenance.source_fingerprint`: the package's code and the computing packages'
+versions; other code may compute differently), so a commit that changed only documentation,
+data or tests leaves it usable. One written before the fingerprint was kept needs the same
+code version (``git describe``). Anything else (a damaged file, a foreign one, other code) is
+set aside with one line, and the run starts from its beginning. A finished run's checkpoints
+are deleted: what it trained is in its artefacts.
 """
 
 from __future__ import annotations
@@ -48,11 +51,14 @@ class RunCheckpoints:
         method: str,
         run_id: str,
         code_version: str,
+        source: str,
         notice: Callable[[str], None] | None = None,
     ) -> None:
         self.folder = store_root / CHECKPOINTS / f"task={task}" / f"method={method}" / run_id
         self.run_id = run_id
         self.code_version = code_version
+        self.source = source
+        """:func:`~mbtrpo.provenance.source_fingerprint` of the code running the run."""
         self.notice = notice or (lambda line: None)
         self.planning_precision: str | None = None
         """The precision the run's planners run in (``auto`` resolved): read from a checkpoint
@@ -104,10 +110,16 @@ class RunCheckpoints:
         if saved.get("run_id") != self.run_id:
             self.notice(f"checkpoint {file} belongs to run {saved.get('run_id')!r}; not used")
             return None
-        if saved.get("code_version") != self.code_version:
+        source = saved.get("source")
+        if source is None:  # written before the fingerprint was kept: its code version decides
+            fits = saved.get("code_version") == self.code_version
+        else:
+            fits = source == self.source
+        if not fits:
+            differs = " from other code" if source is not None else ""
             self.notice(
-                f"checkpoint {file} was written by mbtrpo {saved.get('code_version')}, this is "
-                f"{self.code_version}; the run starts again from its beginning"
+                f"checkpoint {file} was written by mbtrpo {saved.get('code_version')}{differs}, "
+                f"this is {self.code_version}; the run starts again from its beginning"
             )
             return None
         precision = saved.get("planning_precision")
@@ -132,6 +144,7 @@ class RunCheckpoints:
                     "format": FORMAT,
                     "run_id": self.run_id,
                     "code_version": self.code_version,
+                    "source": self.source,
                     "planning_precision": self.planning_precision,
                     "spent_s": list(self.clock()) if self.clock is not None else None,
                     "state": state,

@@ -148,7 +148,7 @@ def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultS
 
 def _note_other_code(store: ResultStore, config: ExperimentConfig) -> None:
     """A finished run made by other code: say so (``--force`` runs it again)."""
-    from mbtrpo.pipeline import code_version
+    from mbtrpo.provenance import code_version
 
     run = store.read_run("runs", config.task, config.method, config.run_id()).iloc[0]
     if str(run["code_version"]) != code_version():

@@ -9,16 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as dt
-import functools
-import json
 import math
-import platform
 import socket
-import subprocess
 import time
 import traceback
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -41,87 +36,10 @@ from mbtrpo.methods import (
     with_precision,
 )
 from mbtrpo.progress import Progress
+from mbtrpo.provenance import code_version, package_versions, source_fingerprint
 from mbtrpo.results.records import Stage
 from mbtrpo.results.schema import SCHEMA_VERSION
 from mbtrpo.results.store import ResultStore
-
-PACKAGES = (
-    "mbtrpo",
-    "torch",
-    "gymnasium",
-    "mujoco",
-    "numpy",
-    "scipy",
-    "pandas",
-    "pyarrow",
-    "pydantic",
-    "stable-baselines3",
-    "sb3-contrib",
-    "ray",
-    "optuna",
-)
-CPU_FEATURES = (
-    "avx",
-    "avx2",
-    "fma",
-    "avx_vnni",
-    "avx512f",
-    "avx512_vnni",
-    "avx512_bf16",
-    "amx_tile",
-    "amx_bf16",
-    "amx_int8",
-)
-"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic): int8
-pays where fbgemm finds VNNI (README: on an AVX2-only CPU it was no faster than float32)."""
-
-
-def cpu_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
-    """The CPU model and its vector extensions, e.g. ``Intel Xeon ... (avx2, avx512f)``."""
-    model, flags = platform.processor() or platform.machine(), set()
-    try:
-        for line in cpuinfo.read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() == "model name":
-                model = value.strip()
-            elif key.strip() == "flags":
-                flags = set(value.split())
-                break
-    except OSError:
-        pass
-    present = [flag for flag in CPU_FEATURES if flag in flags]
-    return f"{model} ({', '.join(present)})" if present else model
-
-
-@functools.cache
-def code_version() -> str:
-    """``git describe`` of the source tree when it is a checkout, else the package version."""
-    source = Path(__file__).resolve().parent.parent
-    try:
-        described = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--tags"],
-            cwd=source,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        described = ""
-    return described or f"mbtrpo-{metadata.version('mbtrpo')}"
-
-
-@functools.cache
-def package_versions() -> str:
-    """JSON object of the versions of Python and the packages that shape the results, and of
-    the CPU (``cpu``: runs on different CPUs differ in speed, and int8 kernels differ)."""
-    versions = {"python": platform.python_version(), "cpu": cpu_description()}
-    for package in PACKAGES:
-        try:
-            versions[package] = metadata.version(package)
-        except metadata.PackageNotFoundError:
-            versions[package] = "not installed"
-    return json.dumps(versions, sort_keys=True)
 
 
 @dataclass(frozen=True)
@@ -349,7 +267,15 @@ def _checkpoints(
     if not config.checkpoints.enabled:
         return None
     notice = progress.on_notice if progress is not None else None
-    return RunCheckpoints(store.root, config.task, config.method, run_id, code_version(), notice)
+    return RunCheckpoints(
+        store.root,
+        config.task,
+        config.method,
+        run_id,
+        code_version(),
+        source_fingerprint(),
+        notice,
+    )
 
 
 def _run_method(

@@ -22,8 +22,9 @@ import mbtrpo.checkpoints as checkpoints_module
 from mbtrpo.checkpoints import FORMAT, RunCheckpoints
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.core.checkpoint import State
-from mbtrpo.pipeline import code_version, run_experiment
+from mbtrpo.pipeline import run_experiment
 from mbtrpo.progress import Progress
+from mbtrpo.provenance import code_version, source_fingerprint
 from mbtrpo.results.check import check_store
 from mbtrpo.results.store import ResultStore
 from tests.conftest import TINY, tiny_config
@@ -180,8 +181,12 @@ def _rewrite(file: Path, change: Callable[[dict[str, Any]], None]) -> None:
     [
         (lambda file: file.write_bytes(b"not a torch file"), "is unreadable"),
         (
-            lambda file: _rewrite(file, lambda s: s.update(code_version="v0")),
-            "written by mbtrpo v0",
+            lambda file: _rewrite(file, lambda s: s.update(code_version="v0", source="0" * 64)),
+            "written by mbtrpo v0 from other code",
+        ),
+        (  # written before the fingerprint was kept, by another code version
+            lambda file: _rewrite(file, lambda s: (s.pop("source"), s.update(code_version="v0"))),
+            "written by mbtrpo v0, this is",
         ),
         (lambda file: _rewrite(file, lambda s: s.update(format="x")), "not an mbtrpo checkpoint"),
         (lambda file: _rewrite(file, lambda s: s.update(run_id="0" * 16)), "belongs to run"),
@@ -204,6 +209,47 @@ def test_a_checkpoint_that_does_not_fit_is_named_and_the_run_starts_over(
     _assert_same_run(uninterrupted(config), tmp_path / "stopped")
 
 
+@pytest.mark.parametrize(
+    "change",
+    [
+        # Another commit of the same source (documentation, data, tests): the fingerprint fits.
+        lambda s: s.update(code_version="a-later-docs-commit"),
+        # Written before the fingerprint was kept, by this code version.
+        lambda s: s.pop("source"),
+    ],
+)
+def test_a_checkpoint_of_the_same_source_goes_on_under_another_commit(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    uninterrupted: Callable[[ExperimentConfig], Path],
+    change: Callable[[dict[str, Any]], None],
+) -> None:
+    config = _stopped_teacher(tmp_path / "stopped", monkeypatch)
+    (file,) = (tmp_path / "stopped").glob("checkpoints/*/*/*/teacher.pt")
+    _rewrite(file, change)
+    lines: list[str] = []
+    progress = Progress(on_notice=lines.append)
+    assert run_experiment(config, ResultStore.open(tmp_path / "stopped"), progress).status == "ok"
+    assert "continuing from its checkpoint after teacher epoch 1" in lines, lines
+    _assert_same_run(uninterrupted(config), tmp_path / "stopped")
+
+
+def test_the_source_fingerprint_follows_the_code_not_the_rest(tmp_path: Path) -> None:
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    first = source_fingerprint.__wrapped__(package)
+    (package / "notes.md").write_text("documentation is not code")
+    assert source_fingerprint.__wrapped__(package) == first
+    (package / "sub" / "b.py").write_text("y = 3\n")
+    assert source_fingerprint.__wrapped__(package) != first
+    # A file moved is other code, even with the same bytes.
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    (package / "sub" / "b.py").rename(package / "b.py")
+    assert source_fingerprint.__wrapped__(package) != first
+
+
 def test_a_checkpoint_holds_plain_values_only_and_names_its_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -212,6 +258,7 @@ def test_a_checkpoint_holds_plain_values_only_and_names_its_run(
     saved = torch.load(file, weights_only=True)  # would raise for any pickled class
     assert saved["format"] == FORMAT and saved["run_id"] == config.run_id()
     assert saved["code_version"] == code_version()
+    assert saved["source"] == source_fingerprint()
     assert len(saved["state"]["epochs"]) == 1
 
 

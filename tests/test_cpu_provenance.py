@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 
-from mbtrpo.pipeline import cpu_description, package_versions
+from mbtrpo.provenance import cpu_description, package_versions
 
 ICE_LAKE = """processor	: 0
 model name	: Intel(R) Xeon(R) Platinum 8375C CPU @ 2.90GHz

@@ -1,0 +1,134 @@
+"""Where a run's numbers came from: the code, the packages and the CPU that made them.
+
+- :func:`code_version`: ``git describe`` of the checkout (or the package's version), kept in
+  every ``runs`` row;
+- :func:`package_versions`: Python's, the packages' and the CPU's, kept in every row too;
+- :func:`source_fingerprint`: what a checkpoint must match to be continued. The digest of the
+  package's own source files and of the versions of the packages that compute, so that a
+  checkpoint goes on under a later commit that changed only documentation, data or tests
+  (which ``git describe`` would call another version), and is refused where any code that
+  computes changed.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+PACKAGES = (
+    "mbtrpo",
+    "torch",
+    "gymnasium",
+    "mujoco",
+    "numpy",
+    "scipy",
+    "pandas",
+    "pyarrow",
+    "pydantic",
+    "stable-baselines3",
+    "sb3-contrib",
+    "ray",
+    "optuna",
+)
+CPU_FEATURES = (
+    "avx",
+    "avx2",
+    "fma",
+    "avx_vnni",
+    "avx512f",
+    "avx512_vnni",
+    "avx512_bf16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+)
+"""CPU flags that change torch's kernels (and so speed, and int8 planning's arithmetic): int8
+pays where fbgemm finds VNNI (README: on an AVX2-only CPU it was no faster than float32)."""
+
+
+def cpu_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU model and its vector extensions, e.g. ``Intel Xeon ... (avx2, avx512f)``."""
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        for line in cpuinfo.read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:
+        pass
+    present = [flag for flag in CPU_FEATURES if flag in flags]
+    return f"{model} ({', '.join(present)})" if present else model
+
+
+@functools.cache
+def code_version() -> str:
+    """``git describe`` of the source tree when it is a checkout, else the package version."""
+    source = Path(__file__).resolve().parent.parent
+    try:
+        described = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"],
+            cwd=source,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        described = ""
+    return described or f"mbtrpo-{metadata.version('mbtrpo')}"
+
+
+@functools.cache
+def package_versions() -> str:
+    """JSON object of the versions of Python and the packages that shape the results, and of
+    the CPU (``cpu``: runs on different CPUs differ in speed, and int8 kernels differ)."""
+    versions = {"python": platform.python_version(), "cpu": cpu_description()}
+    for package in PACKAGES:
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return json.dumps(versions, sort_keys=True)
+
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+"""The ``mbtrpo`` package's folder."""
+COMPUTING_PACKAGES = (
+    "torch",
+    "gymnasium",
+    "mujoco",
+    "numpy",
+    "scipy",
+    "stable-baselines3",
+    "sb3-contrib",
+)
+"""The packages whose arithmetic a run's numbers pass through (the rest store or schedule)."""
+
+
+@functools.cache
+def source_fingerprint(package: Path = PACKAGE_DIR) -> str:
+    """sha256 (hex) over every ``.py`` file of ``package`` (by its path inside it, then its
+    bytes), Python's version and the versions of :data:`COMPUTING_PACKAGES`."""
+    digest = hashlib.sha256()
+    versions = {"python": platform.python_version()}
+    for name in COMPUTING_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    digest.update(json.dumps(versions, sort_keys=True).encode())
+    for path in sorted(package.rglob("*.py")):
+        relative = path.relative_to(package).as_posix().encode()
+        content = path.read_bytes()
+        # Lengths first, so that no two file sets give one byte stream.
+        digest.update(len(relative).to_bytes(8, "big") + relative)
+        digest.update(len(content).to_bytes(8, "big") + content)
+    return digest.hexdigest()
