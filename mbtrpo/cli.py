@@ -4,7 +4,7 @@
                [--out DIR] [--config FILE.yaml] [--set key=value ...] [--quiet]
                [--import MODULE_OR_FILE.py ...] [--tensorboard DIR] [--track mlflow|wandb]
     mbtrpo sweep FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
-                 [--executor auto|ray|processes] [--dry-run]
+                 [--executor auto|ray|processes] [--dry-run] [--only KEY=VALUE[,VALUE] ...]
     mbtrpo tune FILE.yaml [--out DIR] [--address ADDR] [--resume] [--shared-storage]
     mbtrpo summary RESULTS_DIR
     mbtrpo check RESULTS_DIR [--repair | --upgrade]
@@ -41,6 +41,7 @@ from mbtrpo.errors import (
     fail,
     printable,
 )
+from mbtrpo.sweep.selection import only_pair, select_runs
 
 # The results modules (pyarrow, pandas) and the stages (torch) load inside the commands that
 # use them, so that `mbtrpo --help` and bad-input errors come back at once.
@@ -130,6 +131,16 @@ def _parser() -> argparse.ArgumentParser:
         "--dry-run",
         action="store_true",
         help="list the runs finished and to run, estimate their CPU time; run nothing",
+    )
+    sweep.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE[,VALUE]",
+        type=only_pair,
+        help="run only the file's runs of these tasks, methods or seeds, e.g. --only "
+        "method=mbtrpo --only seed=5 (repeatable: one key's values add up, different keys "
+        "must all match; the same run ids as the whole file)",
     )
     sweep.add_argument(
         "--shared-storage",
@@ -251,7 +262,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from mbtrpo.sweep.run import print_closing_table, run_sweep
 
     try:
-        sweep = load_sweep(args.file)
+        sweep = select_runs(load_sweep(args.file), args.only)
         _warn_once(sweep.configs)
         out = args.out or f"results/{sweep.name}"
         if args.dry_run:
