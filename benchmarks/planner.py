@@ -49,7 +49,7 @@ from mbtrpo.core.planners import (
     sample_sequences,
 )
 from mbtrpo.core.planning_model import PlanningModel, choose_precision
-from mbtrpo.pipeline import cpu_description
+from mbtrpo.provenance import cpu_description
 from mbtrpo.tasks import make_task
 from mbtrpo.types import BatchedReward as RewardFn
 

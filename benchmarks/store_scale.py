@@ -33,7 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mbtrpo.pipeline import cpu_description
+from mbtrpo.provenance import cpu_description
 from mbtrpo.results.compact import COMPACT
 
 REPO = Path(__file__).resolve().parent.parent

@@ -12,12 +12,13 @@ run restarted on another machine (a sweep's retried trial, a preempted cluster n
 wherever the store is: local disk, S3 or GCS.
 
 A checkpoint is used only by the run that wrote it (same run id) under the same source
-(:func:`~mbtrpo.provenance.source_fingerprint`: the package's code and the computing packages'
-versions; other code may compute differently), so a commit that changed only documentation,
-data or tests leaves it usable. One written before the fingerprint was kept needs the same
-code version (``git describe``). Anything else (a damaged file, a foreign one, other code) is
-set aside with one line, and the run starts from its beginning. A finished run's checkpoints
-are deleted: what it trained is in its artefacts.
+(:func:`~mbtrpo.provenance.source_fingerprint`: the package's code, a user task's module,
+Python's version and the computing packages' versions; other code may compute differently).
+A commit that changed only documentation, data or tests leaves it usable; another torch build
+(``+cpu`` against ``+cu…``) or Python release does not. One written before the fingerprint was
+kept needs the same code version (``git describe``). Anything else (a damaged file, a foreign
+one, other code) is set aside with one line, and the run starts from its beginning. A finished
+run's checkpoints are deleted: what it trained is in its artefacts.
 """
 
 from __future__ import annotations
@@ -116,10 +117,16 @@ class RunCheckpoints:
         else:
             fits = source == self.source
         if not fits:
-            differs = " from other code" if source is not None else ""
+            if source is None:
+                written = f"mbtrpo {saved.get('code_version')}, this is {self.code_version}"
+            else:  # the commit may be the same (a dirty tree): the fingerprints say what differs
+                written = (
+                    f"other code or package versions (source {str(source)[:8]}, this is "
+                    f"{self.source[:8]}; mbtrpo {saved.get('code_version')})"
+                )
             self.notice(
-                f"checkpoint {file} was written by mbtrpo {saved.get('code_version')}{differs}, "
-                f"this is {self.code_version}; the run starts again from its beginning"
+                f"checkpoint {file} was written by {written}; the run starts again from its "
+                "beginning"
             )
             return None
         precision = saved.get("planning_precision")

@@ -15,7 +15,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import platform
+import secrets
 import subprocess
 from importlib import metadata
 from pathlib import Path
@@ -113,10 +115,27 @@ COMPUTING_PACKAGES = (
 """The packages whose arithmetic a run's numbers pass through (the rest store or schedule)."""
 
 
+def _python_files(package: Path) -> list[tuple[str, Path]]:
+    """(path inside ``package``, path) of every ``.py`` file below it, sorted; linked folders
+    are followed (``Path.rglob`` would skip them)."""
+    found = []
+    for folder, _, names in os.walk(package, followlinks=True):
+        for name in names:
+            if name.endswith(".py"):
+                path = Path(folder) / name
+                found.append((path.relative_to(package).as_posix(), path))
+    return sorted(found)
+
+
 @functools.cache
-def source_fingerprint(package: Path = PACKAGE_DIR) -> str:
-    """sha256 (hex) over every ``.py`` file of ``package`` (by its path inside it, then its
-    bytes), Python's version and the versions of :data:`COMPUTING_PACKAGES`."""
+def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...] = ()) -> str:
+    """sha256 (hex) over Python's version, the versions of :data:`COMPUTING_PACKAGES`, every
+    ``.py`` file of ``package`` (its path inside it, then its bytes) and ``task_files`` (the
+    module of a task registered from outside the package, whose code a run computes with too).
+
+    A file that cannot be read (a dangling link, no permission) makes a fingerprint of this
+    process alone, which no checkpoint matches: the run starts over rather than trusting code
+    it could not see."""
     digest = hashlib.sha256()
     versions = {"python": platform.python_version()}
     for name in COMPUTING_PACKAGES:
@@ -125,10 +144,14 @@ def source_fingerprint(package: Path = PACKAGE_DIR) -> str:
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     digest.update(json.dumps(versions, sort_keys=True).encode())
-    for path in sorted(package.rglob("*.py")):
-        relative = path.relative_to(package).as_posix().encode()
-        content = path.read_bytes()
+    files = [*_python_files(package), *((f"task:{path}", path) for path in task_files)]
+    for name, path in files:
+        try:
+            content = path.read_bytes()
+        except OSError:
+            return f"unreadable-{name}-{secrets.token_hex(8)}"
         # Lengths first, so that no two file sets give one byte stream.
-        digest.update(len(relative).to_bytes(8, "big") + relative)
+        encoded = name.encode()
+        digest.update(len(encoded).to_bytes(8, "big") + encoded)
         digest.update(len(content).to_bytes(8, "big") + content)
     return digest.hexdigest()

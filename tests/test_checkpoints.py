@@ -180,9 +180,9 @@ def _rewrite(file: Path, change: Callable[[dict[str, Any]], None]) -> None:
     ("damage", "said"),
     [
         (lambda file: file.write_bytes(b"not a torch file"), "is unreadable"),
-        (
-            lambda file: _rewrite(file, lambda s: s.update(code_version="v0", source="0" * 64)),
-            "written by mbtrpo v0 from other code",
+        (  # the same commit (a dirty tree), other source: the fingerprint decides
+            lambda file: _rewrite(file, lambda s: s.update(source="0" * 64)),
+            "written by other code or package versions (source 00000000, this is ",
         ),
         (  # written before the fingerprint was kept, by another code version
             lambda file: _rewrite(file, lambda s: (s.pop("source"), s.update(code_version="v0"))),
@@ -235,19 +235,39 @@ def test_a_checkpoint_of_the_same_source_goes_on_under_another_commit(
 
 
 def test_the_source_fingerprint_follows_the_code_not_the_rest(tmp_path: Path) -> None:
+    fingerprint = source_fingerprint.__wrapped__
     package = tmp_path / "pkg"
     (package / "sub").mkdir(parents=True)
     (package / "a.py").write_text("x = 1\n")
     (package / "sub" / "b.py").write_text("y = 2\n")
-    first = source_fingerprint.__wrapped__(package)
+    first = fingerprint(package)
     (package / "notes.md").write_text("documentation is not code")
-    assert source_fingerprint.__wrapped__(package) == first
+    assert fingerprint(package) == first
     (package / "sub" / "b.py").write_text("y = 3\n")
-    assert source_fingerprint.__wrapped__(package) != first
+    assert fingerprint(package) != first
     # A file moved is other code, even with the same bytes.
     (package / "sub" / "b.py").write_text("y = 2\n")
     (package / "sub" / "b.py").rename(package / "b.py")
-    assert source_fingerprint.__wrapped__(package) != first
+    assert fingerprint(package) != first
+    (package / "b.py").rename(package / "sub" / "b.py")
+    assert fingerprint(package) == first
+
+    # A user's task module counts; a linked folder's code too.
+    task = tmp_path / "my_task.py"
+    task.write_text("def factory(): ...\n")
+    with_task = fingerprint(package, (task,))
+    assert with_task != first
+    task.write_text("def factory(): return 1\n")
+    assert fingerprint(package, (task,)) not in (first, with_task)
+    elsewhere = tmp_path / "linked"
+    elsewhere.mkdir()
+    (elsewhere / "c.py").write_text("z = 1\n")
+    (package / "linked").symlink_to(elsewhere)
+    assert fingerprint(package) != first
+
+    # Code it cannot read matches nothing, not even itself in another process.
+    (package / "gone.py").symlink_to(tmp_path / "missing.py")
+    assert fingerprint(package) != fingerprint(package)
 
 
 def test_a_checkpoint_holds_plain_values_only_and_names_its_run(
@@ -360,3 +380,20 @@ def test_a_folder_in_a_checkpoints_place_is_named_by_check_and_fails_the_run_at_
     assert main(["check", str(tmp_path), "--repair"]) == 0
     assert not file.exists() and "sound" in capsys.readouterr().out
     assert run_experiment(config, ResultStore.open(tmp_path), force=True).status == "ok"
+
+
+def test_a_user_tasks_module_is_part_of_its_checkpoints_source() -> None:
+    from mbtrpo.pipeline import _checkpoints
+    from mbtrpo.sweep.files import import_task_modules
+    from mbtrpo.tasks.base import task_source_file
+    from tests.sweep_helpers import REPO
+
+    import_task_modules(["examples/pendulum_task.py"], REPO)
+    assert task_source_file("pendulum") == (REPO / "examples" / "pendulum_task.py").resolve()
+    config = tiny_config(task="pendulum", method="rs-planner")
+    kept = _checkpoints(config, ResultStore(Path("/nonexistent")), config.run_id(), None)
+    assert kept is not None and kept.source != source_fingerprint()
+    # A built-in task's code is the package's own.
+    builtin = tiny_config(method="rs-planner")
+    kept = _checkpoints(builtin, ResultStore(Path("/nonexistent")), builtin.run_id(), None)
+    assert kept is not None and kept.source == source_fingerprint()

@@ -160,3 +160,14 @@ def test_a_finished_run_records_its_cpu_seconds(tmp_path: Path) -> None:
     (row,) = ResultStore(tmp_path).read("runs").to_dict("records")
     # The CPU seconds of the run's process over the run: recorded, and more than none.
     assert row["cpu_time_s"] > 0 and row["wall_time_s"] > 0
+
+
+def test_a_teacher_run_shorter_than_its_pretraining_figure_measures_no_rate() -> None:
+    # A pretraining-only run (0 epochs), and one faster than the fixed pretraining figure (a
+    # quicker machine): neither may claim a planner rate of 0 ms per step.
+    none = _config(method="rs-planner", teacher={"epochs": 0})
+    quick = _config(method="rs-planner", seed=1)
+    runs = _runs((none, 3.0), (quick, 0.5 * pretrain_seconds(quick, 3000)))
+    longer = _config(method="rs-planner", seed=2, teacher={"epochs": 40})  # no same-settings run
+    _, sources = estimate_seconds(longer, rates_from(runs, PRETRAIN), 3000)
+    assert sources[0] == "random_shooting on pothole: 24.0 ms/step (default)"

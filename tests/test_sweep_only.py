@@ -47,10 +47,12 @@ def test_the_runs_kept_have_the_files_run_ids(capsys: pytest.CaptureFixture[str]
         ("colour=red", "'colour=red' is not KEY=VALUE[,VALUE...] with KEY one of task, method"),
         ("method", "'method' is not KEY=VALUE"),
         ("seed=x", "seed 'x' is not an integer"),
+        ("seed=1_0", "seed '1_0' is not an integer"),
         ("seed=4,", "an empty value"),
         ("method=mbtrpoo", "--only method=mbtrpoo: no run of sweep fig9_10seeds_seeds4-5 has it "
          "(its methods: mbmf, mbtrpo, trpo)"),
         ("seed=11", "(its seeds: 4, 5)"),
+        ("seed=10,9", "--only seed=9,10: no run"),
     ],
 )  # fmt: skip
 def test_a_bad_only_is_one_line_and_exit_2_before_work(
@@ -58,7 +60,7 @@ def test_a_bad_only_is_one_line_and_exit_2_before_work(
 ) -> None:
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exit_info:
-        main(["sweep", FIG9_SEEDS_4_5, "--out", str(out), "--only", only])
+        main(["sweep", FIG9_SEEDS_4_5, "--out", str(out), "--only", only, "--dry-run"])
     assert exit_info.value.code == 2
     errors = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
     assert len(errors) == 1 and said in errors[0], errors

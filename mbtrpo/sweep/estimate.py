@@ -49,10 +49,11 @@ DEFAULT_LEARNER_SECONDS: dict[str, float] = {"pothole": 0.00067, "halfcheetah": 
 FALLBACK_PLANNER_SECONDS, FALLBACK_LEARNER_SECONDS = 0.04, 0.001
 PRETRAIN_SECONDS = 2.4e-5
 """Seconds per random sample per pretraining epoch (the model's pass over D_rand before the
-first planning epoch, the random steps with it): a run's time outside its teacher epochs and
-learner was 69-75 s for HalfCheetah's 50,000 samples and 4 s for Pothole's 3,000 at 60
-epochs (``data/cheetah-fig5``, ``data/table1``). Counting those samples at the planner's rate
-instead made a 30-epoch HalfCheetah teacher twice as long as it is."""
+first planning epoch, the random steps with it), for the default model (two hidden layers of
+500, one thread): a run's time outside its teacher epochs and learner was 69-75 s for
+HalfCheetah's 50,000 samples and 4 s for Pothole's 3,000 at 60 epochs (``data/cheetah-fig5``,
+``data/table1``). Counting those samples at the planner's rate instead made a 30-epoch
+HalfCheetah teacher twice as long as it is."""
 
 _TEACHER_BUDGET = ("epochs", "steps_per_epoch", "pretrain_samples")
 """Teacher settings that set how many steps a run takes, not what one step costs."""
@@ -217,11 +218,11 @@ def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
         method = config.method_record
         if method.planner is not None and not method.learner:
             steps = planner_steps(config)
-            if steps == 0:  # pretraining only: no planning step to measure
-                continue
             planning = seconds - pretrain_seconds(config, pretrain_samples.get(config.task, 0))
+            if steps == 0 or planning <= 0:  # no planning step, or none the figure can see
+                continue
             key = (config.task, method.planner, teacher_key(config))
-            rates.planner.setdefault(key, _Total()).add(max(planning, 0.0), steps)
+            rates.planner.setdefault(key, _Total()).add(planning, steps)
         elif method.planner is None and method.learner:
             rates.learner.setdefault((config.task, learner_key(config)), _Total()).add(
                 seconds, learner_steps(config)

@@ -14,6 +14,8 @@ the file is refused, since it is a typo more often than a wish for nothing.
 from __future__ import annotations
 
 import argparse
+import copy
+import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -23,6 +25,8 @@ if TYPE_CHECKING:  # the CLI's parser imports this module: configuration stays u
 
 SELECTABLE = ("task", "method", "seed")
 """What ``--only`` selects on: what a sweep file's grids set for each run."""
+SEED = re.compile(r"-?[0-9]+")
+"""A seed as ``--only`` takes it: ASCII digits (``int()`` would take ``1_0`` and ``+4`` too)."""
 
 
 def only_pair(text: str) -> tuple[str, frozenset[str]]:
@@ -38,12 +42,8 @@ def only_pair(text: str) -> tuple[str, frozenset[str]]:
         raise argparse.ArgumentTypeError(f"{text!r}: an empty value")
     if key == "seed":
         for value in chosen:
-            try:
-                int(value)
-            except ValueError:
-                raise argparse.ArgumentTypeError(
-                    f"{text!r}: seed {value!r} is not an integer"
-                ) from None
+            if not SEED.fullmatch(value):
+                raise argparse.ArgumentTypeError(f"{text!r}: seed {value!r} is not an integer")
         chosen = frozenset(str(int(value)) for value in chosen)  # "05" is seed 5
     return key, chosen
 
@@ -55,7 +55,7 @@ def _value(config: ExperimentConfig, key: str) -> str:
 def select_runs(sweep: Sweep, only: Sequence[tuple[str, frozenset[str]]]) -> Sweep:
     """``sweep`` with the runs ``only`` keeps, in the file's order (``sweep`` when ``only`` is
     empty); raises :class:`SweepFileError` for a value no run of the file has."""
-    from mbtrpo.sweep.files import Sweep, SweepFileError
+    from mbtrpo.sweep.files import SweepFileError
 
     if not only:
         return sweep
@@ -64,7 +64,7 @@ def select_runs(sweep: Sweep, only: Sequence[tuple[str, frozenset[str]]]) -> Swe
         wanted.setdefault(key, set()).update(chosen)
     for key, values in wanted.items():
         present = {_value(config, key) for config in sweep.configs}
-        missing = sorted(values - present)
+        missing = sorted(values - present, key=_natural)
         if missing:
             raise SweepFileError(
                 f"--only {key}={','.join(missing)}: no run of sweep {sweep.name} has it "
@@ -76,20 +76,13 @@ def select_runs(sweep: Sweep, only: Sequence[tuple[str, frozenset[str]]]) -> Swe
         if all(_value(config, key) in values for key, values in wanted.items())
     ]
     if not kept:
-        asked = " ".join(f"{key}={','.join(sorted(v))}" for key, v in wanted.items())
+        asked = " ".join(f"{key}={','.join(sorted(v, key=_natural))}" for key, v in wanted.items())
         raise SweepFileError(f"--only {asked}: no run of sweep {sweep.name} has all of these")
-    return Sweep(
-        sweep.name,
-        kept,
-        sweep.imports,
-        sweep.cpus_per_trial,
-        sweep.max_failures,
-        sweep.gpus_per_trial,
-        sweep.tracking,
-        sweep.mlflow_tracking_uri,
-    )
+    part = copy.copy(sweep)  # every other setting of the file as it is
+    part.configs = kept
+    return part
 
 
 def _natural(value: str) -> tuple[int, int | str]:
     """Seeds by number, names by name."""
-    return (0, int(value)) if value.lstrip("-").isdigit() else (1, value)
+    return (0, int(value)) if SEED.fullmatch(value) else (1, value)

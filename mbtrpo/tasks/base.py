@@ -11,8 +11,10 @@ planners or the teacher changes.
 from __future__ import annotations
 
 import re
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -106,6 +108,14 @@ def _registered(name: str) -> _Registered:
     if name not in _REGISTRY:
         raise KeyError(f"unknown task {name!r}; known tasks: {', '.join(task_names())}")
     return _REGISTRY[name]
+
+
+def task_source_file(name: str) -> Path | None:
+    """The file of the module that defines the registered task ``name``'s factory (None where
+    it has none): what a checkpoint's source fingerprint adds for a task of a user's module."""
+    module = sys.modules.get(getattr(_registered(name).factory, "__module__", ""))
+    file = getattr(module, "__file__", None)
+    return Path(file).resolve() if isinstance(file, str) else None
 
 
 def task_options_model(name: str) -> type[BaseModel] | None:
