@@ -237,10 +237,11 @@ class ResultStore:
             raise ResultsError(f"results directory {root} does not exist")
         if (root / MARKER_FILE).is_dir():
             raise ResultsError(f"{root / MARKER_FILE} is a folder, not the store's format marker")
-        if (root / MARKER_FILE).exists() and not (root / MARKER_FILE).is_file():
+        marker = root / MARKER_FILE
+        if not root.remote and marker.exists() and not marker.is_file():
             # A named pipe would hang the reader; "no _mbtrpo.json" would mislead.
             raise ResultsError(
-                f"{root / MARKER_FILE} is not a regular file (a named pipe, socket or device), "
+                f"{marker} is not a regular file (a named pipe, socket or device), "
                 "not the store's format marker"
             )
         if not (root / MARKER_FILE).is_file():
