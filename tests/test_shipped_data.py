@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import pandas as pd
@@ -160,6 +161,27 @@ def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
     assert f"{last['eval_stochastic_return_mean']:.1f}" == "4183.4"
     assert main([*argv, "--stochastic"]) == 0
     assert "return 4183.4 ± 1867.2 over 5 episodes" in capsys.readouterr().out
+
+
+def test_the_ten_seed_figure_9_store_holds_what_the_readme_counts(capsys) -> None:
+    # Issue 28, in progress: the README and docs/findings/halfcheetah.md count its runs per
+    # method; every run is one of the ten-seed files', finished, under the corrected evaluation.
+    planned = {
+        c.run_id(): c
+        for path in sorted(SWEEPS.glob("fig9_10seeds_seeds*.yaml"))
+        for c in load_sweep(path).configs
+    }
+    runs = ResultStore(DATA / "cheetah-fig9-10").read("runs")
+    assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
+    seeds = Counter(planned[run_id].method for run_id in runs["run_id"])
+    assert seeds == {"mbmf": 6, "mbtrpo": 5, "trpo": 10}
+    assert "21 of 30 runs so far, with 6 MB-MF, 5 MB-TRPO and 10 TRPO seeds" in " ".join(
+        (REPO / "README.md").read_text().split()
+    )
+    # The two MB-TRPO learners that settle near 2000; MB-TRPO seed 4's policy ships to show it.
+    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4030.9 ± 1922.2"
+    kept = DATA / "cheetah-fig9-10" / "artifacts" / "task=halfcheetah" / "method=mbtrpo"
+    assert sorted(path.name for path in kept.iterdir()) == ["35c018f0ec17ae10", "f4cbda829d5b2fa0"]
 
 
 def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
