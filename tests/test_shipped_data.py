@@ -182,6 +182,8 @@ def test_the_ten_seed_figure_9_store_holds_what_the_readme_counts(capsys) -> Non
     assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4030.9 ± 1922.2"
     kept = DATA / "cheetah-fig9-10" / "artifacts" / "task=halfcheetah" / "method=mbtrpo"
     assert sorted(path.name for path in kept.iterdir()) == ["35c018f0ec17ae10", "f4cbda829d5b2fa0"]
+    assert main(["evaluate", str(DATA / "cheetah-fig9-10"), "f4cbda829d5b2fa0"]) == 0
+    assert "return 1984.7 ± 360.6 over 5 episodes from reset seed 10004" in capsys.readouterr().out
 
 
 def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
