@@ -34,6 +34,16 @@ def test_only_keeps_the_runs_that_match_every_key(capsys: pytest.CaptureFixture[
     assert len(_listed(capsys, "--only", "task=halfcheetah")) == 6
 
 
+def test_a_dry_run_of_a_part_says_so_in_its_first_line(capsys: pytest.CaptureFixture[str]) -> None:
+    out = "/nonexistent-dry-run-store"
+    only = ["--only", "seed=5", "--only", "method=mbtrpo,trpo", "--only", "seed=4"]
+    assert main(["sweep", FIG9_SEEDS_4_5, "--out", out, "--dry-run", *only]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == (
+        "sweep fig9_10seeds_seeds4-5: 4 runs (6 in the file, --only seed=4,5 "
+        f"--only method=mbtrpo,trpo); results in {out}"
+    )
+
+
 def test_the_runs_kept_have_the_files_run_ids(capsys: pytest.CaptureFixture[str]) -> None:
     whole = {c.run_id() for c in load_sweep(FIG9_SEEDS_4_5).configs if c.method == "mbmf"}
     out = "/nonexistent-dry-run-store"
@@ -91,11 +101,15 @@ def test_a_part_run_now_is_finished_for_the_whole_file_later(
     )
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--only", "seed=1"]) == 0
+    # The first line says that this is a part of the file, and which.
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("sweep part: 1 run (2 in the file, --only seed=1), 0 already finished")
     runs = pd.read_parquet(out / "runs")
     assert list(runs["seed"]) == [1] and (runs["status"] == "ok").all()
     capsys.readouterr()
     assert main(["sweep", str(path), "--out", str(out), "--dry-run", "--resume"]) == 0
     printed = capsys.readouterr().out
+    assert printed.startswith("sweep part: 2 runs; results in ")  # the whole file: no note
     lines = {line.split()[0]: line for line in printed.splitlines() if "/seed" in line}
     assert lines["pothole/rs-planner/seed1"].endswith(": finished")
     assert "to run" in lines["pothole/rs-planner/seed0"]

@@ -41,7 +41,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
         total += seconds
         state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
         rows.append(f"  {config.task}/{config.method}/seed{config.seed} ({run_id}): {state}")
-    print(f"sweep {sweep.name}: {len(sweep.configs)} runs; results in {store.root}")
+    print(f"sweep {sweep.name}: {sweep.runs_text()}; results in {store.root}")
     if present and not resume:
         print(f"note: {store.root} already holds {present} of them: the sweep needs --resume")
     print("\n".join(rows))

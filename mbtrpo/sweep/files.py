@@ -222,6 +222,14 @@ class Sweep:
         self.max_failures = max_failures
         self.tracking = tracking or []
         self.mlflow_tracking_uri = mlflow_tracking_uri
+        self.selection = ""
+        """How ``--only`` narrowed the file (``"6 in the file, --only method=mbtrpo"``), or
+        empty for the whole file (:func:`mbtrpo.sweep.selection.select_runs`)."""
+
+    def runs_text(self) -> str:
+        """``"2 runs"``, or ``"2 runs (6 in the file, --only method=mbtrpo)"`` for a part."""
+        count = f"{len(self.configs)} run{'' if len(self.configs) == 1 else 's'}"
+        return f"{count} ({self.selection})" if self.selection else count
 
 
 def _expand(spec: SweepSpec, path: Path) -> list[ExperimentConfig]:

@@ -212,7 +212,7 @@ def _run_on_ray(
 def _announce(sweep: Sweep, todo: list[ExperimentConfig], where: str, out: str) -> None:
     """The sweep's first line: its runs, those finished, those to run ``where``, and ``out``."""
     print(
-        f"sweep {sweep.name}: {len(sweep.configs)} runs, {len(sweep.configs) - len(todo)} "
+        f"sweep {sweep.name}: {sweep.runs_text()}, {len(sweep.configs) - len(todo)} "
         f"already finished, {len(todo)} to run {where}; results in {out}",
         flush=True,
     )

@@ -75,11 +75,14 @@ def select_runs(sweep: Sweep, only: Sequence[tuple[str, frozenset[str]]]) -> Swe
         for config in sweep.configs
         if all(_value(config, key) in values for key, values in wanted.items())
     ]
+    asked = " ".join(
+        f"--only {key}={','.join(sorted(values, key=_natural))}" for key, values in wanted.items()
+    )
     if not kept:
-        asked = " ".join(f"{key}={','.join(sorted(v, key=_natural))}" for key, v in wanted.items())
-        raise SweepFileError(f"--only {asked}: no run of sweep {sweep.name} has all of these")
+        raise SweepFileError(f"{asked}: no run of sweep {sweep.name} has all of these")
     part = copy.copy(sweep)  # every other setting of the file as it is
     part.configs = kept
+    part.selection = f"{len(sweep.configs)} in the file, {asked}"
     return part
 
 
