@@ -130,9 +130,46 @@ def test_a_default_rate_for_settings_away_from_the_papers_says_so() -> None:
         method="mbtrpo", effective_action={"replanning": "fresh"}, learner={"timesteps": 4096}
     )
     assert estimate_seconds(fresh, rates, 3000)[1][0] == (
+        "effective_action on pothole: 13.5 ms/step (default of fresh re-planning)"
+    )
+    longer = _config(method="eff-planner", effective_action={"horizon": 20})
+    assert estimate_seconds(longer, rates, 3000)[1][0] == (
         "effective_action on pothole: 14.0 ms/step (default, of the paper's teacher settings, "
         "not these: may be far off)"
     )
+    # Fresh re-planning's own default where it is measured; with another switch still rough.
+    timed = _config(
+        method="eff-planner",
+        effective_action={"replanning": "fresh"},
+        task_options={"reward": "timed"},
+    )
+    assert estimate_seconds(timed, rates, 3000)[1][0] == (
+        "effective_action on pothole: 13.5 ms/step (default of fresh re-planning, the paper's "
+        "other teacher settings, not these: may be far off)"
+    )
+
+
+def test_fresh_re_planning_on_halfcheetah_costs_its_measured_default() -> None:
+    # The fresh-set reading re-plans from a new set each time: 5.3 times the pool reading per
+    # step on HalfCheetah. Priced like the pool reading it came out at 9 CPU-minutes for Figure
+    # 5's 30 epochs, against 38-40 measured (data/cheetah-fig5: 2290-2386 s per run).
+    rates = rates_from(_runs(), {"halfcheetah": 50_000})
+    pool = _config(task="halfcheetah", method="eff-planner", teacher={"epochs": 30})
+    fresh = pool.model_copy(
+        update={
+            "effective_action": pool.effective_action.model_copy(update={"replanning": "fresh"})
+        }
+    )
+    fresh = ExperimentConfig.model_validate(fresh.model_dump())
+    pool_seconds, _ = estimate_seconds(pool, rates, 50_000)
+    fresh_seconds, sources = estimate_seconds(fresh, rates, 50_000)
+    assert (
+        sources[0]
+        == "effective_action on halfcheetah: 147.0 ms/step (default of fresh re-planning)"
+    )
+    pretraining = pretrain_seconds(fresh, 50_000)
+    assert fresh_seconds == pytest.approx(pretraining + 30 * 512 * 0.147)
+    assert 2200 < fresh_seconds < 2400 and fresh_seconds > 3.5 * pool_seconds
 
 
 def test_a_runs_cpu_seconds_are_preferred_to_its_wall_time() -> None:

@@ -44,6 +44,12 @@ constants: the teacher epochs' wall times in ``data/table1`` (Pothole, 30 epochs
 ms) and ``data/cheetah-fig5`` / ``data/cheetah-fig9`` (HalfCheetah, 30 and 100 epochs: random
 shooting 39.1 and 46.3 ms, the effective-action pool reading 27.8 and 34.7 ms; fine-tuning
 grows with the aggregated data)."""
+DEFAULT_FRESH_REPLANNING_SECONDS: dict[str, float] = {"pothole": 0.0135, "halfcheetah": 0.147}
+"""Seconds per planning step of the effective-action planner under fresh re-planning
+(``effective_action.replanning: fresh``, a new set per re-plan), at the paper's constants
+otherwise: ``data/readings`` (Pothole, 30 epochs: 13.2-13.7 ms, as the pool reading's, since
+few states need re-plans there) and ``data/cheetah-fig5`` (HalfCheetah, 30 epochs: 144.4-150.6
+ms, 5.3 times the pool reading's: each of its 8.4 re-plans per step draws a set of its own)."""
 DEFAULT_LEARNER_SECONDS: dict[str, float] = {"pothole": 0.00067, "halfcheetah": 0.00084}
 """Seconds per TRPO step (evaluation included)."""
 FALLBACK_PLANNER_SECONDS, FALLBACK_LEARNER_SECONDS = 0.04, 0.001
@@ -162,11 +168,12 @@ class Rates:
             return other.seconds / other.steps, (
                 f"{_runs(other.runs)} of other teacher settings, none of these: may be far off"
             )
-        default = DEFAULT_PLANNER_SECONDS.get((config.task, kind), FALLBACK_PLANNER_SECONDS)
-        paper = ExperimentConfig(task=config.task, method=config.method, threads=config.threads)
-        if teacher_key(config) != teacher_key(paper):
+        default, measured_at, label = _default_planner_seconds(config, kind)
+        if teacher_key(config) == teacher_key(measured_at):
+            return default, label
+        if label == "default":
             return default, "default, of the paper's teacher settings, not these: may be far off"
-        return default, "default"
+        return default, f"{label}, the paper's other teacher settings, not these: may be far off"
 
     def learner_rate(self, config: ExperimentConfig) -> tuple[float, str]:
         """Seconds per TRPO step for ``config``'s learner, and where the figure came from."""
@@ -177,6 +184,31 @@ class Rates:
         if other.steps:
             return other.seconds / other.steps, f"{_runs(other.runs)} of other learner settings"
         return DEFAULT_LEARNER_SECONDS.get(config.task, FALLBACK_LEARNER_SECONDS), "default"
+
+
+def _default_planner_seconds(
+    config: ExperimentConfig, kind: PlannerKind
+) -> tuple[float, ExperimentConfig, str]:
+    """The default seconds per planning step for ``config``'s teacher, the configuration that
+    default was measured at (the paper's teacher, or its fresh re-planning reading), and its
+    label."""
+    paper = ExperimentConfig(task=config.task, method=config.method, threads=config.threads)
+    fresh = kind == PlannerKind.EFFECTIVE_ACTION and config.effective_action.replanning == "fresh"
+    if fresh and config.task in DEFAULT_FRESH_REPLANNING_SECONDS:
+        reading = paper.model_copy(
+            update={
+                "effective_action": paper.effective_action.model_copy(
+                    update={"replanning": "fresh"}
+                )
+            }
+        )
+        return (
+            DEFAULT_FRESH_REPLANNING_SECONDS[config.task],
+            reading,
+            "default of fresh re-planning",
+        )
+    default = DEFAULT_PLANNER_SECONDS.get((config.task, kind), FALLBACK_PLANNER_SECONDS)
+    return default, paper, "default"
 
 
 def _runs(count: int) -> str:
