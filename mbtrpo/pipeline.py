@@ -267,12 +267,12 @@ def _checkpoints(
     if not config.checkpoints.enabled:
         return None
     from mbtrpo.tasks import BUILT_IN_TASKS
-    from mbtrpo.tasks.base import task_source_file
+    from mbtrpo.tasks.base import task_source_files
 
     notice = progress.on_notice if progress is not None else None
-    # A user's task computes with its own module's code too (its factory's file).
-    task_file = None if config.task in BUILT_IN_TASKS else task_source_file(config.task)
-    source = source_fingerprint(task_files=(task_file,) if task_file is not None else ())
+    # A user's task computes with its own code too (its factory's module and package).
+    task_files = () if config.task in BUILT_IN_TASKS else task_source_files(config.task)
+    source = source_fingerprint(task_files=task_files)
     return RunCheckpoints(
         store.root, config.task, config.method, run_id, code_version(), source, notice
     )

@@ -397,3 +397,49 @@ def test_a_user_tasks_module_is_part_of_its_checkpoints_source() -> None:
     builtin = tiny_config(method="rs-planner")
     kept = _checkpoints(builtin, ResultStore(Path("/nonexistent")), builtin.run_id(), None)
     assert kept is not None and kept.source == source_fingerprint()
+
+
+def test_a_user_tasks_whole_package_is_part_of_its_checkpoints_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The factory's module imports its environment from a sibling module: a change there
+    # changes what the run computes, so it must change the fingerprint too.
+    import importlib
+
+    from mbtrpo.tasks import base
+    from mbtrpo.tasks.base import task_source_files
+
+    package = tmp_path / "mytasks_fp"
+    (package / "envs").mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "envs" / "__init__.py").write_text("")
+    (package / "envs" / "physics.py").write_text("GRAVITY = 9.81\n")
+    (package / "factory.py").write_text(
+        "from mbtrpo.tasks import Task, register_task\n"
+        "from mytasks_fp.envs.physics import GRAVITY\n\n\n"
+        "def build() -> Task:\n"
+        "    return Task(name='fp-task', env_id='Pendulum-v1', reward=None, pretrain_samples=GRAVITY)\n\n\n"
+        "register_task('fp-task', build)\n"
+    )
+    (tmp_path / "lone_task_fp.py").write_text(
+        "from mbtrpo.tasks import register_task\n\n\nregister_task('lone-task', lambda: None)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))  # registered for this test only
+    for name in ("mytasks_fp", "mytasks_fp.factory", "lone_task_fp"):
+        monkeypatch.delitem(sys.modules, name, raising=False)
+    importlib.import_module("mytasks_fp.factory")
+    importlib.import_module("lone_task_fp")
+
+    files = task_source_files("fp-task")
+    assert [path.relative_to(tmp_path.resolve()).as_posix() for path in files] == [
+        "mytasks_fp/__init__.py",
+        "mytasks_fp/envs/__init__.py",
+        "mytasks_fp/envs/physics.py",
+        "mytasks_fp/factory.py",
+    ]
+    # A module of no package: its own file alone.
+    assert task_source_files("lone-task") == ((tmp_path / "lone_task_fp.py").resolve(),)
+    before = source_fingerprint.__wrapped__(task_files=files)
+    (package / "envs" / "physics.py").write_text("GRAVITY = 1.62\n")
+    assert source_fingerprint.__wrapped__(task_files=files) != before

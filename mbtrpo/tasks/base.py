@@ -112,10 +112,29 @@ def _registered(name: str) -> _Registered:
 
 def task_source_file(name: str) -> Path | None:
     """The file of the module that defines the registered task ``name``'s factory (None where
-    it has none): what a checkpoint's source fingerprint adds for a task of a user's module."""
+    it has none)."""
     module = sys.modules.get(getattr(_registered(name).factory, "__module__", ""))
     file = getattr(module, "__file__", None)
     return Path(file).resolve() if isinstance(file, str) else None
+
+
+def task_source_files(name: str) -> tuple[Path, ...]:
+    """The files of the code that defines the registered task ``name``: what a checkpoint's
+    source fingerprint adds for a task of a user's module, sorted.
+
+    The factory's module file, and where that module belongs to a package (``mytasks.cheetah``),
+    every ``.py`` file of its top-level package (``mytasks/``): the factory usually builds its
+    environment from the package's other modules, whose code a run computes with too."""
+    own = task_source_file(name)
+    if own is None:
+        return ()
+    module_name = str(getattr(_registered(name).factory, "__module__", ""))
+    top = sys.modules.get(module_name.partition(".")[0])
+    folders = [Path(folder) for folder in getattr(top, "__path__", None) or []]
+    found = {own}
+    for folder in folders:  # a namespace package may have several
+        found.update(path.resolve() for path in folder.rglob("*.py"))
+    return tuple(sorted(found))
 
 
 def task_options_model(name: str) -> type[BaseModel] | None:
