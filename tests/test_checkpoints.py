@@ -418,7 +418,7 @@ def test_a_user_tasks_whole_package_is_part_of_its_checkpoints_source(
         "from mbtrpo.tasks import Task, register_task\n"
         "from mytasks_fp.envs.physics import GRAVITY\n\n\n"
         "def build() -> Task:\n"
-        "    return Task(name='fp-task', env_id='Pendulum-v1', reward=None, pretrain_samples=1)\n\n\n"
+        "    return Task(name='fp-task', env_id='Pendulum-v1', reward=None)\n\n\n"
         "register_task('fp-task', build)\n"
     )
     (tmp_path / "lone_task_fp.py").write_text(
