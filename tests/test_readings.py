@@ -110,10 +110,11 @@ def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None
     out = build_report(results, results / "report").parent
     table = pd.read_csv(out / "readings.csv").set_index("claim (paper)")
     goals = table.loc["The effective-action planner reaches the goal more often"]
-    assert goals["default"] == "2.0 [2.0, 2.0] supported"
-    assert goals["fresh re-planning"] == "2.0 [2.0, 2.0] supported"
+    # Two goals more per run, every seed alike: real, and within the ±5 that matters.
+    assert goals["default"] == "2.0 [2.0, 2.0] supported (within ±5)"
+    assert goals["fresh re-planning"] == "2.0 [2.0, 2.0] supported (within ±5)"
     assert goals["stochastic evaluation"] == "–"
-    assert goals["layout offset"] == "-2.0 [-2.0, -2.0] opposite"
+    assert goals["layout offset"] == "-2.0 [-2.0, -2.0] opposite (within ±5)"
     jumpstart = table.loc["MB-TRPO has a jumpstart over TRPO (pothole)"]
     assert jumpstart["default"].endswith(" supported")
     assert jumpstart["stochastic evaluation"].startswith("-60.0 [")
@@ -207,7 +208,7 @@ def test_a_combined_reading_is_one_column_paired_with_the_runs_of_its_task_optio
     assert combined.runs.groupby("method").size().to_dict() == {"eff-planner": 3, "rs-planner": 3}
     table = readings_table(data).set_index("claim (paper)")
     goals = table.loc["The effective-action planner reaches the goal more often"]
-    assert goals["reward timed, fresh re-planning"] == "2.0 [2.0, 2.0] supported"
+    assert goals["reward timed, fresh re-planning"] == "2.0 [2.0, 2.0] supported (within ±5)"
     assert goals["reward timed"] == "0.00 [0.00, 0.00] equivalent"
     from mbtrpo.report.table1_readings import table1_by_reading
 

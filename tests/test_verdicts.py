@@ -127,3 +127,38 @@ def test_the_other_side_is_opposite_and_small_groups_are_not_tested() -> None:
     undecided = compare([1.0, 2.0, 3.0], [1.5, 2.5, 0.5], True, 0.5)
     assert verdict_of(undecided) == UNDECIDED
     assert undecided is not None and undecided.seeds_text().endswith("seeds")
+
+
+def test_a_real_difference_inside_the_margin_says_it_is_too_small_to_matter() -> None:
+    # Ten tight seeds a side detect a difference of 12 on a margin of ±250 (HalfCheetah's
+    # jumpstart): the difference test rejects, and so does the equivalence test. The verdict
+    # stays the difference's, and both the checklist and a readings cell say it is small.
+    from mbtrpo.report.claim import judged, make_claim
+    from mbtrpo.report.readings import _cell
+    from mbtrpo.report.verdicts import Margin
+
+    rng = np.random.default_rng(23)
+    margin = Margin(250.0, "a tenth of the task's scale")
+    small = make_claim(
+        "starts better",
+        "Fig. 9",
+        "first return",
+        (rng.normal(-12, 5, 10), rng.normal(0, 1, 10)),
+        True,
+        margin,
+    )
+    large = make_claim(
+        "starts better",
+        "Fig. 9",
+        "first return",
+        (rng.normal(-600, 5, 10), rng.normal(0, 1, 10)),
+        True,
+        margin,
+    )
+    small, large = judged([small, large])
+    assert small.verdict == large.verdict == OPPOSITE
+    assert small.within_margin and not large.within_margin
+    assert small.reason.endswith("after Holm): too small to matter")
+    assert "too small" not in large.reason
+    assert _cell(small).endswith(" opposite (within ±250)")
+    assert _cell(large).endswith(" opposite")

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from mbtrpo.report.verdicts import (
+    ALPHA,
     EQUIVALENT,
     NO_DATA,
     OPPOSITE,
@@ -96,6 +97,18 @@ class Claim:
         return verdict
 
     @property
+    def within_margin(self) -> bool:
+        """Whether a ``supported`` or ``opposite`` difference is also inside the margin by the
+        equivalence test: real, but smaller than what matters for the claim (many seeds detect
+        a difference of any size)."""
+        effect = self.effect
+        return (
+            self.verdict in (SUPPORTED, OPPOSITE)
+            and effect is not None
+            and effect.p_equivalence_adjusted < ALPHA
+        )
+
+    @property
     def censored(self) -> bool:
         """Whether censored runs turned a rejection into ``undecided``."""
         return self.verdict == UNDECIDED and verdict_of(self.effect) != UNDECIDED
@@ -114,6 +127,11 @@ class Claim:
                 f"Welch p = {effect.p_difference_adjusted:.2g} after Holm "
                 f"(raw {effect.p_difference:.2g}), effect on the {side} side"
             )
+            if self.within_margin:
+                why += (
+                    f", but within ±{self.margin.value:g} (TOST p = "
+                    f"{effect.p_equivalence_adjusted:.2g} after Holm): too small to matter"
+                )
         elif verdict == EQUIVALENT:
             why = (
                 f"equivalence (TOST) p = {effect.p_equivalence_adjusted:.2g} after Holm: no "

@@ -117,6 +117,8 @@ def _cell(claim: Claim) -> str:
     verdict = claim.verdict
     if verdict == UNDECIDED and not claim.censored and claim.effect.seeds_needed is not None:
         verdict = f"undecided ({claim.effect.seeds_text()} needed)"
+    if claim.within_margin:
+        verdict = f"{verdict} (within ±{claim.margin.value:g})"
     return f"{claim.effect.format(digits)} {verdict}"
 
 
