@@ -115,13 +115,16 @@ COMPUTING_PACKAGES = (
 """The packages whose arithmetic a run's numbers pass through (the rest store or schedule)."""
 
 
-def _python_files(package: Path) -> list[tuple[str, Path]]:
+def python_files(package: Path) -> list[tuple[str, Path]]:
     """(path inside ``package``, path) of every ``.py`` file below it, sorted; linked folders
-    are followed (``Path.rglob`` would skip them)."""
+    are followed (``Path.rglob`` would skip them). Hidden names are left out: no module can be
+    imported from one, and an editor's lock file (``.#factory.py``, a dangling link) would make
+    every fingerprint unreadable."""
     found = []
-    for folder, _, names in os.walk(package, followlinks=True):
+    for folder, folders, names in os.walk(package, followlinks=True):
+        folders[:] = [name for name in folders if not name.startswith(".")]
         for name in names:
-            if name.endswith(".py"):
+            if name.endswith(".py") and not name.startswith("."):
                 path = Path(folder) / name
                 found.append((path.relative_to(package).as_posix(), path))
     return sorted(found)
@@ -130,8 +133,9 @@ def _python_files(package: Path) -> list[tuple[str, Path]]:
 @functools.cache
 def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...] = ()) -> str:
     """sha256 (hex) over Python's version, the versions of :data:`COMPUTING_PACKAGES`, every
-    ``.py`` file of ``package`` (its path inside it, then its bytes) and ``task_files`` (the
-    module of a task registered from outside the package, whose code a run computes with too).
+    ``.py`` file of ``package`` (its path inside it, then its bytes) and ``task_files`` (the code
+    of a task registered from outside the package, whose code a run computes with too:
+    :func:`mbtrpo.tasks.base.task_source_files`).
 
     A file that cannot be read (a dangling link, no permission) makes a fingerprint of this
     process alone, which no checkpoint matches: the run starts over rather than trusting code
@@ -144,7 +148,7 @@ def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...]
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     digest.update(json.dumps(versions, sort_keys=True).encode())
-    files = [*_python_files(package), *((f"task:{path}", path) for path in task_files)]
+    files = [*python_files(package), *((f"task:{path}", path) for path in task_files)]
     for name, path in files:
         try:
             content = path.read_bytes()

@@ -424,6 +424,11 @@ def test_a_user_tasks_whole_package_is_part_of_its_checkpoints_source(
     (tmp_path / "lone_task_fp.py").write_text(
         "from mbtrpo.tasks import register_task\n\n\nregister_task('lone-task', lambda: None)\n"
     )
+    # A linked folder is followed; an editor's lock file (a dangling hidden link) is not code.
+    (tmp_path / "shared_fp").mkdir()
+    (tmp_path / "shared_fp" / "terrain.py").write_text("FRICTION = 0.4\n")
+    (package / "linked").symlink_to(tmp_path / "shared_fp", target_is_directory=True)
+    (package / ".#factory.py").symlink_to("user@host.1234")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))  # registered for this test only
     for name in ("mytasks_fp", "mytasks_fp.factory", "lone_task_fp"):
@@ -437,9 +442,11 @@ def test_a_user_tasks_whole_package_is_part_of_its_checkpoints_source(
         "mytasks_fp/envs/__init__.py",
         "mytasks_fp/envs/physics.py",
         "mytasks_fp/factory.py",
+        "shared_fp/terrain.py",  # through mytasks_fp/linked
     ]
     # A module of no package: its own file alone.
     assert task_source_files("lone-task") == ((tmp_path / "lone_task_fp.py").resolve(),)
     before = source_fingerprint.__wrapped__(task_files=files)
+    assert not before.startswith("unreadable")
     (package / "envs" / "physics.py").write_text("GRAVITY = 1.62\n")
     assert source_fingerprint.__wrapped__(task_files=files) != before

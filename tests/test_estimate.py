@@ -76,14 +76,19 @@ def test_the_planner_rate_comes_from_runs_with_the_same_teacher_settings() -> No
         "pretraining on pothole: 0.024 ms per random sample and epoch (default)",
     ]
 
-    # Settings no finished run has: every run of the kind, said to be other settings.
+    # Settings no finished run has: the runs of the kind under the same re-planning reading
+    # (fresh re-planning costs several times the pool's per step), said to be other settings.
     timed = _config(method="eff-planner", task_options={"reward": "timed"})
     seconds, sources = estimate_seconds(timed, rates, 3000)
-    pooled = (0.5 * planner_steps(short) + 9.0 * planner_steps(fresh)) / (
-        planner_steps(short) + planner_steps(fresh)
+    assert seconds == pytest.approx(_teacher_seconds(timed, 0.5))
+    assert "1 run of other teacher settings, none of these: may be far off" in sources[0]
+    timed_fresh = _config(
+        method="eff-planner",
+        task_options={"reward": "timed"},
+        effective_action={"replanning": "fresh"},
     )
-    assert seconds == pytest.approx(_teacher_seconds(timed, pooled))
-    assert "2 runs of other teacher settings, none of these: may be far off" in sources[0]
+    seconds, _ = estimate_seconds(timed_fresh, rates, 3000)
+    assert seconds == pytest.approx(_teacher_seconds(timed_fresh, 9.0))
 
     # Nothing of the kind: the default, said so.
     _, sources = estimate_seconds(_config(method="rs-planner"), rates, 3000)
@@ -144,8 +149,8 @@ def test_a_default_rate_for_settings_away_from_the_papers_says_so() -> None:
         task_options={"reward": "timed"},
     )
     assert estimate_seconds(timed, rates, 3000)[1][0] == (
-        "effective_action on pothole: 13.5 ms/step (default of fresh re-planning, the paper's "
-        "other teacher settings, not these: may be far off)"
+        "effective_action on pothole: 13.5 ms/step (default of fresh re-planning, measured at "
+        "the paper's other teacher settings, not these: may be far off)"
     )
 
 
@@ -170,6 +175,30 @@ def test_fresh_re_planning_on_halfcheetah_costs_its_measured_default() -> None:
     pretraining = pretrain_seconds(fresh, 50_000)
     assert fresh_seconds == pytest.approx(pretraining + 30 * 512 * 0.147)
     assert 2200 < fresh_seconds < 2400 and fresh_seconds > 3.5 * pool_seconds
+    # A store of pool-reading runs alone does not price fresh re-planning at the pool's rate.
+    measured = rates_from(_runs((pool, pool_seconds)), {"halfcheetah": 50_000})
+    assert estimate_seconds(fresh, measured, 50_000)[1][0] == sources[0]
+
+
+def test_a_task_without_measured_defaults_says_its_fallback_is_rough() -> None:
+    from mbtrpo.sweep.files import import_task_modules
+    from tests.sweep_helpers import REPO
+
+    import_task_modules(["examples/pendulum_task.py"], REPO)  # a user's task: no defaults
+    pendulum = _config(task="pendulum", method="eff-planner", teacher={"epochs": 2})
+    _, sources = estimate_seconds(pendulum, rates_from(_runs(), {}), 2000)
+    assert sources[0] == (
+        "effective_action on pendulum: 40.0 ms/step "
+        "(fallback default, no rate measured for this task: may be far off)"
+    )
+    # Its runs of another re-planning reading are better than nothing there.
+    fresh = _config(task="pendulum", method="eff-planner", effective_action={"replanning": "fresh"})
+    runs = _runs((fresh, 2000 * 60 * PRETRAIN_SECONDS + 0.2 * planner_steps(fresh)))
+    _, sources = estimate_seconds(pendulum, rates_from(runs, {"pendulum": 2000}), 2000)
+    assert sources[0] == (
+        "effective_action on pendulum: 200.0 ms/step (1 run of other teacher settings and "
+        "re-planning, none of these: may be far off)"
+    )
 
 
 def test_a_runs_cpu_seconds_are_preferred_to_its_wall_time() -> None:

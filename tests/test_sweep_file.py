@@ -296,6 +296,18 @@ def test_a_dry_run_starts_no_more_trials_than_it_has_runs_to_run(
     assert f"(1 trial at a time on {usable_cpus()} cores)" in capsys.readouterr().out
 
 
+def test_a_dry_runs_hours_are_never_fewer_than_its_longest_run(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Figure 5's piece: one fresh-set run of ~39 CPU-minutes beside three short ones. Spread
+    # over the cores it would be 0.5 h on 2 cores (less on more), but a run cannot be split.
+    piece = str(REPO / "sweeps" / "fig5_multiseed_seed0.yaml")
+    assert main(["sweep", piece, "--out", "/nonexistent-dry-run-store", "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "~38.8 CPU-min" in printed
+    assert "estimate: 1.0 CPU-hours, about 0.6 h here" in printed
+
+
 def test_a_file_included_many_times_is_read_once(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -162,3 +162,23 @@ def test_a_real_difference_inside_the_margin_says_it_is_too_small_to_matter() ->
     assert "too small" not in large.reason
     assert _cell(small).endswith(" opposite (within ±250)")
     assert _cell(large).endswith(" opposite")
+
+
+def test_a_censored_difference_is_never_said_to_be_within_the_margin() -> None:
+    # Runs that never reached a threshold: the true effect is at least the measured one
+    # (bound "lower"), so a small measured difference says nothing about the margin.
+    from mbtrpo.report.claim import judged, make_claim
+    from mbtrpo.report.verdicts import Margin
+
+    rng = np.random.default_rng(29)
+    values = (rng.normal(12, 1, 10), rng.normal(0, 1, 10))
+    margin = Margin(10_000.0, "samples")
+    exact, censored = judged(
+        [
+            make_claim("sooner", "Fig. 9", "samples", values, True, margin),
+            make_claim("sooner", "Fig. 9", "samples", values, True, margin, bound="lower"),
+        ]
+    )
+    assert exact.verdict == censored.verdict == SUPPORTED
+    assert exact.within_margin and not censored.within_margin
+    assert "too small" not in censored.reason

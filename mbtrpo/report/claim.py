@@ -100,10 +100,12 @@ class Claim:
     def within_margin(self) -> bool:
         """Whether a ``supported`` or ``opposite`` difference is also inside the margin by the
         equivalence test: real, but smaller than what matters for the claim (many seeds detect
-        a difference of any size)."""
+        a difference of any size). Only for exact measures: with censored runs the true effect
+        may lie beyond the measured one, so nothing says it is small (as for ``equivalent``)."""
         effect = self.effect
         return (
-            self.verdict in (SUPPORTED, OPPOSITE)
+            self.bound == "exact"
+            and self.verdict in (SUPPORTED, OPPOSITE)
             and effect is not None
             and effect.p_equivalence_adjusted < ALPHA
         )

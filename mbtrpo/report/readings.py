@@ -110,7 +110,8 @@ def claims_under(data: ReportData) -> list[Claim]:
 
 
 def _cell(claim: Claim) -> str:
-    """``effect [95% CI] verdict``; an undecided cell adds the seeds 80% power would need."""
+    """``effect [95% CI] verdict``; an undecided cell adds the seeds 80% power would need, and a
+    supported or opposite one ``(within ±m)`` where the difference is also inside the margin."""
     if claim.verdict == NO_DATA or claim.effect is None:
         return "no data"
     digits = 2 if abs(claim.effect.estimate) < 1 else 1
@@ -216,7 +217,9 @@ READINGS_NOTE = (
     "Cells: effect (first named minus second, mean over seeds) [Welch 95% confidence interval] "
     "and verdict by the report's rule (Welch's t-test, equivalence within the claim's margin, "
     "Holm–Bonferroni over each row's cells as one family; `readings.csv` has n, raw and "
-    "adjusted p per cell): supported, opposite, equivalent, undecided (with the seeds per group "
+    "adjusted p per cell): supported, opposite (either marked `(within ±m)` where the "
+    "equivalence test too puts the difference inside the margin m: real, but too small to "
+    "matter), equivalent, undecided (with the seeds per group "
     "80% power would need at the observed effect, at the row's Bonferroni level), too few "
     "seeds. The `stochastic evaluation` "
     "column reads the learners' evaluation episodes with actions drawn from the policy instead "

@@ -27,7 +27,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     rates = rates_from(runs, pretrain)
     # Runs that differ in the seed alone have the same estimate: computed once per settings.
     estimates: dict[str, tuple[float, list[str]]] = {}
-    total, sources, rows, to_run = 0.0, set(), [], 0
+    total, longest, sources, rows, to_run = 0.0, 0.0, set(), [], 0
     for config, run_id in zip(sweep.configs, run_ids, strict=True):
         done = status.get(run_id) == "ok"
         seconds = 0.0
@@ -39,6 +39,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
             sources |= set(used)
             to_run += 1
         total += seconds
+        longest = max(longest, seconds)
         state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
         rows.append(f"  {config.task}/{config.method}/seed{config.seed} ({run_id}): {state}")
     print(f"sweep {sweep.name}: {sweep.runs_text()}; results in {store.root}")
@@ -55,9 +56,11 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
             f"note: cpus_per_trial {sweep.cpus_per_trial:g}: this machine has {cores} CPUs, so "
             "no run could start here; on a cluster (--address) a node must have that many"
         )
+    # The CPU time spread over the cores in use, but never less than the longest run: a run
+    # cannot be split, so a sweep of one long run and short ones lasts that run.
+    hours = max(total / min(cores, slots * sweep.cpus_per_trial), longest) / 3600
     print(
-        f"estimate: {total / 3600:.1f} CPU-hours, about "
-        f"{total / 3600 / min(cores, slots * sweep.cpus_per_trial):.1f} h here "
+        f"estimate: {total / 3600:.1f} CPU-hours, about {hours:.1f} h here "
         f"({slots} trial{'s' if slots != 1 else ''} at a time on {cores} cores); "
         "rough: see mbtrpo/sweep/estimate.py"
     )

@@ -49,7 +49,8 @@ DEFAULT_FRESH_REPLANNING_SECONDS: dict[str, float] = {"pothole": 0.0135, "halfch
 (``effective_action.replanning: fresh``, a new set per re-plan), at the paper's constants
 otherwise: ``data/readings`` (Pothole, 30 epochs: 13.2-13.7 ms, as the pool reading's, since
 few states need re-plans there) and ``data/cheetah-fig5`` (HalfCheetah, 30 epochs: 144.4-150.6
-ms, 5.3 times the pool reading's: each of its 8.4 re-plans per step draws a set of its own)."""
+ms, 5.3 times the pool reading's: each of its about 7.8 re-plans per real step draws a set of
+its own, where the pool reading adds 10 sequences to one)."""
 DEFAULT_LEARNER_SECONDS: dict[str, float] = {"pothole": 0.00067, "halfcheetah": 0.00084}
 """Seconds per TRPO step (evaluation included)."""
 FALLBACK_PLANNER_SECONDS, FALLBACK_LEARNER_SECONDS = 0.04, 0.001
@@ -161,19 +162,34 @@ class Rates:
         alike = self.planner.get((config.task, kind, teacher_key(config)))
         if alike is not None and alike.steps:
             return alike.seconds / alike.steps, f"{_runs(alike.runs)} with these teacher settings"
-        other = _pooled(
-            t for (task, k, _), t in self.planner.items() if (task, k) == (config.task, kind)
-        )
+        # Then runs of other teacher settings under the same re-planning reading (fresh
+        # re-planning costs several times the pool's per step), the task's measured default,
+        # and runs of any reading.
+        reading = _replanning(teacher_key(config))
+        mine = {
+            key: t for (task, k, key), t in self.planner.items() if (task, k) == (config.task, kind)
+        }
+        other = _pooled(t for key, t in mine.items() if _replanning(key) == reading)
         if other.steps:
             return other.seconds / other.steps, (
                 f"{_runs(other.runs)} of other teacher settings, none of these: may be far off"
             )
         default, measured_at, label = _default_planner_seconds(config, kind)
+        if measured_at is None:  # a task without measured defaults
+            other = _pooled(mine.values())
+            if other.steps:
+                return other.seconds / other.steps, (
+                    f"{_runs(other.runs)} of other teacher settings and re-planning, none of "
+                    "these: may be far off"
+                )
+            return default, "fallback default, no rate measured for this task: may be far off"
         if teacher_key(config) == teacher_key(measured_at):
             return default, label
         if label == "default":
             return default, "default, of the paper's teacher settings, not these: may be far off"
-        return default, f"{label}, the paper's other teacher settings, not these: may be far off"
+        return default, (
+            f"{label}, measured at the paper's other teacher settings, not these: may be far off"
+        )
 
     def learner_rate(self, config: ExperimentConfig) -> tuple[float, str]:
         """Seconds per TRPO step for ``config``'s learner, and where the figure came from."""
@@ -186,12 +202,18 @@ class Rates:
         return DEFAULT_LEARNER_SECONDS.get(config.task, FALLBACK_LEARNER_SECONDS), "default"
 
 
+def _replanning(key: str) -> str | None:
+    """The re-planning reading in a :func:`teacher_key` (None for a planner without one)."""
+    planner = json.loads(key)["planner"]
+    return planner.get("replanning") if isinstance(planner, dict) else None
+
+
 def _default_planner_seconds(
     config: ExperimentConfig, kind: PlannerKind
-) -> tuple[float, ExperimentConfig, str]:
+) -> tuple[float, ExperimentConfig | None, str]:
     """The default seconds per planning step for ``config``'s teacher, the configuration that
-    default was measured at (the paper's teacher, or its fresh re-planning reading), and its
-    label."""
+    default was measured at (the paper's teacher, or its fresh re-planning reading; None for
+    the fallback of a task without measured defaults), and its label."""
     paper = ExperimentConfig(task=config.task, method=config.method, threads=config.threads)
     fresh = kind == PlannerKind.EFFECTIVE_ACTION and config.effective_action.replanning == "fresh"
     if fresh and config.task in DEFAULT_FRESH_REPLANNING_SECONDS:
@@ -207,8 +229,9 @@ def _default_planner_seconds(
             reading,
             "default of fresh re-planning",
         )
-    default = DEFAULT_PLANNER_SECONDS.get((config.task, kind), FALLBACK_PLANNER_SECONDS)
-    return default, paper, "default"
+    if (config.task, kind) not in DEFAULT_PLANNER_SECONDS:
+        return FALLBACK_PLANNER_SECONDS, None, "default"
+    return DEFAULT_PLANNER_SECONDS[(config.task, kind)], paper, "default"
 
 
 def _runs(count: int) -> str:

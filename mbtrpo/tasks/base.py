@@ -122,18 +122,25 @@ def task_source_files(name: str) -> tuple[Path, ...]:
     """The files of the code that defines the registered task ``name``: what a checkpoint's
     source fingerprint adds for a task of a user's module, sorted.
 
-    The factory's module file, and where that module belongs to a package (``mytasks.cheetah``),
-    every ``.py`` file of its top-level package (``mytasks/``): the factory usually builds its
-    environment from the package's other modules, whose code a run computes with too."""
+    The factory's module file, and where that module was imported by name from a package
+    (``mytasks.cheetah``), every ``.py`` file of its outermost regular package (``mytasks/``;
+    below a namespace package such as ``google.``, the first regular one): the factory usually
+    builds its environment from the package's other modules, whose code a run computes with
+    too. A module loaded from a path (``imports: [tasks/cheetah.py]``) or run as ``__main__``
+    is its file alone."""
+    from mbtrpo.provenance import python_files
+
     own = task_source_file(name)
     if own is None:
         return ()
-    module_name = str(getattr(_registered(name).factory, "__module__", ""))
-    top = sys.modules.get(module_name.partition(".")[0])
-    folders = [Path(folder) for folder in getattr(top, "__path__", None) or []]
+    parts = str(getattr(_registered(name).factory, "__module__", "")).split(".")
     found = {own}
-    for folder in folders:  # a namespace package may have several
-        found.update(path.resolve() for path in folder.rglob("*.py"))
+    for depth in range(1, len(parts)):
+        package = sys.modules.get(".".join(parts[:depth]))
+        file = getattr(package, "__file__", None)
+        if isinstance(file, str):  # a regular package: its folder holds the rest of the code
+            found.update(path.resolve() for _, path in python_files(Path(file).parent))
+            break
     return tuple(sorted(found))
 
 
