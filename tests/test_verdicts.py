@@ -139,21 +139,16 @@ def test_a_real_difference_inside_the_margin_says_it_is_too_small_to_matter() ->
 
     rng = np.random.default_rng(23)
     margin = Margin(250.0, "a tenth of the task's scale")
-    small = make_claim(
-        "starts better",
-        "Fig. 9",
-        "first return",
-        (rng.normal(-12, 5, 10), rng.normal(0, 1, 10)),
-        True,
-        margin,
-    )
-    large = make_claim(
-        "starts better",
-        "Fig. 9",
-        "first return",
-        (rng.normal(-600, 5, 10), rng.normal(0, 1, 10)),
-        True,
-        margin,
+    small, large = (
+        make_claim(
+            "starts better",
+            "Fig. 9",
+            "first return",
+            (rng.normal(difference, 5, 10), rng.normal(0, 1, 10)),
+            True,
+            margin,
+        )
+        for difference in (-12, -600)
     )
     small, large = judged([small, large])
     assert small.verdict == large.verdict == OPPOSITE
