@@ -1,5 +1,6 @@
 """The data behind the README's numbers is shipped, and regenerates them."""
 
+import math
 import subprocess
 import sys
 from collections import Counter
@@ -174,16 +175,42 @@ def test_the_ten_seed_figure_9_store_holds_what_the_readme_counts(capsys) -> Non
     runs = ResultStore(DATA / "cheetah-fig9-10").read("runs")
     assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
     seeds = Counter(planned[run_id].method for run_id in runs["run_id"])
-    assert seeds == {"mbmf": 7, "mbtrpo": 6, "trpo": 10}
-    assert "23 of 30 runs so far, with 7 MB-MF, 6 MB-TRPO and 10 TRPO seeds" in " ".join(
+    assert seeds == {"mbmf": 8, "mbtrpo": 7, "trpo": 10}
+    assert "25 of 30 runs so far, with 8 MB-MF, 7 MB-TRPO and 10 TRPO seeds" in " ".join(
         (REPO / "README.md").read_text().split()
     )
     # The two MB-TRPO learners that settle near 2000; MB-TRPO seed 4's policy ships to show it.
-    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4163.2 ± 1749.5"
+    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4336.2 ± 1661.3"
     kept = DATA / "cheetah-fig9-10" / "artifacts" / "task=halfcheetah" / "method=mbtrpo"
     assert sorted(path.name for path in kept.iterdir()) == ["35c018f0ec17ae10", "f4cbda829d5b2fa0"]
     assert main(["evaluate", str(DATA / "cheetah-fig9-10"), "f4cbda829d5b2fa0"]) == 0
     assert "return 1984.7 ± 360.6 over 5 episodes from reset seed 10004" in capsys.readouterr().out
+
+
+def test_the_ten_seed_figure_9_ranges_the_docs_give_are_the_stores() -> None:
+    # README and docs/findings/halfcheetah.md give ranges of the runs' last evaluations and of
+    # the evaluations at 40,960 TRPO steps; a run shipped later must not leave them stale.
+    store = ResultStore(DATA / "cheetah-fig9-10")
+    runs = store.read("runs").set_index("run_id")
+    curves = store.read("curves").dropna(subset=["eval_return_mean"])
+    curves = curves.assign(method=curves["run_id"].map(runs["method"]))
+    last = curves.sort_values("learner_samples").groupby("run_id").tail(1)
+    others = last[last["method"] != "mbtrpo"]["eval_return_mean"]
+    said = f"ends between {math.floor(others.min())} and {math.ceil(others.max())}"
+    readme = " ".join((REPO / "README.md").read_text().split())
+    findings = " ".join((REPO / "docs" / "findings" / "halfcheetah.md").read_text().split())
+    assert said in readme and said in findings
+    high = last[(last["method"] == "mbtrpo") & (last["eval_return_mean"] > 3000)]
+    assert f"end at {high['eval_return_mean'].min():.1f}–{high['eval_return_mean'].max():.1f}" in (
+        findings
+    )
+    early = curves[curves["learner_samples"] == 40960].set_index("run_id")["eval_return_mean"]
+    seed4 = early.pop("f4cbda829d5b2fa0")
+    assert f"{seed4:.1f}" == "-13.7"
+    assert (
+        f"every other learner ({len(early)} runs) had {round(early.min())}–{round(early.max())}"
+        in findings
+    )
 
 
 def test_data_readings_holds_every_run_of_the_readings_sweep() -> None:
