@@ -175,12 +175,12 @@ def test_the_ten_seed_figure_9_store_holds_what_the_readme_counts(capsys) -> Non
     runs = ResultStore(DATA / "cheetah-fig9-10").read("runs")
     assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
     seeds = Counter(planned[run_id].method for run_id in runs["run_id"])
-    assert seeds == {"mbmf": 8, "mbtrpo": 8, "trpo": 10}
-    assert "26 of 30 runs so far, with 8 MB-MF, 8 MB-TRPO and 10 TRPO seeds" in " ".join(
+    assert seeds == {"mbmf": 8, "mbtrpo": 9, "trpo": 10}
+    assert "27 of 30 runs so far, with 8 MB-MF, 9 MB-TRPO and 10 TRPO seeds" in " ".join(
         (REPO / "README.md").read_text().split()
     )
     # The two MB-TRPO learners that settle near 2000; MB-TRPO seed 4's policy ships to show it.
-    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4566.8 ± 1670.7"
+    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4540.2 ± 1564.9"
     kept = DATA / "cheetah-fig9-10" / "artifacts" / "task=halfcheetah" / "method=mbtrpo"
     assert sorted(path.name for path in kept.iterdir()) == ["35c018f0ec17ae10", "f4cbda829d5b2fa0"]
     assert main(["evaluate", str(DATA / "cheetah-fig9-10"), "f4cbda829d5b2fa0"]) == 0
