@@ -100,7 +100,7 @@ def test_a_sweep_writes_to_gs_and_resumes(
     command += ["--executor", executor]
     first = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=REPO)
     assert first.returncode == 0, first.stdout + first.stderr
-    assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
+    assert "2 ok, 0 failed, of 2 runs (0 of them finished before this sweep)" in first.stdout
     again = subprocess.run(
         [*command, "--resume"], capture_output=True, text=True, timeout=300, cwd=REPO
     )

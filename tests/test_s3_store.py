@@ -262,7 +262,7 @@ def test_a_sweep_writes_to_s3_resumes_and_reads_back(
     uri = f"s3://{bucket}/sweep"
     first = _cli("sweep", str(path), "--out", uri, "--executor", "ray")
     assert first.returncode == 0, first.stdout + first.stderr
-    assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
+    assert "2 ok, 0 failed, of 2 runs (0 of them finished before this sweep)" in first.stdout
     runs = _frame(endpoint, uri, "runs")
     assert sorted(runs["method"].astype(str)) == ["eff-planner", "rs-planner"]
     assert (runs["status"] == "ok").all() and runs["run_id"].is_unique
@@ -299,7 +299,7 @@ def test_a_sweep_in_worker_processes_writes_to_s3(
     first = _cli("sweep", str(path), "--out", uri)
     assert first.returncode == 0, first.stdout + first.stderr
     assert "in 2 worker processes here (no Ray)" in first.stdout
-    assert "2 ok, 0 failed, 0 were already finished (of 2)" in first.stdout
+    assert "2 ok, 0 failed, of 2 runs (0 of them finished before this sweep)" in first.stdout
     runs = _frame(endpoint, uri, "runs")
     assert len(runs) == 2 and (runs["status"] == "ok").all() and runs["run_id"].is_unique
     assert not any("/_tune/" in key for key in _keys(endpoint, f"{bucket}/local"))

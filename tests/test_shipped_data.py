@@ -164,35 +164,111 @@ def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
     assert "return 4183.4 ± 1867.2 over 5 episodes" in capsys.readouterr().out
 
 
-def test_the_ten_seed_figure_9_store_holds_what_the_readme_counts(capsys) -> None:
-    # Issue 28, in progress: the README and docs/findings/halfcheetah.md count its runs per
-    # method; every run is one of the ten-seed files', finished, under the corrected evaluation.
-    planned = {
-        c.run_id(): c
-        for path in sorted(SWEEPS.glob("fig9_10seeds_seeds*.yaml"))
-        for c in load_sweep(path).configs
-    }
+TEN_SEED_FIG9_FILES = [f"fig9_10seeds_seeds{n}-{n + 1}.yaml" for n in range(0, 10, 2)]
+
+FIG9_ROWS = [
+    # (row of the Figure 9 claim tables in README.md and docs/findings/halfcheetah.md, the claim
+    # of claims.csv: "MB-TRPO ... (halfcheetah)" with "{}" for the other method)
+    ("jumpstart (first evaluation)", "has a jumpstart over {}"),
+    ("sooner to the threshold (real samples)", "reaches the threshold sooner than {}"),
+    ("asymptote (mean of the last 3 evaluations)", "has better asymptotic performance than {}"),
+    (
+        "asymptote at equal real samples",
+        "has better asymptotic performance than {}, at equal real samples",
+    ),
+]
+
+
+def _fig9_cell(claims: pd.DataFrame, where: str, claim: str) -> str:
+    """One claims.csv row as the Figure 9 claim tables write it: effect, verdict, and either
+    the adjusted p that decided it or the seeds per group 80% power would need."""
+    row = claims[(claims["where"] == where) & (claims["claim (paper)"] == claim)].iloc[0]
+    effect, verdict = row["effect [95% CI]"], row["verdict"]
+    if verdict == "undecided":
+        return f"{effect}, undecided ({row['seeds needed (80% power)']} needed)"
+    if verdict == "equivalent":
+        return f"{effect}, **equivalent** (equivalence p = {row['p equivalence (Holm)']})"
+    within = ", within ±250: too small to matter" if "but within" in row["why"] else ""
+    return f"{effect}, **{verdict}** (adjusted p = {row['p (Holm)']}){within}"
+
+
+def _fig9_rows(claims: pd.DataFrame, where: str, suffix: str = "") -> list[str]:
+    """The claim table's rows (MB-TRPO against TRPO, against MB-MF) for one protocol."""
+    rows = []
+    for name, claim in FIG9_ROWS:
+        cells = [
+            _fig9_cell(claims, where, f"MB-TRPO {claim.format(other)} (halfcheetah)")
+            for other in ("TRPO", "MB-MF")
+        ]
+        rows.append(f"| {name}{suffix} | {cells[0]} | {cells[1]} |")
+    return rows
+
+
+@pytest.fixture(scope="module")
+def fig9_10_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _report("cheetah-fig9-10", tmp_path_factory)
+
+
+def test_the_ten_seed_figure_9_store_holds_ten_seeds_per_method(capsys) -> None:
+    # Issue 28: seeds 0-9 of each method, every run finished under the corrected evaluation;
+    # besides them only runs of the transfer-budget reading (sweeps/fig9_budget100k.yaml).
+    ten = {c.run_id(): c for name in TEN_SEED_FIG9_FILES for c in load_sweep(SWEEPS / name).configs}
+    budget = {c.run_id() for c in load_sweep(SWEEPS / "fig9_budget100k.yaml").configs}
     runs = ResultStore(DATA / "cheetah-fig9-10").read("runs")
-    assert set(runs["run_id"]) <= set(planned) and (runs["status"] == "ok").all()
-    seeds = Counter(planned[run_id].method for run_id in runs["run_id"])
-    assert seeds == {"mbmf": 8, "mbtrpo": 9, "trpo": 10}
-    assert "27 of 30 runs so far, with 8 MB-MF, 9 MB-TRPO and 10 TRPO seeds" in " ".join(
-        (REPO / "README.md").read_text().split()
-    )
-    # The two MB-TRPO learners that settle near 2000; MB-TRPO seed 4's policy ships to show it.
-    assert _summary_column("cheetah-fig9-10", 10, capsys)["mbtrpo"] == "4540.2 ± 1564.9"
+    assert set(ten) <= set(runs["run_id"]) <= set(ten) | budget
+    assert (runs["status"] == "ok").all()
+    assert {c.learner.eval_timing for c in ten.values()} == {"after-update"}
+    seeds = Counter(ten[run_id].method for run_id in runs["run_id"] if run_id in ten)
+    assert seeds == {"mbmf": 10, "mbtrpo": 10, "trpo": 10}
+    # MB-TRPO seed 4, one of the two learners that settle near 2000, ships with its policy.
     kept = DATA / "cheetah-fig9-10" / "artifacts" / "task=halfcheetah" / "method=mbtrpo"
     assert sorted(path.name for path in kept.iterdir()) == ["35c018f0ec17ae10", "f4cbda829d5b2fa0"]
     assert main(["evaluate", str(DATA / "cheetah-fig9-10"), "f4cbda829d5b2fa0"]) == 0
     assert "return 1984.7 ± 360.6 over 5 episodes from reset seed 10004" in capsys.readouterr().out
 
 
+def test_the_ten_seed_figure_9_regenerates_the_readme_figure9(fig9_10_report: Path) -> None:
+    # README "HalfCheetah, Figure 9" and docs/findings/halfcheetah.md "Figure 9 on HalfCheetah":
+    # the claim tables, the report's numbers and the figure come from `mbtrpo report`.
+    readme = (REPO / "README.md").read_text()
+    findings = (REPO / "docs" / "findings" / "halfcheetah.md").read_text()
+    claims = pd.read_csv(fig9_10_report / "claims.csv")
+    for row in _fig9_rows(claims, "Fig. 9"):
+        assert row in readme and row in findings
+    for row in _fig9_rows(claims, "Fig. 9, stochastic evaluation", ", stochastic evaluation"):
+        assert row in findings
+    assert (claims.loc[claims["where"].str.startswith("Fig. 9"), "n"] == "10 vs 10").all()
+    report = (fig9_10_report / "report.md").read_text()
+    numbers = report.split("### Fig. 9 in numbers (halfcheetah)")[1].split("Probability of")[0]
+    table = [
+        line
+        for line in numbers.splitlines()
+        if line.startswith("| MB-") or line.startswith("| TRPO")
+    ]
+    assert len(table) == 3 and all(line in findings for line in table)
+    improvement = report.split("Probability of improvement of the final return")[1].split("Taylor")[
+        0
+    ]
+    chances = [
+        line.split(" | ")[1] for line in improvement.splitlines() if line.startswith("| MB-")
+    ]
+    assert len(chances) == 2 and all(chance in findings for chance in chances)
+    assert (fig9_10_report / "fig9.png").stat().st_size > 0
+    # Pinned, so that a change in the statistics shows here as well as in the docs.
+    asymptote = "MB-TRPO has better asymptotic performance than TRPO (halfcheetah)"
+    assert _fig9_cell(claims, "Fig. 9", asymptote) == (
+        "-360.7 [-1406.1, 684.8], undecided (> 100 seeds needed)"
+    )
+
+
 def test_the_ten_seed_figure_9_ranges_the_docs_give_are_the_stores() -> None:
-    # README and docs/findings/halfcheetah.md give ranges of the runs' last evaluations and of
-    # the evaluations at 40,960 TRPO steps; a run shipped later must not leave them stale.
+    # README and docs/findings/halfcheetah.md give ranges of the ten-seed runs' last evaluations
+    # and of their evaluations at 40,960 TRPO steps; a run shipped later must not leave them stale.
     store = ResultStore(DATA / "cheetah-fig9-10")
-    runs = store.read("runs").set_index("run_id")
+    ten = {c.run_id() for name in TEN_SEED_FIG9_FILES for c in load_sweep(SWEEPS / name).configs}
+    runs = store.read("runs").set_index("run_id").loc[sorted(ten)]  # not the budget reading's
     curves = store.read("curves").dropna(subset=["eval_return_mean"])
+    curves = curves[curves["run_id"].isin(ten)]
     curves = curves.assign(method=curves["run_id"].map(runs["method"]))
     last = curves.sort_values("learner_samples").groupby("run_id").tail(1)
     others = last[last["method"] != "mbtrpo"]["eval_return_mean"]
@@ -324,11 +400,11 @@ def test_the_shipped_zoo_preset_runs_regenerate_the_readme_comparison(capsys) ->
     }
 
 
-def test_the_shipped_fig9_runs_regenerate_the_readme_figure9(
+def test_the_three_seed_figure_9_store_regenerates_its_section(
     tmp_path_factory: pytest.TempPathFactory, capsys
 ) -> None:
-    # docs/findings/halfcheetah.md "Figure 9 on HalfCheetah": 3 seeds of each method, the figure,
-    # the claims' cells.
+    # docs/findings/halfcheetah.md "Figure 9 at 3 seeds under the earlier evaluation": 3 seeds of
+    # each method, the figure, the claims' cells (superseded by the ten agents, kept labelled).
     _assert_holds_exactly("cheetah-fig9", [f"fig9_multiseed_seed{n}.yaml" for n in range(3)])
     assert _summary_column("cheetah-fig9", 10, capsys) == {
         "mbmf": "5275.1 ± 527.2",

@@ -261,6 +261,7 @@ def test_a_killed_driver_takes_its_workers_with_it_and_resume_finishes(tmp_path:
     resumed = run_sweep_cli(str(path), "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
     assert f"{done_before} already finished, {6 - done_before} to run in" in resumed.stdout
+    assert f"6 ok, 0 failed, of 6 runs ({done_before} of them finished before" in resumed.stdout
     assert_complete(out, 6)
 
 

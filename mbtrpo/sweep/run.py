@@ -223,9 +223,11 @@ def print_closing_table(store_root: str, outcome: SweepOutcome) -> None:
     from mbtrpo.report.summary import format_summary, summary_table
 
     print(format_summary(summary_table(ResultStore(store_root))))
+    # The ok count includes the runs finished before this sweep: say how many, so that the
+    # numbers add up to the sweep's runs.
     print(
-        f"{outcome.ok} ok, {outcome.failed} failed, {outcome.skipped} were already finished "
-        f"(of {outcome.total}); results in {store_root}",
+        f"{outcome.ok} ok, {outcome.failed} failed, of {outcome.total} runs "
+        f"({outcome.skipped} of them finished before this sweep); results in {store_root}",
         file=sys.stdout,
         flush=True,
     )
