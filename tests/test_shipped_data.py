@@ -166,6 +166,14 @@ def test_a_shipped_figure_9_policy_plays_its_last_curve_point(capsys) -> None:
 
 TEN_SEED_FIG9_FILES = [f"fig9_10seeds_seeds{n}-{n + 1}.yaml" for n in range(0, 10, 2)]
 
+
+def _ten_seed_fig9_configs() -> dict:
+    """Run id -> configuration of every run of the five ten-seed Figure 9 files."""
+    return {
+        c.run_id(): c for name in TEN_SEED_FIG9_FILES for c in load_sweep(SWEEPS / name).configs
+    }
+
+
 FIG9_ROWS = [
     # (row of the Figure 9 claim tables in README.md and docs/findings/halfcheetah.md, the claim
     # of claims.csv: "MB-TRPO ... (halfcheetah)" with "{}" for the other method)
@@ -212,7 +220,7 @@ def fig9_10_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_the_ten_seed_figure_9_store_holds_ten_seeds_per_method(capsys) -> None:
     # Issue 28: seeds 0-9 of each method, every run finished under the corrected evaluation;
     # besides them only runs of the transfer-budget reading (sweeps/fig9_budget100k.yaml).
-    ten = {c.run_id(): c for name in TEN_SEED_FIG9_FILES for c in load_sweep(SWEEPS / name).configs}
+    ten = _ten_seed_fig9_configs()
     budget = {c.run_id() for c in load_sweep(SWEEPS / "fig9_budget100k.yaml").configs}
     runs = ResultStore(DATA / "cheetah-fig9-10").read("runs")
     assert set(ten) <= set(runs["run_id"]) <= set(ten) | budget
@@ -265,7 +273,7 @@ def test_the_ten_seed_figure_9_ranges_the_docs_give_are_the_stores() -> None:
     # README and docs/findings/halfcheetah.md give ranges of the ten-seed runs' last evaluations
     # and of their evaluations at 40,960 TRPO steps; a run shipped later must not leave them stale.
     store = ResultStore(DATA / "cheetah-fig9-10")
-    ten = {c.run_id() for name in TEN_SEED_FIG9_FILES for c in load_sweep(SWEEPS / name).configs}
+    ten = set(_ten_seed_fig9_configs())
     runs = store.read("runs").set_index("run_id").loc[sorted(ten)]  # not the budget reading's
     curves = store.read("curves").dropna(subset=["eval_return_mean"])
     curves = curves[curves["run_id"].isin(ten)]
