@@ -19,6 +19,9 @@ A commit that changed only documentation, data or tests leaves it usable; anothe
 kept needs the same code version (``git describe``). Anything else (a damaged file, a foreign
 one, other code) is set aside with one line, and the run starts from its beginning. A finished
 run's checkpoints are deleted: what it trained is in its artefacts.
+
+A teacher's last epoch is also shared in the store under its teacher id (:mod:`mbtrpo.teachers`),
+and a run with no checkpoint of its own starts its teacher from a shared one of its id.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import contextlib
 import io
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 import torch
@@ -36,6 +40,9 @@ from mbtrpo.core.planning_model import Precision
 from mbtrpo.errors import ResultsError
 from mbtrpo.results.schema import CHECKPOINTS
 from mbtrpo.results.storage import Location
+
+if TYPE_CHECKING:
+    from mbtrpo.teachers import SharedTeacher
 
 FORMAT = "mbtrpo-checkpoint-1"
 STAGES = ("teacher", "learner")
@@ -70,6 +77,13 @@ class RunCheckpoints:
         self.spent: tuple[float, float] = (0.0, 0.0)
         """The (wall, CPU) seconds the interrupted run had spent by its latest checkpoint that
         :meth:`load` read: a continued run's times count them."""
+        self.shared: SharedTeacher | None = None
+        """The shared teacher of the run's teacher id (:mod:`mbtrpo.teachers`), set by the run:
+        a teacher without a checkpoint of its own starts from it, and a teacher's last epoch is
+        shared there."""
+        self.teacher_shared = False
+        """Whether :meth:`stage` gave the teacher the shared teacher to start from."""
+        self._take_shared = True
 
     def _file(self, stage: str) -> Location:
         assert stage in STAGES
@@ -98,32 +112,18 @@ class RunCheckpoints:
             raise ResultsError(
                 f"checkpoint {file} is not a file; `mbtrpo check --repair` moves it aside"
             )
-        try:
-            if not file.is_file():
-                return None
-            saved = torch.load(io.BytesIO(file.read_bytes()), weights_only=True)
-        except Exception as error:  # torch's, pickle's, zipfile's: any file that is not one
-            self.notice(f"checkpoint {file} is unreadable ({type(error).__name__}); not used")
+        if not file.is_file():
             return None
-        if not isinstance(saved, dict) or saved.get("format") != FORMAT:
-            self.notice(f"checkpoint {file} is not an mbtrpo checkpoint; not used")
+        try:
+            saved = read_saved(file, FORMAT, "an mbtrpo checkpoint")
+        except UnfitFile as why:
+            self.notice(f"checkpoint {file} {why}; not used")
             return None
         if saved.get("run_id") != self.run_id:
             self.notice(f"checkpoint {file} belongs to run {saved.get('run_id')!r}; not used")
             return None
-        source = saved.get("source")
-        if source is None:  # written before the fingerprint was kept: its code version decides
-            fits = saved.get("code_version") == self.code_version
-        else:
-            fits = source == self.source
-        if not fits:
-            if source is None:
-                written = f"mbtrpo {saved.get('code_version')}, this is {self.code_version}"
-            else:  # the commit may be the same (a dirty tree): the fingerprints say what differs
-                written = (
-                    f"other code or package versions (source {str(source)[:8]}, this is "
-                    f"{self.source[:8]}; mbtrpo {saved.get('code_version')})"
-                )
+        written = other_code(saved, self.code_version, self.source)
+        if written is not None:
             self.notice(
                 f"checkpoint {file} was written by {written}; the run starts again from its "
                 "beginning"
@@ -145,8 +145,8 @@ class RunCheckpoints:
         file = self._file(stage)
 
         def save(state: State) -> None:
-            buffer = io.BytesIO()
-            torch.save(
+            write_saved(
+                file,
                 {
                     "format": FORMAT,
                     "run_id": self.run_id,
@@ -156,9 +156,7 @@ class RunCheckpoints:
                     "spent_s": list(self.clock()) if self.clock is not None else None,
                     "state": state,
                 },
-                buffer,
             )
-            file.write_bytes(buffer.getvalue())
 
         return save
 
@@ -167,12 +165,34 @@ class RunCheckpoints:
 
     def stage(self, stage: str, every: int) -> StageCheckpoints:
         """What ``stage`` resumes from (:meth:`load`) and saves to, every ``every`` epochs or
-        updates."""
-        return StageCheckpoints(self.load(stage), self.saver(stage), every)
+        updates. The teacher resumes from the :attr:`shared` teacher when it has no checkpoint
+        of its own, and its last epoch's state is shared too."""
+        resume, save = self.load(stage), self.saver(stage)
+        shared = self.shared
+        if stage != "teacher" or shared is None:
+            return StageCheckpoints(resume, save, every)
+        if resume is None and self._take_shared:
+            resume = shared.load(self.planning_precision)
+            self.teacher_shared = resume is not None
+
+        def save_and_share(state: State) -> None:
+            save(state)  # the run's own first: what it continues from if killed now
+            if len(state["epochs"]) >= shared.epochs:
+                shared.offer(state, self.planning_precision)
+
+        return StageCheckpoints(resume, save_and_share, every)
+
+    def start_over(self) -> None:
+        """Delete the checkpoints and take no shared teacher: the run starts from its
+        beginning (what it continued from could not be continued exactly)."""
+        self.delete()
+        self._take_shared = False
 
     def delete(self) -> None:
-        """Remove the run's checkpoints (its finished rows and artefacts hold what is kept)."""
+        """Remove the run's checkpoints (its finished rows and artefacts hold what is kept; a
+        shared teacher stays)."""
         self._loaded = {stage: None for stage in STAGES}
+        self.teacher_shared = False
         for stage in STAGES:
             with contextlib.suppress(OSError, pa.ArrowException):
                 self._file(stage).delete()
@@ -185,10 +205,64 @@ class RunCheckpoints:
             folder = folder.parent
 
 
-def resume_line(teacher: State | None, learner: State | None) -> str | None:
-    """Where a resumed run goes on from (``learner step 20480``), or None for a new run."""
+class UnfitFile(Exception):
+    """A saved file that is no file of the kind asked for; its message says why in a few words
+    (``is unreadable (EOFError)``, ``is not an mbtrpo checkpoint``)."""
+
+
+def read_saved(file: Location, format: str, kind: str) -> dict[str, Any]:
+    """The dict that :func:`write_saved` wrote to ``file`` with ``"format": format``, read with
+    ``weights_only=True`` (plain values only: a crafted file cannot run code); raises
+    :class:`UnfitFile` for a file that is unreadable or not ``kind`` (e.g. ``an mbtrpo
+    checkpoint``). ``file`` must be a file (the caller decides what else in its place means)."""
+    try:
+        saved = torch.load(io.BytesIO(file.read_bytes()), weights_only=True)
+    except Exception as error:  # torch's, pickle's, zipfile's: any file that is not one
+        raise UnfitFile(f"is unreadable ({type(error).__name__})") from None
+    if not isinstance(saved, dict) or saved.get("format") != format:
+        raise UnfitFile(f"is not {kind}")
+    return saved
+
+
+def other_code(saved: dict[str, Any], code_version: str, source: str) -> str | None:
+    """None when ``saved`` was written under the running ``source`` fingerprint (or, written
+    before the fingerprint was kept, by the same ``code_version``); else who wrote it, in words
+    (``mbtrpo v0, this is v1``, ``other code or package versions (...)``)."""
+    written_source = saved.get("source")
+    if written_source is None:  # written before the fingerprint was kept: its version decides
+        if saved.get("code_version") == code_version:
+            return None
+        return f"mbtrpo {saved.get('code_version')}, this is {code_version}"
+    if written_source == source:
+        return None
+    # The commit may be the same (a dirty tree): the fingerprints say what differs.
+    return (
+        f"other code or package versions (source {str(written_source)[:8]}, this is "
+        f"{source[:8]}; mbtrpo {saved.get('code_version')})"
+    )
+
+
+def write_saved(file: Location, saved: dict[str, Any]) -> None:
+    """``torch.save`` ``saved`` into ``file`` whole: locally under a temporary name, then
+    renamed; on object storage one upload (:meth:`Location.write_bytes`)."""
+    buffer = io.BytesIO()
+    torch.save(saved, buffer)
+    file.write_bytes(buffer.getvalue())
+
+
+def resume_line(
+    teacher: State | None, learner: State | None, shared: str | None = None
+) -> str | None:
+    """Where a resumed run goes on from (``learner step 20480``), or None for a new run;
+    ``shared``: the teacher id of the shared teacher its teacher starts from."""
+    taken = f"its teacher is shared in the store (teacher {shared})" if shared else None
     if learner is not None:
-        return f"continuing from its checkpoint at learner step {int(learner['num_timesteps'])}"
+        step = int(learner["num_timesteps"])
+        return f"continuing from its checkpoint at learner step {step}" + (
+            f"; {taken}" if taken else ""
+        )
+    if taken is not None:
+        return f"{taken}: no teacher epoch runs"
     if teacher is not None:
         return f"continuing from its checkpoint after teacher epoch {len(teacher['epochs'])}"
     return None

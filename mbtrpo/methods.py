@@ -16,9 +16,12 @@ train anything).
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from sb3_contrib import TRPO
 from torch import Tensor
@@ -27,8 +30,15 @@ from mbtrpo.checkpoints import RunCheckpoints, resume_line
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.method_table import PlannerKind
 from mbtrpo.core.checkpoint import StageCheckpoints
+from mbtrpo.core.dagger import run_dagger
 from mbtrpo.core.devices import resolve_device
 from mbtrpo.core.dynamics import DeltaDynamicsModel as DynamicsModel
+from mbtrpo.core.inheritance import (
+    CloneMeasure,
+    behaviour_json,
+    measure_clone,
+    teacher_behaviours,
+)
 from mbtrpo.core.learner import (
     LearnerResult,
     build_trpo,
@@ -40,6 +50,7 @@ from mbtrpo.core.learner import (
 from mbtrpo.core.planners import EffectiveActionPlanner, RandomShootingPlanner
 from mbtrpo.core.planning_model import (
     Measure,
+    PlanningModel,
     Precision,
     PrecisionChoice,
     choose_precision,
@@ -48,6 +59,7 @@ from mbtrpo.core.planning_model import (
 from mbtrpo.core.teacher import (
     TeacherResult,
     TeacherSeeds,
+    box_bounds,
     run_teacher,
 )
 from mbtrpo.core.teacher_state import EpochMetrics
@@ -55,7 +67,7 @@ from mbtrpo.core.transfer import ClonedPolicy, clone_behaviour
 from mbtrpo.progress import Progress
 from mbtrpo.results.records import CurveRow, EpisodeRow, Stage
 from mbtrpo.tasks.base import Task, make_task
-from mbtrpo.types import NextStateModel, Planner, PlannerFactory
+from mbtrpo.types import LabelSettings, NextStateModel, Planner, PlannerFactory
 
 
 @dataclass(frozen=True)
@@ -82,7 +94,10 @@ class Seeds:
     learner: int
     """sb3's TRPO seed (its networks, sampling and environments: env i is reset with it + i)."""
     evaluation: int
-    """Reset of the evaluation environment before each evaluation."""
+    """Reset of the evaluation environment before each evaluation (and the clone's drawn
+    actions when it is measured)."""
+    dagger: int
+    """DAgger: its rollouts' resets and action noise, and its labelling planner's sequences."""
 
     @staticmethod
     def of(seed: int) -> Seeds:
@@ -96,6 +111,7 @@ class Seeds:
             critic=seed + 5,
             learner=seed,
             evaluation=seed + 10_000,
+            dagger=seed + 6,
         )
 
     def teacher(self) -> TeacherSeeds:
@@ -175,14 +191,16 @@ def make_planner(
 ) -> PlannerFactory:
     """The factory of the ``kind`` planner with ``config``'s constants and ``task``'s reward."""
 
+    labels = LabelSettings(config.teacher.label_top_k, config.teacher.label_temperature)
+
     def build(model: NextStateModel, low: Tensor, high: Tensor) -> Planner:
         generator = torch.Generator(device=device).manual_seed(seed)
         if kind is PlannerKind.RANDOM_SHOOTING:
             return RandomShootingPlanner(
-                model, task.reward, low, high, config.random_shooting, generator
+                model, task.reward, low, high, config.random_shooting, generator, labels
             )
         return EffectiveActionPlanner(
-            model, task.reward, low, high, config.effective_action, generator
+            model, task.reward, low, high, config.effective_action, generator, labels=labels
         )
 
     return build
@@ -226,8 +244,9 @@ def teacher_of(
     )
 
 
-def teacher_rows(result: TeacherResult) -> MethodRows:
-    """The teacher's pretraining row, one row per epoch, one per finished episode."""
+def teacher_rows(result: TeacherResult, task: Task) -> MethodRows:
+    """The teacher's pretraining row, one row per epoch, one per finished episode (with the
+    task's behaviour measures)."""
     rows = MethodRows()
     rows.curves.append(
         CurveRow(
@@ -254,7 +273,7 @@ def teacher_rows(result: TeacherResult) -> MethodRows:
                 wall_time_s=m.wall_time_s,
             )
         )
-    for e in result.episodes:
+    for e, behaviour in zip(result.episodes, teacher_behaviours(task, result), strict=True):
         rows.episodes.append(
             EpisodeRow(
                 Stage.TEACHER,
@@ -266,6 +285,7 @@ def teacher_rows(result: TeacherResult) -> MethodRows:
                 reached_goal=e.reached_goal,
                 collisions=e.collisions,
                 truncated=e.truncated,
+                behaviour=behaviour_json(behaviour),
             )
         )
     return rows
@@ -279,20 +299,55 @@ def transfer_samples(task: Task, config: ExperimentConfig, available: int) -> in
     return min(wanted, available)
 
 
-def _warm_started_trpo(
-    task: Task, config: ExperimentConfig, teacher: TeacherResult, seeds: Seeds, rows: MethodRows
-) -> TRPO:
-    """Clone the planner's latest transitions, warm-start TRPO from the clone and (when asked)
-    pre-train its critic; the BC and critic curves go to ``rows``."""
-    learner = config.learner
+def cloned_labels(teacher: TeacherResult, labels: str) -> Tensor:
+    """The label of each of D_RL's states, [N, A]: the executed actions or the planner's
+    recorded denoised labels (``transfer.labels``)."""
+    if labels == "executed":
+        return teacher.planner_data.actions
+    if labels not in teacher.planner_labels:
+        raise ValueError(f"the teacher's planner recorded no {labels!r} labels")
+    return teacher.planner_labels[labels]
+
+
+def _labelling_planner(
+    task: Task, config: ExperimentConfig, teacher: TeacherResult, seeds: Seeds, device: torch.device
+) -> Planner:
+    """The teacher's planner over its final model (its constants, a stream of its own), for
+    DAgger's labels."""
+    kind = config.method_record.planner
+    assert kind is not None
+    precision = config.dynamics.planning_precision
+    if precision == "auto":
+        choice = planning_precision_of(config, device)
+        precision = choice.precision if choice is not None else "float32"
+    env = task.make_env()
+    low, high = box_bounds(env)
+    env.close()
+    factory = make_planner(kind, config, task, seeds.dagger, device)
+    return factory(PlanningModel(teacher.model, precision), low.to(device), high.to(device))
+
+
+def _cloned(
+    task: Task,
+    config: ExperimentConfig,
+    teacher: TeacherResult,
+    seeds: Seeds,
+    rows: MethodRows,
+    device: torch.device,
+) -> tuple[ClonedPolicy, int]:
+    """Behaviour cloning of the planner's latest transitions, then DAgger when asked; its
+    curves and the DAgger rollouts go to ``rows``. Returns the clone and the real samples spent
+    so far (DAgger's rollouts included)."""
+    learner, transfer = config.learner, config.transfer
     spent = teacher.pretrain_samples + len(teacher.planner_data)
     count = transfer_samples(task, config, len(teacher.planner_data))
     states = teacher.planner_data.states[-count:]
+    labels = cloned_labels(teacher, transfer.labels)[-count:]
     cloned: ClonedPolicy = clone_behaviour(
         states,
-        teacher.planner_data.actions[-count:],
+        labels,
         learner.net_arch,
-        config.transfer,
+        transfer,
         torch.Generator().manual_seed(seeds.cloning),
         normalise_states=learner.normalize_observations,
     )
@@ -306,9 +361,117 @@ def _warm_started_trpo(
                 bc_validation_loss=epoch.validation_loss,
             )
         )
+    if transfer.dagger_iterations == 0:
+        return cloned, spent
+    dagger = run_dagger(
+        cloned,
+        states,
+        labels,
+        _labelling_planner(task, config, teacher, seeds, device),
+        task,
+        transfer,
+        learner.net_arch,
+        learner.normalize_observations,
+        seeds.dagger,
+        device,
+        seeds.cloning,
+    )
+    episode_index = 0
+    for iteration in dagger.iterations:
+        last = iteration.cloned.history[-1] if iteration.cloned.history else None
+        for played in iteration.rollouts:
+            rows.episodes.append(
+                EpisodeRow(
+                    Stage.DAGGER,
+                    episode=episode_index,
+                    real_samples=spent + iteration.real_samples,
+                    episode_return=played.episode_return,
+                    length=played.length,
+                    epoch=iteration.iteration,
+                    behaviour=played.behaviour_json(),
+                )
+            )
+            episode_index += 1
+        returns = [played.episode_return for played in iteration.rollouts]
+        rows.curves.append(
+            CurveRow(
+                Stage.DAGGER,
+                step=iteration.iteration,
+                real_samples=spent + iteration.real_samples,
+                reward=float(np.mean(returns)),
+                bc_train_loss=last.train_loss if last else None,
+                bc_validation_loss=last.validation_loss if last else None,
+                explained_variance=iteration.cloned.explained_variance,
+                explained_variance_per_dim=json.dumps(
+                    _finite_or_none(iteration.cloned.explained_variance_per_dim)
+                ),
+            )
+        )
+    return dagger.cloned, spent + dagger.real_samples
+
+
+def _finite_or_none(values: list[float]) -> list[float | None]:
+    return [v if math.isfinite(v) else None for v in values]
+
+
+def clone_rows(measure: CloneMeasure, cloned: ClonedPolicy, spent: int, rows: MethodRows) -> None:
+    """The ``clone`` curve row (retention, explained variance) and the clone's episodes."""
+    rows.curves.append(
+        CurveRow(
+            Stage.CLONE,
+            step=0,
+            real_samples=spent,
+            eval_return_mean=measure.return_mean,
+            eval_return_std=measure.return_std,
+            eval_episodes=sum(e.protocol == "deterministic" for e in measure.episodes),
+            eval_stochastic_return_mean=measure.stochastic_return_mean,
+            eval_stochastic_return_std=measure.stochastic_return_std,
+            teacher_return_mean=measure.teacher_return_mean,
+            retention=measure.retention,
+            stochastic_retention=measure.stochastic_retention,
+            explained_variance=cloned.explained_variance,
+            explained_variance_per_dim=json.dumps(
+                _finite_or_none(cloned.explained_variance_per_dim)
+            ),
+        )
+    )
+    for index, episode in enumerate(measure.episodes):
+        rows.episodes.append(
+            EpisodeRow(
+                Stage.CLONE,
+                episode=index,
+                real_samples=spent,
+                episode_return=episode.played.episode_return,
+                length=episode.played.length,
+                protocol=episode.protocol,
+                teacher_episode=episode.teacher_episode,
+                behaviour=episode.played.behaviour_json(),
+            )
+        )
+
+
+def _warm_started_trpo(
+    task: Task,
+    config: ExperimentConfig,
+    teacher: TeacherResult,
+    seeds: Seeds,
+    rows: MethodRows,
+    device: torch.device,
+) -> tuple[TRPO, int]:
+    """Clone the planner's latest transitions (then DAgger, when asked), warm-start TRPO from
+    the clone, measure what the clone inherited and (when asked) pre-train TRPO's critic; the
+    curves go to ``rows``. Returns TRPO and the real samples spent before it."""
+    learner = config.learner
+    cloned, spent = _cloned(task, config, teacher, seeds, rows, device)
+    count = transfer_samples(task, config, len(teacher.planner_data))
+    states = teacher.planner_data.states[-count:]
     rows.trained.cloned = cloned
     model = build_trpo(task, learner, seeds.learner, config.transfer.log_std)
     warm_start(model, cloned)
+    measure = measure_clone(
+        model, task, teacher, seeds.teacher_environment, learner.eval_episodes, seeds.evaluation
+    )
+    clone_rows(measure, cloned, spent, rows)
     if learner.critic_pretraining and learner.critic_pretrain_epochs > 0:
         returns = discounted_returns(
             teacher.planner_rewards, teacher.planner_episode_ends, learner.gamma
@@ -326,7 +489,7 @@ def _warm_started_trpo(
             rows.curves.append(
                 CurveRow(Stage.CRITIC, step=critic_epoch, real_samples=spent, critic_loss=loss)
             )
-    return model
+    return model, spent
 
 
 def learner_rows(result: LearnerResult, spent: int, rows: MethodRows) -> None:
@@ -356,6 +519,22 @@ def learner_rows(result: LearnerResult, spent: int, rows: MethodRows) -> None:
                 length=episode.length,
             )
         )
+    played_index = 0
+    for index, evaluation in enumerate(result.evaluations):
+        for played in evaluation.played:
+            rows.episodes.append(
+                EpisodeRow(
+                    Stage.EVALUATION,
+                    episode=played_index,
+                    real_samples=evaluation.real_samples,
+                    episode_return=float(played["episode_return"]),
+                    length=int(played["length"]),
+                    protocol=str(played["protocol"]),
+                    evaluation=index,
+                    behaviour=played["behaviour"],
+                )
+            )
+            played_index += 1
 
 
 def run_method(
@@ -382,11 +561,17 @@ def run_method(
         teacher_checkpoints = checkpoints.stage("teacher", every.teacher_epochs)
         learner_checkpoints = checkpoints.stage("learner", every.learner_updates)
         saved_teacher = teacher_checkpoints.resume
+        # (A shared teacher is whole, and the very teacher of this run: its id is the run's.)
         if method.planner is not None and (
             saved_teacher is None or len(saved_teacher["epochs"]) < config.teacher.epochs
         ):
             learner_checkpoints.resume = None  # a learner needs its teacher's whole state
-        line = resume_line(teacher_checkpoints.resume, learner_checkpoints.resume)
+        shared = checkpoints.shared if checkpoints.teacher_shared else None
+        line = resume_line(
+            teacher_checkpoints.resume,
+            learner_checkpoints.resume,
+            shared.teacher_id if shared is not None else None,
+        )
         if line is not None and progress.on_notice is not None:
             progress.on_notice(line)
     teacher = None
@@ -400,7 +585,7 @@ def run_method(
             progress.on_pretrain_epoch,
             teacher_checkpoints,
         )
-        rows = teacher_rows(teacher)
+        rows = teacher_rows(teacher, task)
         rows.trained.model = teacher.model
     if not method.learner:
         return rows
@@ -409,8 +594,7 @@ def run_method(
         spent = 0
         model = build_trpo(task, config.learner, seeds.learner, config.learner.log_std_init)
     else:
-        spent = teacher.pretrain_samples + len(teacher.planner_data)
-        model = _warm_started_trpo(task, config, teacher, seeds, rows)
+        model, spent = _warm_started_trpo(task, config, teacher, seeds, rows, device)
     result = train(
         model,
         task,

@@ -40,6 +40,7 @@ from mbtrpo.provenance import code_version, package_versions, source_fingerprint
 from mbtrpo.results.records import Stage
 from mbtrpo.results.schema import SCHEMA_VERSION
 from mbtrpo.results.store import ResultStore
+from mbtrpo.teachers import SharedTeacher, shared_teacher_id
 
 
 @dataclass(frozen=True)
@@ -263,7 +264,8 @@ def run_experiment(
 def _checkpoints(
     config: ExperimentConfig, store: ResultStore, run_id: str, progress: Progress | None
 ) -> RunCheckpoints | None:
-    """The run's checkpoints in ``store`` (None when ``checkpoints.enabled`` is off)."""
+    """The run's checkpoints in ``store`` (None when ``checkpoints.enabled`` is off), with the
+    shared teacher of its teacher id (:mod:`mbtrpo.teachers`)."""
     if not config.checkpoints.enabled:
         return None
     from mbtrpo.tasks import BUILT_IN_TASKS
@@ -273,9 +275,21 @@ def _checkpoints(
     # A user's task computes with its own code too (its factory's module and package).
     task_files = () if config.task in BUILT_IN_TASKS else task_source_files(config.task)
     source = source_fingerprint(task_files=task_files)
-    return RunCheckpoints(
+    checkpoints = RunCheckpoints(
         store.root, config.task, config.method, run_id, code_version(), source, notice
     )
+    shared_id = shared_teacher_id(config)  # of the configuration as given: `auto` unresolved
+    if shared_id is not None:
+        checkpoints.shared = SharedTeacher(
+            store.root,
+            config.task,
+            shared_id,
+            config.teacher.epochs,
+            checkpoints.code_version,
+            source,
+            notice,
+        )
+    return checkpoints
 
 
 def _run_method(
@@ -284,14 +298,16 @@ def _run_method(
     progress: Progress | None,
     checkpoints: RunCheckpoints | None,
 ) -> MethodRows:
-    """:func:`run_method`, continued from ``checkpoints``; once more from the beginning when
-    they cannot be continued exactly (an environment that replays differently)."""
+    """:func:`run_method`, continued from ``checkpoints`` (or a shared teacher); once more from
+    the beginning when they cannot be continued exactly (an environment that replays
+    differently)."""
     try:
         return run_method(task_of(config), config, device, progress, checkpoints)
     except ResumeError as error:
-        if checkpoints is None or not checkpoints.exists():
+        if checkpoints is None or not (checkpoints.exists() or checkpoints.teacher_shared):
             raise
+        what = "its shared teacher" if checkpoints.teacher_shared else "its checkpoint"
         if progress is not None and progress.on_notice is not None:
-            progress.on_notice(f"its checkpoint cannot be continued ({error}); starting again")
-        checkpoints.delete()
+            progress.on_notice(f"{what} cannot be continued ({error}); starting again")
+        checkpoints.start_over()
         return run_method(task_of(config), config, device, progress, checkpoints)

@@ -22,6 +22,15 @@ BatchedPredicate = Callable[["Tensor", "Tensor", "Tensor"], "Tensor"]
 """``predicate(state[B, S], action[B, A], next_state[B, S]) -> Tensor[B]`` (bool)."""
 
 
+EpisodeBehaviour = Callable[["Tensor", "Tensor", "Tensor"], dict[str, float]]
+"""``behaviour(states[T, S], actions[T, A], next_states[T, S]) -> {measure: value}``.
+
+Describes how a policy behaved in ONE episode, from its ``T >= 1`` real transitions in order
+(float32 CPU tensors). Values are plain Python floats (NaN where a measure is undefined for that
+episode); keys are short snake_case names, the same keys for every episode of a task.
+"""
+
+
 class NextStateModel(Protocol):
     """Anything that predicts next states: ``predict_next(state[B, S], action[B, A]) -> [B, S]``."""
 
@@ -40,6 +49,22 @@ class Plan:
     """Predicted reward of the chosen first action."""
     replans: int
     """Re-plans it took (always 0 for random shooting)."""
+    top_k_action: Tensor | None = None
+    """Mean first action of the k best sequences considered, shape [A] (``top-k`` label; None
+    from a planner built without :class:`LabelSettings`)."""
+    weighted_action: Tensor | None = None
+    """Return-weighted mean first action of the sequences considered, shape [A] (``weighted``
+    label)."""
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    """How a planner summarises the sequences it considered into denoised labels."""
+
+    top_k: int
+    """k of the ``top-k`` label."""
+    temperature: float
+    """τ of the ``weighted`` label, in units of the returns' standard deviation."""
 
 
 class Planner(Protocol):

@@ -71,7 +71,7 @@ def write_frames(frames: Sequence[NDArray[np.uint8]], out: Path, fps: int = 20) 
 
             with imageio.get_writer(temporary, fps=fps, codec="libx264", format="FFMPEG") as video:
                 for frame in frames:
-                    video.append_data(np.asarray(frame, dtype=np.uint8))  # type: ignore[attr-defined]
+                    video.append_data(np.asarray(frame, dtype=np.uint8))  # type: ignore[attr-defined, unused-ignore]
         else:
             from PIL import Image
 

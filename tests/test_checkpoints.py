@@ -291,6 +291,13 @@ def test_check_names_checkpoints_of_a_finished_run_as_leftover(
     run_experiment(config, store)
     (problem,) = check_store(tmp_path)
     assert not problem.damage and "checkpoints of a finished run" in problem.line()
+    # --repair moves the checkpoints aside, and them alone: the run stays whole and finished.
+    from mbtrpo.results.repair import quarantine
+
+    (moved,) = quarantine(tmp_path, [problem])
+    assert moved[0] == problem.path
+    assert store.is_finished(config.task, config.method, config.run_id())
+    assert check_store(tmp_path) == []
 
 
 def test_checkpoint_settings_leave_the_run_id_alone_and_off_writes_none(

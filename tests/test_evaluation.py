@@ -56,6 +56,9 @@ def test_both_protocols_are_recorded_and_training_is_as_without_evaluation(
     # final policy, parameter for parameter.
     trained = pd.read_parquet(tmp_path / "evaluated/episodes")
     alone = pd.read_parquet(tmp_path / "unevaluated/episodes")
+    # The evaluations' own episodes are kept too (stage "evaluation"); training's are "learner".
+    assert set(trained["stage"]) == {"learner", "evaluation"} and set(alone["stage"]) == {"learner"}
+    trained = trained[trained["stage"] == "learner"]
     assert len(trained) >= 1
     np.testing.assert_array_equal(trained["episode_return"], alone["episode_return"])
     run_id = str(learner["run_id"].iloc[0])

@@ -1,7 +1,9 @@
 """The learner methods end to end: stages, honest sample counts, rows in the store."""
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -43,12 +45,29 @@ def test_learner_methods_run_end_to_end(method: str, critic: bool, tmp_path: Pat
     if method == "trpo":
         assert stages == {"learner"}
     else:
-        expected = {"pretrain", "teacher", "bc", "learner"} | ({"critic"} if critic else set())
-        assert stages == expected
+        expected = {"pretrain", "teacher", "bc", "clone", "learner"}
+        assert stages == expected | ({"critic"} if critic else set())
         bc = curves[curves["stage"] == "bc"]
         assert len(bc) == 3 and bc["bc_validation_loss"].notna().all()
+        clone = curves[curves["stage"] == "clone"].iloc[0]
+        # What the clone inherited, measured before TRPO: its episodes from the teacher's
+        # starts, the teacher's return beside them and the fit's explained variance.
+        assert clone["real_samples"] == teacher_samples
+        assert clone["eval_episodes"] == 2 and np.isfinite(clone["eval_return_mean"])
+        assert np.isfinite(clone["explained_variance"])
+        assert len(json.loads(clone["explained_variance_per_dim"])) == 2
     episodes = pd.read_parquet(out / "episodes")
     assert (episodes[episodes["stage"] == "learner"]["length"] > 0).all()
+    evaluation = episodes[episodes["stage"] == "evaluation"]
+    # Every evaluation's episodes, both protocols, with the task's behaviour measures.
+    assert len(evaluation) == 3 * 2 * 2
+    assert set(evaluation["protocol"]) == {"deterministic", "stochastic"}
+    assert {"pothole_steps", "wall_contacts", "large_pothole_side"} <= set(
+        json.loads(evaluation["behaviour"].iloc[0])
+    )
+    deterministic = evaluation[evaluation["protocol"] == "deterministic"]
+    means = deterministic.groupby("evaluation")["episode_return"].mean().to_numpy()
+    assert np.allclose(means, learner["eval_return_mean"].to_numpy())
     assert pd.read_parquet(out / "runs")["status"].tolist() == ["ok"]
 
 

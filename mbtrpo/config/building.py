@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.config.presets import expand_learner_preset
+from mbtrpo.config.presets import expand_presets
 from mbtrpo.config.sections import ConfigError
 from mbtrpo.config.strict_yaml import InputError, describe, read_yaml_mapping, yaml_value
 
@@ -70,7 +70,7 @@ def build_config(
 ) -> ExperimentConfig:
     """Defaults < ``file_values`` < ``overrides`` (dotted keys) < ``assignments`` (dotted keys).
 
-    ``learner.preset`` then fills in the learner keys that none of them set
+    ``learner.preset`` and ``transfer.preset`` then fill in the keys that none of them set
     (:mod:`mbtrpo.config.presets`)."""
     values: dict[str, Any] = json.loads(json.dumps(file_values or {}, default=str))
     for key, value in (overrides or {}).items():
@@ -78,9 +78,7 @@ def build_config(
     for key, value in assignments or []:
         _set_nested(values, key, value)
     try:
-        expand_learner_preset(
-            values
-        )  # explicit values, before validation: see mbtrpo.config.presets
+        expand_presets(values)  # explicit values, before validation: see mbtrpo.config.presets
     except ValueError as error:
         raise ConfigError(str(error)) from None
     try:

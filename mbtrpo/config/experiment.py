@@ -234,8 +234,9 @@ class ExperimentConfig(StrictModel):
         if not used["task_options"]:  # added after results were first stored
             del used["task_options"]
         for section, key, default in _HASHED_WHEN_CHANGED:
-            if used.get(section, {}).get(key) == default:
-                del used[section][key]
+            inner = used.get(section, {})
+            if key in inner and inner[key] == default:
+                del inner[key]
         canonical = json.dumps(used, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()[:16]
 
@@ -293,6 +294,14 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("learner", "n_envs", 1),
     ("learner", "cg_damping", 0.1),
     ("learner", "normalize_rewards", False),
+    ("teacher", "label_top_k", 10),
+    ("teacher", "label_temperature", 1.0),
+    ("transfer", "weight_decay", 0.0),
+    ("transfer", "labels", "executed"),
+    ("transfer", "dagger_iterations", 0),
+    ("transfer", "dagger_rollouts", 2),
+    ("transfer", "dagger_action_noise", 0.0),
+    ("transfer", "dagger_epochs", None),
     *_STORED_BEFORE,
 )
 """Settings added after results were first stored: hashed into the run id only when set away

@@ -1,4 +1,5 @@
-"""Named sets of explicit learner values (``learner.preset``), expanded before validation.
+"""Named sets of explicit learner and transfer values (``learner.preset``,
+``transfer.preset``), expanded before validation.
 
 A preset is shorthand, not a setting: ``learner: {preset: zoo-halfcheetah}`` fills in the learner
 keys below that the configuration does not set itself (a key given anywhere, in the file, by a
@@ -52,19 +53,53 @@ is 1785.476 ± 68.672 on HalfCheetah-v3; this project runs HalfCheetah-v5.
 LEARNER_PRESETS: dict[str, dict[str, Any]] = {"zoo-halfcheetah": ZOO_HALFCHEETAH}
 """Preset name -> explicit learner values."""
 
+NAGABANDI_HALFCHEETAH: dict[str, Any] = {
+    "epochs": 300,
+    "batch_size": 512,
+    "learning_rate": 1e-3,
+    "weight_decay": 1e-3,
+    "dagger_iterations": 3,
+    "dagger_rollouts": 2,
+    "log_std": -0.6931471805599453,
+}
+"""Nagabandi et al. (2017)'s MB-MF imitation on HalfCheetah, as their published ``mbmf.py``
+(anagabandi/nn_dynamics) runs it: 300 epochs of behaviour cloning (batch 512, Adam 1e-3, an L2
+penalty of 1e-3 on the weights, here Adam's ``weight_decay``), then 3 DAgger iterations of 2
+on-policy rollouts each labelled by the MPC, then TRPO from an initial std of 0.5 (log 0.5).
+Their policy is this project's 64×64 tanh MLP (``learner.net_arch``'s default). Their loss is
+the mean squared error, ours ½‖a − μ‖²: the same minimiser, a constant factor on the gradient
+that Adam's step normalises away."""
 
-def expand_learner_preset(values: dict[str, Any]) -> None:
-    """Replace ``values["learner"]["preset"]`` by the preset's values that ``values`` leaves
-    unset, in place. Raises :class:`ValueError` (one line) for an unknown or non-text name."""
-    learner = values.get("learner")
-    if not isinstance(learner, dict) or "preset" not in learner:
-        return
-    name = learner.pop("preset")
-    if not isinstance(name, str) or name not in LEARNER_PRESETS:
-        known = ", ".join(sorted(LEARNER_PRESETS))
-        raise ValueError(f"learner.preset: unknown preset {name!r}; known presets: {known}")
-    for key, value in LEARNER_PRESETS[name].items():
-        learner.setdefault(key, copy.deepcopy(value))  # a preset is never shared or changed
+NAGABANDI_POTHOLE: dict[str, Any] = dict(NAGABANDI_HALFCHEETAH)
+"""The same imitation on Pothole (its episodes are at most 400 steps: a DAgger iteration is
+two of them)."""
+
+TRANSFER_PRESETS: dict[str, dict[str, Any]] = {
+    "nagabandi-halfcheetah": NAGABANDI_HALFCHEETAH,
+    "nagabandi-pothole": NAGABANDI_POTHOLE,
+}
+"""Preset name -> explicit transfer values (``transfer.preset``)."""
+
+_PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "learner": LEARNER_PRESETS,
+    "transfer": TRANSFER_PRESETS,
+}
+
+
+def expand_presets(values: dict[str, Any]) -> None:
+    """Replace ``values[section]["preset"]`` (learner, transfer) by the preset's values that
+    ``values`` leaves unset, in place. Raises :class:`ValueError` (one line) for an unknown or
+    non-text name."""
+    for section, presets in _PRESETS.items():
+        inner = values.get(section)
+        if not isinstance(inner, dict) or "preset" not in inner:
+            continue
+        name = inner.pop("preset")
+        if not isinstance(name, str) or name not in presets:
+            known = ", ".join(sorted(presets))
+            raise ValueError(f"{section}.preset: unknown preset {name!r}; known presets: {known}")
+        for key, value in presets[name].items():
+            inner.setdefault(key, copy.deepcopy(value))  # a preset is never shared or changed
 
 
 def preset_of(learner: dict[str, Any]) -> str | None:

@@ -138,6 +138,13 @@ class TeacherConfig(StrictModel):
     """Size of D_rand; None takes the task's default (Pothole: 3000)."""
     aggregation: Bool = True
     """Fine-tune on D_rand ∪ D_RL (True) or on D_RL alone (False, the paper's ablation)."""
+    label_top_k: Int = Field(10, gt=0, le=MAX_SEQUENCES)
+    """k of the ``top-k`` label the planner records in every state it plans: the mean first
+    action of its k best sequences by predicted return (``transfer.labels``). Recorded always,
+    so that transfer variants with any label share one teacher."""
+    label_temperature: Float = Field(1.0, gt=0, le=1e6)
+    """τ of the ``weighted`` label, Σ w_i a_i with w ∝ exp((R_i − max R) / (τ · std R)) over
+    the sequences evaluated in the state (MPPI's weighting, in units of the returns' spread)."""
 
 
 class TransferConfig(StrictModel):
@@ -154,6 +161,27 @@ class TransferConfig(StrictModel):
     """Share of the cloned transitions held out to measure the validation loss."""
     log_std: Float = Field(-1.0, ge=MIN_LOG_STD, le=MAX_LOG_STD)
     """Fixed log standard deviation of the cloned Gaussian policy (per action dimension)."""
+    weight_decay: Float = Field(0.0, ge=0, le=1)
+    """L2 penalty on the clone's weights (Adam ``weight_decay``; Nagabandi et al.: 1e-3)."""
+    labels: Literal["executed", "top-k", "weighted"] = "executed"
+    """The action each cloned state is labelled with: ``executed``, the action the planner
+    executed (the paper's reading: for random shooting the first action of one random sequence,
+    mostly that sequence's noise), or a denoised label the planner recorded in the same state
+    at no extra model cost: ``top-k``, the mean first action of its ``teacher.label_top_k``
+    best sequences, or ``weighted``, the return-weighted mean first action
+    (``teacher.label_temperature``)."""
+    dagger_iterations: Int = Field(0, ge=0, le=MAX_EPOCHS)
+    """DAgger after behaviour cloning (Nagabandi et al.'s MB-MF): each iteration the clone acts
+    in the real environment for ``dagger_rollouts`` episodes, the teacher's planner labels every
+    state it visits, the pairs join the cloned ones and the clone is fitted again. Their steps
+    are real samples and count on every sample axis. 0: behaviour cloning alone."""
+    dagger_rollouts: Int = Field(2, gt=0, le=MAX_EVAL_EPISODES)
+    """Episodes the clone acts in per DAgger iteration."""
+    dagger_action_noise: Float = Field(0.0, ge=0, le=10)
+    """Std of the Gaussian noise added to the clone's mean action in DAgger's rollouts."""
+    dagger_epochs: Int | None = Field(None, ge=0, le=MAX_EPOCHS)
+    """BC epochs of each DAgger refit (a new fit on all pairs so far, from the same initial
+    weights); None: ``epochs``."""
 
 
 class LearnerConfig(StrictModel):

@@ -37,6 +37,7 @@ from torch import Tensor, nn
 
 from mbtrpo.config.sections import LearnerConfig
 from mbtrpo.core.checkpoint import EpisodeRecorder, StageCheckpoints, State
+from mbtrpo.core.inheritance import PlayedEpisode, model_policy, play_episode
 from mbtrpo.core.learner_state import learner_checkpoint, restore_learner
 from mbtrpo.core.minibatches import minibatch_epochs
 from mbtrpo.core.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
@@ -167,6 +168,9 @@ class Evaluation:
     real_samples: int = 0
     """Every real step the method had spent: those before TRPO (``train``'s
     ``samples_before``: random data and planner steps) plus ``learner_samples``."""
+    played: list[dict[str, Any]] = field(default_factory=list)
+    """Each episode as plain values (kept in checkpoints): ``protocol``, ``episode_return``,
+    ``length`` and ``behaviour`` (the task's measures as JSON text, or None)."""
 
 
 @dataclass(frozen=True)
@@ -211,10 +215,25 @@ def evaluate(
     Episode i starts from ``env.reset(seed=seed + i)``, as in ``mbtrpo evaluate``; without
     ``seed_every_episode`` (the ``in-rollout`` timing's episodes) only the first reset is
     seeded and the others continue the environment's random stream."""
+    played = evaluate_played(model, env, episodes, seed, deterministic, seed_every_episode)
+    return [episode.episode_return for episode in played]
+
+
+def evaluate_played(
+    model: BaseAlgorithm,
+    env: gym.Env[Any, Any],
+    episodes: int,
+    seed: int,
+    deterministic: bool = True,
+    seed_every_episode: bool = True,
+    task: Task | None = None,
+) -> list[PlayedEpisode]:
+    """:func:`evaluate`'s episodes with their lengths and, given ``task``, its behaviour
+    measures."""
     if deterministic:
-        return _episodes(model, env, episodes, seed, True, seed_every_episode)
+        return _episodes(model, env, episodes, seed, True, seed_every_episode, task)
     with seeded_torch(seed):
-        return _episodes(model, env, episodes, seed, False, seed_every_episode)
+        return _episodes(model, env, episodes, seed, False, seed_every_episode, task)
 
 
 def _mean_std(returns: list[float]) -> tuple[float, float]:
@@ -229,22 +248,29 @@ def _episodes(
     seed: int,
     deterministic: bool,
     seed_every_episode: bool,
-) -> list[float]:
-    returns = []
+    task: Task | None,
+) -> list[PlayedEpisode]:
+    played = []
+    policy = model_policy(model, deterministic)
     for episode in range(episodes):
         if episode == 0 or seed_every_episode:
             observation, _ = env.reset(seed=seed + episode)
         else:
             observation, _ = env.reset()
-        total, done = 0.0, False
-        while not done:
-            normalised = normalise_for(model, np.asarray(observation)[None])
-            action, _ = model.predict(normalised, deterministic=deterministic)
-            observation, reward, terminated, truncated, _ = env.step(action[0])
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return returns
+        played.append(play_episode(policy, env, observation, task))
+    return played
+
+
+def _as_plain(played: list[PlayedEpisode], protocol: str) -> list[dict[str, Any]]:
+    return [
+        {
+            "protocol": protocol,
+            "episode_return": episode.episode_return,
+            "length": episode.length,
+            "behaviour": episode.behaviour_json(),
+        }
+        for episode in played
+    ]
 
 
 class _Progress(BaseCallback):
@@ -275,6 +301,7 @@ class _Progress(BaseCallback):
         self.on_evaluation = on_evaluation
         self.config = config
         self.after_update = config.eval_timing == "after-update"
+        self.task = task
         self.eval_env = task.make_env() if config.eval_every > 0 else None
         self.eval_seed = eval_seed
         self.result = result
@@ -284,11 +311,11 @@ class _Progress(BaseCallback):
     def _evaluate(self) -> None:
         assert self.eval_env is not None
         episodes, seed = self.config.eval_episodes, self.eval_seed
-        each = self.after_update
-        mean, std = _mean_std(evaluate(self.model, self.eval_env, episodes, seed, True, each))
-        drawn_mean, drawn_std = _mean_std(
-            evaluate(self.model, self.eval_env, episodes, seed, False, each)
-        )
+        each, task = self.after_update, self.task
+        played = evaluate_played(self.model, self.eval_env, episodes, seed, True, each, task)
+        drawn = evaluate_played(self.model, self.eval_env, episodes, seed, False, each, task)
+        mean, std = _mean_std([episode.episode_return for episode in played])
+        drawn_mean, drawn_std = _mean_std([episode.episode_return for episode in drawn])
         evaluation = Evaluation(
             learner_samples=self.num_timesteps,
             return_mean=mean,
@@ -298,6 +325,7 @@ class _Progress(BaseCallback):
             stochastic_return_mean=drawn_mean,
             stochastic_return_std=drawn_std,
             real_samples=self.samples_before + self.num_timesteps,
+            played=_as_plain(played, "deterministic") + _as_plain(drawn, "stochastic"),
         )
         self.result.evaluations.append(evaluation)
         if self.on_evaluation is not None:

@@ -17,13 +17,14 @@ device of the action bounds, so that sampling happens where the model runs.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Generic, Literal, TypeVar
 
 import torch
 from torch import Tensor
 
 from mbtrpo.config.sections import EffectiveActionConfig, RandomShootingConfig
-from mbtrpo.types import BatchedReward, NextStateModel, Plan
+from mbtrpo.types import BatchedReward, LabelSettings, NextStateModel, Plan
 
 ConstantsT = TypeVar("ConstantsT", RandomShootingConfig, EffectiveActionConfig)
 
@@ -63,6 +64,27 @@ def evaluate_sequences(
     return returns, first_rewards
 
 
+@torch.inference_mode()
+def denoised_labels(
+    first_actions: Tensor, returns: Tensor, settings: LabelSettings
+) -> tuple[Tensor, Tensor]:
+    """The plan's denoised labels from the sequences a plan considered.
+
+    ``first_actions[N, A]`` and ``returns[N]`` (predicted) -> ``(top_k[A], weighted[A])``: the
+    mean first action of the ``settings.top_k`` best sequences, and Σ w_i a_i with
+    w ∝ exp((R_i − max R) / (τ · std R)) (MPPI's weighting; uniform when all returns are equal).
+    The executed action is one sequence's first action, so mostly that sequence's random draw;
+    these average the draws the model found good. Costs one top-k and one softmax over N.
+    """
+    k = min(settings.top_k, int(returns.shape[0]))
+    top_k = first_actions[returns.topk(k).indices].mean(dim=0)
+    spread = returns.std(correction=0) if returns.shape[0] > 1 else returns.new_zeros(())
+    scale = settings.temperature * spread.clamp_min(1e-12)
+    weights = torch.softmax((returns - returns.max()) / scale, dim=0)
+    weighted = weights @ first_actions
+    return top_k, weighted
+
+
 class _ShootingPlanner(Generic[ConstantsT]):
     """What both planners hold: the model, the reward, the action box, their constants and
     their random stream.
@@ -73,6 +95,8 @@ class _ShootingPlanner(Generic[ConstantsT]):
         action_low, action_high: the action box, shape [A] each, on the model's device.
         config: the planner's constants (its config section).
         generator: draws the sequences; lives on that device too.
+        labels: when given, every plan also carries its denoised labels
+            (:func:`denoised_labels` over the sequences the choice considered).
     """
 
     def __init__(
@@ -83,6 +107,7 @@ class _ShootingPlanner(Generic[ConstantsT]):
         action_high: Tensor,
         config: ConstantsT,
         generator: torch.Generator,
+        labels: LabelSettings | None = None,
     ) -> None:
         self.model = model
         self.reward = reward
@@ -90,6 +115,22 @@ class _ShootingPlanner(Generic[ConstantsT]):
         self.high = action_high
         self.config: ConstantsT = config
         self.generator = generator
+        self.labels = labels
+
+    def _plan(
+        self,
+        action: Tensor,
+        predicted_return: float,
+        first_reward: float,
+        replans: int,
+        considered: Callable[[], tuple[Tensor, Tensor]],
+    ) -> Plan:
+        """The :class:`Plan`, with its labels over ``considered()`` = (first actions [N, A],
+        returns [N]) when the planner records labels (only then is it called)."""
+        if self.labels is None:
+            return Plan(action, predicted_return, first_reward, replans)
+        top_k, weighted = denoised_labels(*considered(), self.labels)
+        return Plan(action, predicted_return, first_reward, replans, top_k, weighted)
 
 
 class RandomShootingPlanner(_ShootingPlanner[RandomShootingConfig]):
@@ -101,7 +142,13 @@ class RandomShootingPlanner(_ShootingPlanner[RandomShootingConfig]):
         )
         returns, first_rewards = evaluate_sequences(self.model, self.reward, state, sequences)
         best = int(returns.argmax())
-        return Plan(sequences[best, 0], float(returns[best]), float(first_rewards[best]), 0)
+        return self._plan(
+            sequences[best, 0],
+            float(returns[best]),
+            float(first_rewards[best]),
+            0,
+            lambda: (sequences[:, 0], returns),
+        )
 
 
 def choose_from_evaluated_pool(
@@ -182,8 +229,9 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
         config: EffectiveActionConfig,
         generator: torch.Generator,
         evaluation: Evaluation = "chunked",
+        labels: LabelSettings | None = None,
     ) -> None:
-        super().__init__(model, reward, action_low, action_high, config, generator)
+        super().__init__(model, reward, action_low, action_high, config, generator, labels)
         self.evaluation = evaluation
         self.pool_size = config.sequences_per_state()
         # Preallocated once: the pool's predicted returns and first rewards, refilled per plan.
@@ -201,7 +249,14 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
             best, replans = choose_from_evaluated_pool(
                 returns, first_rewards, initial, added, config.max_replans
             )
-            return Plan(pool[best, 0], float(returns[best]), float(first_rewards[best]), replans)
+            considered = initial + replans * added
+            return self._plan(
+                pool[best, 0],
+                float(returns[best]),
+                float(first_rewards[best]),
+                replans,
+                lambda: (pool[:considered, 0], returns[:considered]),
+            )
 
         returns, first_rewards = self._returns, self._first_rewards
         returns[:initial], first_rewards[:initial] = evaluate_sequences(
@@ -229,7 +284,16 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
                 best = candidate
                 best_return, best_first = float(returns[best]), float(first_rewards[best])
             replans += 1
-        return Plan(pool[best, 0], best_return, best_first, replans)
+        # The labels summarise the prefix the choice looked at (the same for every evaluation
+        # mode), not the extra sequences a chunk may have evaluated.
+        considered = initial + replans * added
+        return self._plan(
+            pool[best, 0],
+            best_return,
+            best_first,
+            replans,
+            lambda: (pool[:considered, 0], returns[:considered]),
+        )
 
     def _plan_fresh(self, state: Tensor, sets: Tensor) -> Plan:
         """The literal reading: set i (drawn with the others up front, so that the random
@@ -240,14 +304,32 @@ class EffectiveActionPlanner(_ShootingPlanner[EffectiveActionConfig]):
             config.initial_sequences, config.added_sequences, config.max_replans
         )
         best, best_return, best_first = -1, -float("inf"), 0.0
+        seen: list[Tensor] = []  # the returns of the sets evaluated so far, for the labels
+
+        def considered() -> tuple[Tensor, Tensor]:
+            return sets[: offsets[len(seen) - 1][1], 0], torch.cat(seen)
+
         for replans, (start, stop) in enumerate(offsets):
             returns, first_rewards = evaluate_sequences(
                 self.model, self.reward, state, sets[start:stop]
             )
+            seen.append(returns)
             index = int(returns.argmax())
             candidate_return, candidate_first = float(returns[index]), float(first_rewards[index])
             if candidate_first > 0.0:
-                return Plan(sets[start + index, 0], candidate_return, candidate_first, replans)
+                return self._plan(
+                    sets[start + index, 0],
+                    candidate_return,
+                    candidate_first,
+                    replans,
+                    considered,
+                )
             if candidate_return > best_return:
                 best, best_return, best_first = start + index, candidate_return, candidate_first
-        return Plan(sets[best, 0], best_return, best_first, config.max_replans)
+        return self._plan(
+            sets[best, 0],
+            best_return,
+            best_first,
+            config.max_replans,
+            considered,
+        )

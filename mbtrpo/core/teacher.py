@@ -61,6 +61,9 @@ class TeacherResult:
     model: DeltaDynamicsModel
     """The trained model (on the run's device)."""
     replans_per_step: list[int] = field(default_factory=list)
+    planner_labels: dict[str, torch.Tensor] = field(default_factory=dict)
+    """The planner's denoised labels of D_RL's states (``top-k``, ``weighted``), each [N, A];
+    empty when its planner records none (``transfer.labels``)."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,8 @@ class TeacherSeeds:
     """First reset of the environment the planner acts in."""
 
 
-def _box_bounds(env: gym.Env[Any, Any]) -> tuple[Tensor, Tensor]:
+def box_bounds(env: gym.Env[Any, Any]) -> tuple[Tensor, Tensor]:
+    """``env``'s action box as float32 tensors ``(low[A], high[A])``."""
     space = env.action_space
     assert isinstance(space, gym.spaces.Box)
     low = torch.as_tensor(space.low, dtype=torch.float32)
@@ -152,6 +156,9 @@ def _step_epoch(
         epoch.truncated.append(truncated and not terminated)
         epoch.replans.append(plan.replans)
         epoch.effective += plan.first_reward > 0.0
+        for name, label in (("top-k", plan.top_k_action), ("weighted", plan.weighted_action)):
+            if label is not None:
+                epoch.labels.setdefault(name, []).append(label.cpu().numpy())
         if terminated or truncated:
             observation, _ = env.reset()
         else:
@@ -194,7 +201,7 @@ def run_teacher(
             "(mbtrpo.methods.teacher_of does it)"
         )
     env = EpisodeRecorder(task.make_env())
-    action_low, action_high = _box_bounds(env)
+    action_low, action_high = box_bounds(env)
     resume = checkpoints.resume if checkpoints is not None else None
     if resume is None:
         random_data = collect_random(env, pretrain_samples, seeds.random_data)
@@ -231,6 +238,7 @@ def run_teacher(
         loop.rewards += steps.rewards
         loop.ends += steps.ended
         loop.replans_per_step += steps.replans
+        loop.add_labels(steps.label_tensors())
 
         # Measured before fine-tuning: how well the model knew what the planner ran into.
         model_error = prediction_error(model.network, epoch_data)
@@ -278,6 +286,7 @@ def run_teacher(
         planner_episode_ends=torch.tensor(loop.ends, dtype=torch.bool),
         model=model.network,
         replans_per_step=loop.replans_per_step,
+        planner_labels=loop.labels,
     )
 
 

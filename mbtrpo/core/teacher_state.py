@@ -18,6 +18,7 @@ from torch import nn
 
 from mbtrpo.core.checkpoint import (
     EpisodeRecorder,
+    ResumeError,
     State,
     generator_state,
     global_random_state,
@@ -87,9 +88,19 @@ class EpochSteps:
     replans: list[int] = field(default_factory=list)
     effective: int = 0
     """Executed actions whose predicted reward was > 0."""
+    labels: dict[str, list[np.ndarray[Any, Any]]] = field(default_factory=dict)
+    """The planner's denoised labels of each step's state, by label (``top-k``, ``weighted``;
+    empty when the planner records none)."""
 
     def transitions(self) -> Transitions:
         return Transitions.from_arrays(self.states, self.actions, self.next_states)
+
+    def label_tensors(self) -> dict[str, torch.Tensor]:
+        """The epoch's labels as float32 tensors [steps, A], by label."""
+        return {
+            name: torch.as_tensor(np.asarray(values), dtype=torch.float32)
+            for name, values in self.labels.items()
+        }
 
 
 @dataclass
@@ -150,6 +161,14 @@ class TeacherLoop:
     epochs: list[EpochMetrics] = field(default_factory=list)
     book: EpisodeBook = field(default_factory=EpisodeBook)
     replans_per_step: list[int] = field(default_factory=list)
+    labels: dict[str, torch.Tensor] = field(default_factory=dict)
+    """The planner's denoised labels of D_RL's states, by label, each [N, A]."""
+
+    def add_labels(self, labels: dict[str, torch.Tensor]) -> None:
+        """Append an epoch's labels (:meth:`EpochSteps.label_tensors`)."""
+        for name, values in labels.items():
+            before = self.labels.get(name)
+            self.labels[name] = values if before is None else torch.cat((before, values))
 
     @property
     def real_samples(self) -> int:
@@ -177,6 +196,7 @@ def teacher_checkpoint(
         "open_episode": [loop.book.index, loop.book.episode_return, loop.book.length],
         "open_collisions": loop.book.collisions,
         "replans_per_step": loop.replans_per_step,
+        "labels": dict(loop.labels),
         "network": model.state_dict(),
         "optimizer": optimizer.state_dict(),
         "training_stream": generator_state(training_stream),
@@ -195,6 +215,8 @@ def restored_loop(
     """The loop of a :func:`teacher_checkpoint`; the model's weights and statistics, its Adam
     state and its training stream are set from it (the planner's stream, the environment and
     the global streams are the caller's: they exist only once the planner does)."""
+    if "labels" not in state:  # written before the planner recorded labels
+        raise ResumeError("the checkpoint has no planner labels")
     model.load_state_dict(state["network"])
     optimizer.load_state_dict(state["optimizer"])
     set_generator_state(training_stream, state["training_stream"])
@@ -215,4 +237,5 @@ def restored_loop(
         [EpochMetrics(**m) for m in state["epochs"]],
         book,
         list(state["replans_per_step"]),
+        dict(state["labels"]),
     )

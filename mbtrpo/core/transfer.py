@@ -9,7 +9,8 @@ normalised with the statistics that the learner's observation normaliser then st
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor, nn
@@ -93,6 +94,27 @@ class ClonedPolicy:
     history: list[CloningEpoch]
     samples: int
     """Transitions cloned (training and validation together)."""
+    explained_variance: float = math.nan
+    """Share of the labels' variance the clone's mean explains on the held-out pairs,
+    1 − Σ_d Var(a_d − μ_d) / Σ_d Var(a_d) (NaN without held-out pairs): 1 is a perfect fit,
+    0 is no better than the labels' mean action."""
+    explained_variance_per_dim: list[float] = field(default_factory=list)
+    """The same per action dimension, 1 − Var(a_d − μ_d) / Var(a_d), length A."""
+
+
+def explained_variance(predictions: Tensor, targets: Tensor) -> tuple[float, list[float]]:
+    """``(overall, per dimension)`` explained variance of ``targets[N, A]`` by
+    ``predictions[N, A]`` (NaN where N < 2 or a dimension's targets do not vary)."""
+    if targets.shape[0] < 2:
+        return math.nan, [math.nan] * int(targets.shape[1])
+    residual = (targets - predictions).var(dim=0, correction=0).double()
+    total = targets.var(dim=0, correction=0).double()
+    per_dim = [
+        float(1.0 - r / t) if float(t) > 0 else math.nan
+        for r, t in zip(residual, total, strict=True)
+    ]
+    overall = float(1.0 - residual.sum() / total.sum()) if float(total.sum()) > 0 else math.nan
+    return overall, per_dim
 
 
 def half_squared_error(policy: GaussianPolicy, states: Tensor, actions: Tensor) -> float:
@@ -108,12 +130,14 @@ def clone_behaviour(
     config: TransferConfig,
     generator: torch.Generator,
     normalise_states: bool = True,
+    epochs: int | None = None,
 ) -> ClonedPolicy:
     """Fit μ_φ to the planner's (state, action) pairs: ``states[N, S]``, ``actions[N, A]``.
 
     States are normalised with their own statistics (or not at all, when the learner does not
     normalise observations). A random ``config.validation_fraction`` of the pairs is held out to
-    report the validation loss per epoch. The initial weights come from ``generator``.
+    report the validation loss per epoch and the fit's explained variance. The initial weights
+    come from ``generator``. ``epochs`` overrides ``config.epochs`` (DAgger's refits).
     """
     count = int(states.shape[0])
     if count == 0:
@@ -134,7 +158,9 @@ def clone_behaviour(
             # A seeded init, independent of the global RNG: same seed, same clone.
             bound = 1.0 / max(1, parameter.shape[-1]) ** 0.5
             parameter.copy_((torch.rand(parameter.shape, generator=generator) * 2 - 1) * bound)
-    optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
+    optimizer = torch.optim.Adam(
+        policy.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
+    )
 
     def loss_of(batch: Tensor) -> Tensor:
         chosen = train[batch]
@@ -142,14 +168,21 @@ def clone_behaviour(
         return loss
 
     history: list[CloningEpoch] = []
-    epochs = minibatch_epochs(
-        len(train), config.batch_size, config.epochs, generator, optimizer, loss_of
+    losses = minibatch_epochs(
+        len(train),
+        config.batch_size,
+        config.epochs if epochs is None else epochs,
+        generator,
+        optimizer,
+        loss_of,
     )
-    for epoch, train_loss in enumerate(epochs, start=1):
+    for epoch, train_loss in enumerate(losses, start=1):
         validation_loss = (
             half_squared_error(policy, inputs[validation], actions[validation])
             if held_out
             else float("nan")
         )
         history.append(CloningEpoch(epoch, train_loss, validation_loss))
-    return ClonedPolicy(policy, statistics, history, count)
+    with torch.inference_mode():
+        overall, per_dim = explained_variance(policy(inputs[validation]), actions[validation])
+    return ClonedPolicy(policy, statistics, history, count, overall, per_dim)

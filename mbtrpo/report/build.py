@@ -3,7 +3,8 @@
 :func:`build_report` writes into its output folder: report.md, report.html (self-contained),
 table1.md, table1.csv, claims.csv, readings.md, readings.csv (the claims under each reading of
 the paper's open choices, :mod:`mbtrpo.report.readings`), table1_readings.md and .csv (Table I
-under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), fig4–fig9 as PNG
+under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), inheritance.csv
+(what the clone inherited, :mod:`mbtrpo.report.inheritance`), fig4–fig9 as PNG
 and SVG (those with data), and the marker :data:`REPORT_MARKER` that says the folder is a report's.
 """
 
@@ -25,6 +26,7 @@ from mbtrpo.report.comparisons import (
 )
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
 from mbtrpo.report.figures import FigureResult, build_figures
+from mbtrpo.report.inheritance import inheritance, inheritance_blocks, write_inheritance
 from mbtrpo.report.learning import task_learners
 from mbtrpo.report.load import load
 from mbtrpo.report.readings import READINGS_NOTE, readings_table, shown, write_readings
@@ -56,6 +58,7 @@ REPORT_FILES = (
     "readings.csv",
     "table1_readings.md",
     "table1_readings.csv",
+    "inheritance.csv",
     *(f"fig{n}.{ext}" for n in range(4, 10) for ext in ("png", "svg")),
 )
 """Every file the report writes (removed before writing, so that none is left over)."""
@@ -238,6 +241,9 @@ def build_report(
         blocks += _figure_blocks(figure)
         if figure.key in learners:
             blocks += learner_blocks(learners[figure.key], figure.title.split(" —")[0])
+    inherited = inheritance(data)
+    write_inheritance(inherited, out_dir)
+    blocks += inheritance_blocks(inherited)
     blocks += comparison_blocks(compare_variants(data, out_dir, baseline))
     blocks += [*failures(data), *configurations(data)]
 

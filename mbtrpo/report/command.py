@@ -109,10 +109,10 @@ def run(args: argparse.Namespace, prog: str = "mbtrpo report") -> int:
 
 def check_out_of_store(out: Location, results: Location) -> None:
     """Refuse a report folder inside one of the store's own folders (its tables, artefacts,
-    checkpoints, ``_quarantine``, ``_compact``, Tune's ``_tune``): the store's check would take
-    the report's files for leftovers of its own (a folder beside them, ``STORE/report``, is
-    the user's and passes)."""
-    from mbtrpo.results.schema import ARTIFACTS, CHECKPOINTS, TABLES
+    checkpoints, shared teachers, ``_quarantine``, ``_compact``, Tune's ``_tune``): the store's
+    check would take the report's files for leftovers of its own (a folder beside them,
+    ``STORE/report``, is the user's and passes)."""
+    from mbtrpo.results.schema import ARTIFACTS, CHECKPOINTS, TABLES, TEACHERS
 
     if out.remote != results.remote:
         return
@@ -127,7 +127,7 @@ def check_out_of_store(out: Location, results: Location) -> None:
     below = out_parts[len(store_parts) :]
     if out_parts[: len(store_parts)] != store_parts or not below:
         return
-    if below[0] in (*TABLES, ARTIFACTS, CHECKPOINTS) or below[0].startswith("_"):
+    if below[0] in (*TABLES, ARTIFACTS, CHECKPOINTS, TEACHERS) or below[0].startswith("_"):
         raise ResultsError(
             f"--out {out}: inside the store's own folder {below[0]}, whose check would count "
             "the report's files as its own; give a folder outside it"

@@ -8,7 +8,12 @@ One definition for the summary table, the report's selections and the analysis s
 - a learner preset's values (TRPO from scratch, :mod:`mbtrpo.config.presets`): its name in place of
   the log std, which the preset sets;
 - ``effective_action.replanning`` (effective-action teachers): the reading of Algorithm 1;
-- ``task_options`` away from the task's defaults (a layout, a reward reading, ...).
+- ``task_options`` away from the task's defaults (a layout, a reward reading, ...);
+- the transfer's DAgger, labels and weight decay away from their defaults (methods that
+  transfer): ``DAgger 3×2`` (3 iterations of 2 rollouts), ``DAgger noise 0.1``, ``DAgger epochs
+  5``, ``labels top-k``, ``weight decay 0.001``. Behaviour cloning alone has no mark. The
+  transfer's older settings (``transfer.samples``, ``epochs``, ``log_std``) are no switch: the
+  shipped stores set them, and their runs stay the paper's variants (settings of them).
 
 A variant's label is the method's name with each switch away from its default in brackets, for
 example ``eff-planner (no aggregation)``, ``trpo (log std 0)`` or ``trpo (zoo-halfcheetah)``.
@@ -28,7 +33,12 @@ from typing import Any
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.method_table import PlannerKind
 from mbtrpo.config.presets import preset_of
-from mbtrpo.config.sections import EffectiveActionConfig, LearnerConfig, TeacherConfig
+from mbtrpo.config.sections import (
+    EffectiveActionConfig,
+    LearnerConfig,
+    TeacherConfig,
+    TransferConfig,
+)
 
 IGNORED_KEYS = ("seed", "experiment", "threads", "artifacts")
 """Configuration keys that do not make runs different settings."""
@@ -37,6 +47,7 @@ _DEFAULT_AGGREGATION = TeacherConfig().aggregation
 _DEFAULT_CRITIC_PRETRAINING = LearnerConfig().critic_pretraining
 _DEFAULT_LOG_STD = LearnerConfig().log_std_init
 _DEFAULT_REPLANNING = EffectiveActionConfig().replanning
+_DEFAULT_TRANSFER = TransferConfig()
 
 
 @dataclass(frozen=True)
@@ -52,6 +63,9 @@ class Variant:
     """The task options set away from their defaults, as words (None: all at default)."""
     learner_preset: str | None = None
     """The learner preset whose values the run's learner holds (None: none)."""
+    transfer: str | None = None
+    """The transfer's DAgger, labels and weight decay away from their defaults, as words
+    (:func:`transfer_in_words`; None: behaviour cloning as by default, or no transfer)."""
 
     @staticmethod
     def of(config: ExperimentConfig) -> Variant:
@@ -69,6 +83,7 @@ class Variant:
             else None,
             task_options=options_in_words(config.task_options) or None,
             learner_preset=preset,
+            transfer=(transfer_in_words(config.transfer) or None) if method.transfers else None,
         )
 
     @staticmethod
@@ -97,6 +112,8 @@ class Variant:
             marks.append(f"{self.replanning} re-planning")
         if self.task_options is not None:
             marks.append(self.task_options)
+        if self.transfer is not None:
+            marks.append(self.transfer)
         return marks
 
     @property
@@ -117,6 +134,23 @@ def options_in_words(options: dict[str, Any]) -> str:
             words.append(f"{key} {value}")
         else:
             words.append(f"custom {key}")
+    return ", ".join(words)
+
+
+def transfer_in_words(transfer: TransferConfig) -> str:
+    """The transfer's switches away from their defaults: ``"DAgger 3×2, labels top-k"``; DAgger's
+    rollouts, noise and epochs only where it runs; ``""`` for behaviour cloning by default."""
+    words = []
+    if transfer.dagger_iterations > 0:
+        words.append(f"DAgger {transfer.dagger_iterations}×{transfer.dagger_rollouts}")
+        if transfer.dagger_action_noise != _DEFAULT_TRANSFER.dagger_action_noise:
+            words.append(f"DAgger noise {transfer.dagger_action_noise:g}")
+        if transfer.dagger_epochs != _DEFAULT_TRANSFER.dagger_epochs:
+            words.append(f"DAgger epochs {transfer.dagger_epochs}")
+    if transfer.labels != _DEFAULT_TRANSFER.labels:
+        words.append(f"labels {transfer.labels}")
+    if transfer.weight_decay != _DEFAULT_TRANSFER.weight_decay:
+        words.append(f"weight decay {transfer.weight_decay:g}")
     return ", ".join(words)
 
 

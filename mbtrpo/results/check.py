@@ -36,6 +36,9 @@ On object storage (``s3://...``) the same checks run over the listed keys. There
 temporary files (each object is uploaded once, whole), but an artefact folder may be left half
 uploaded by a killed run: an artefact folder whose run has no ``runs`` row is a leftover there.
 ``--repair`` moves by copying each object into ``_quarantine/`` and then deleting the original.
+
+The shared teachers under ``teachers/`` are checked too (:mod:`mbtrpo.results.teacher_check`):
+their places always, their files' contents by ``mbtrpo check`` (``artifact_hashes``).
 """
 
 from __future__ import annotations
@@ -77,8 +80,10 @@ from mbtrpo.results.schema import (
     CHECKPOINTS,
     SEALED_TABLES,
     TABLES,
+    TEACHERS,
 )
 from mbtrpo.results.storage import Location, Stamp
+from mbtrpo.results.teacher_check import teacher_problems
 
 if TYPE_CHECKING:  # pandas only where a table is turned into a frame (not for `--help`)
     import pandas as pd
@@ -220,7 +225,7 @@ def check_store(
     placed: dict[str, set[tuple[str, str, str]]] = {table: set() for table in TABLES}
     # Each readable file's path below the store, stamp and own digest (for the compact's check).
     read: dict[str, tuple[Stamp | None, tuple[int, str]]] = {}
-    for name in (*TABLES, ARTIFACTS, CHECKPOINTS, QUARANTINE, COMPACT):
+    for name in (*TABLES, ARTIFACTS, CHECKPOINTS, TEACHERS, QUARANTINE, COMPACT):
         link = link_problem(root, root / name)
         if link is not None:
             problems.append(link)
@@ -314,6 +319,8 @@ def check_store(
                 for entry in folder.children()
                 if entry.name.endswith(".pt") and not entry.is_file()
             ]
+    if TEACHERS not in linked:  # the shared teachers' files are read by `mbtrpo check` only
+        problems += teacher_problems(root, read=artifact_hashes)
     return problems
 
 

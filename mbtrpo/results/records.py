@@ -27,6 +27,12 @@ class Stage(StrEnum):
     """One epoch of critic pre-training."""
     LEARNER = "learner"
     """One evaluation of the TRPO learner, or one of its training episodes."""
+    CLONE = "clone"
+    """What the clone inherited: one curve row, and its episodes from the teacher's starts."""
+    DAGGER = "dagger"
+    """One DAgger iteration (curve row) and the clone's rollouts in it (episodes)."""
+    EVALUATION = "evaluation"
+    """One episode of a learner evaluation (episodes only; the curve row is ``learner``)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +62,12 @@ class CurveRow:
     eval_stochastic_return_mean: float | None = None
     eval_stochastic_return_std: float | None = None
     wall_time_s: float | None = None
+    teacher_return_mean: float | None = None
+    retention: float | None = None
+    stochastic_retention: float | None = None
+    explained_variance: float | None = None
+    explained_variance_per_dim: str | None = None
+    """JSON list of floats, one per action dimension."""
 
     def as_row(self) -> dict[str, Any]:
         """The record as a ``{column: value}`` mapping for the store."""
@@ -78,6 +90,14 @@ class EpisodeRow:
     reached_goal: bool | None = None
     collisions: int | None = None
     truncated: bool | None = None
+    protocol: str | None = None
+    """``deterministic`` or ``stochastic`` (clone and evaluation episodes)."""
+    evaluation: int | None = None
+    """Index of the learner evaluation the episode belongs to (stage ``evaluation``)."""
+    teacher_episode: int | None = None
+    """The teacher episode whose start state the clone's episode began from."""
+    behaviour: str | None = None
+    """JSON object of the task's behaviour measures (:attr:`mbtrpo.tasks.base.Task.behaviour`)."""
 
     def as_row(self) -> dict[str, Any]:
         """The record as a ``{column: value}`` mapping for the store."""

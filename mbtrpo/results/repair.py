@@ -60,6 +60,10 @@ def quarantine(
         run_id = relative[-1].removesuffix(".parquet")
         if len(relative) != 4 or not RUN_ID.fullmatch(run_id):
             continue
+        if relative[0] not in (*TABLES, ARTIFACTS):
+            # A finished run's leftover checkpoints (or a shared teacher) are not the run's
+            # own files: the run stays whole and finished.
+            continue
         partition = "/".join(relative[1:3])
         siblings = [root / table / partition / f"{run_id}.parquet" for table in TABLES]
         siblings.append(root / ARTIFACTS / partition / run_id)

@@ -26,6 +26,7 @@ ARTIFACTS = "artifacts"
 CHECKPOINTS = "checkpoints"
 """The folder of unfinished runs' checkpoints (:mod:`mbtrpo.checkpoints`), deleted as each run
 finishes."""
+TEACHERS = "teachers"  # finished teachers shared between runs (mbtrpo.teachers), kept
 
 
 def artifacts_folder(task: str, method: str, run_id: str) -> str:
@@ -100,6 +101,13 @@ CURVES_SCHEMA = pa.schema(
         # from the policy.
         ("eval_stochastic_return_mean", pa.float64()),
         ("eval_stochastic_return_std", pa.float64()),
+        # Added later (null in earlier rows): what the clone inherited (stage "clone", one row
+        # per transfer run; explained variance also on "dagger" rows).
+        ("teacher_return_mean", pa.float64()),  # the teacher's episodes the clone starts from
+        ("retention", pa.float64()),  # clone's deterministic return / teacher_return_mean
+        ("stochastic_retention", pa.float64()),  # the same with the clone's actions drawn
+        ("explained_variance", pa.float64()),  # of the labels by the clone, held-out pairs
+        ("explained_variance_per_dim", pa.string()),  # JSON list, one per action dimension
     ]
 )
 
@@ -115,6 +123,12 @@ EPISODES_SCHEMA = pa.schema(
         ("reached_goal", pa.bool_()),
         ("collisions", pa.int64()),
         ("truncated", pa.bool_()),  # ended by the time limit
+        # Added later (null in earlier rows): episodes of the clone ("clone"), of DAgger's
+        # rollouts ("dagger", epoch = iteration) and of the learner's evaluations ("evaluation")
+        ("protocol", pa.string()),  # "deterministic" | "stochastic" (clone, evaluation)
+        ("evaluation", pa.int64()),  # index of the learner's evaluation ("evaluation")
+        ("teacher_episode", pa.int64()),  # the teacher episode whose start state it began from
+        ("behaviour", pa.string()),  # JSON object of the task's behaviour measures
     ]
 )
 

@@ -1,6 +1,8 @@
 """``mbtrpo sweep --dry-run``: what a sweep would run and its CPU time; writes nothing, starts
 no Ray. The estimate's rates come from the runs already in the store
-(:mod:`mbtrpo.sweep.estimate`)."""
+(:mod:`mbtrpo.sweep.estimate`); a run that will take its teacher from the store (one there, or
+one an earlier run of the sweep makes: :mod:`mbtrpo.sweep.teacher_order`) is priced without it
+and says so."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ from mbtrpo.sweep.estimate import estimate_seconds, rates_from, settings_key
 from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import usable_cpus
 from mbtrpo.sweep.run import run_status
+from mbtrpo.sweep.teacher_order import order_by_teacher
 
 
 def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
@@ -25,22 +28,34 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     present = sum(run_id in status for run_id in run_ids)
     pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
     rates = rates_from(runs, pretrain)
+    # The teachers the runs to do share: in the store already, or made by an earlier run.
+    order = order_by_teacher(
+        [c for c, run_id in zip(sweep.configs, run_ids, strict=True) if status.get(run_id) != "ok"],
+        store.root,
+    )
     # Runs that differ in the seed alone have the same estimate: computed once per settings.
-    estimates: dict[str, tuple[float, list[str]]] = {}
+    estimates: dict[tuple[str, bool], tuple[float, list[str]]] = {}
     total, longest, sources, rows, to_run = 0.0, 0.0, set(), [], 0
     for config, run_id in zip(sweep.configs, run_ids, strict=True):
         done = status.get(run_id) == "ok"
         seconds = 0.0
+        shared = ""
+        if run_id in order.made_by:
+            shared = f", teacher shared with {order.made_by[run_id]}"
+        elif run_id in order.in_store:
+            shared = ", teacher in the store"
         if not done:
-            key = settings_key(config)
+            key = (settings_key(config), bool(shared))
             if key not in estimates:
-                estimates[key] = estimate_seconds(config, rates, pretrain[config.task])
+                estimates[key] = estimate_seconds(
+                    config, rates, pretrain[config.task], teacher_shared=bool(shared)
+                )
             seconds, used = estimates[key]
             sources |= set(used)
             to_run += 1
         total += seconds
         longest = max(longest, seconds)
-        state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min"
+        state = "finished" if done else f"to run, ~{seconds / 60:.1f} CPU-min{shared}"
         rows.append(f"  {config.task}/{config.method}/seed{config.seed} ({run_id}): {state}")
     print(f"sweep {sweep.name}: {sweep.runs_text()}; results in {store.root}")
     if present and not resume:

@@ -20,6 +20,13 @@ A run is estimated from the store's finished runs (status ``ok``), most specific
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
 its wall time (runs written before the column), which counts the time other work on the machine
 took from it. An estimate is rough either way and says where each figure came from.
+
+A run that takes its teacher from the store (:mod:`mbtrpo.teachers`) is priced by its parts with
+the teacher at zero. Its own recorded time counts no teacher: a teacher-only run of that kind
+mostly measures no planner rate (its time is below its pretraining figure), but it does enter
+the mean of its settings (level 1), which a run of those settings that makes its teacher then
+underestimates; in a sweep the same run makes the teacher each time (the file's first that needs
+it), so this happens only when another part of the file (``--only``) ran first.
 """
 
 from __future__ import annotations
@@ -286,11 +293,18 @@ def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
 
 
 def estimate_seconds(
-    config: ExperimentConfig, rates: Rates, task_pretrain_samples: int
+    config: ExperimentConfig,
+    rates: Rates,
+    task_pretrain_samples: int,
+    teacher_shared: bool = False,
 ) -> tuple[float, list[str]]:
-    """The estimated CPU seconds of one run, and where its figures came from."""
+    """The estimated CPU seconds of one run, and where its figures came from.
+
+    ``teacher_shared``: the run takes its teacher from the store (:mod:`mbtrpo.teachers`: one
+    there already, or made by an earlier run of the sweep), so its teacher part counts zero and
+    the rest is priced by its parts (the same settings' mean time would count a teacher)."""
     alike = rates.same_settings.get(settings_key(config))
-    if alike is not None and alike.runs:
+    if alike is not None and alike.runs and not teacher_shared:
         mean = alike.seconds / alike.runs
         return mean, [
             f"{config.method} on {config.task}: the mean time of the finished runs with "
@@ -298,7 +312,9 @@ def estimate_seconds(
         ]
     seconds, sources = 0.0, []
     kind = config.method_record.planner
-    if kind is not None:
+    if kind is not None and teacher_shared:
+        sources.append(f"{kind.value} teacher on {config.task}: shared, 0 s")
+    elif kind is not None:
         rate, source = rates.planner_rate(config, kind)
         seconds += pretrain_seconds(config, task_pretrain_samples)
         seconds += planner_steps(config) * rate

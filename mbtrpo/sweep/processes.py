@@ -17,6 +17,9 @@ It keeps the guarantees of the Ray path, because they live in the result store, 
 - a driver that dies takes its workers with it (each one exits when its parent is gone), so
   ``--resume`` finds only finished runs.
 
+A run may wait for another: one whose teacher an earlier run of the sweep makes starts once that
+run has ended (:mod:`mbtrpo.sweep.teacher_order`), and takes the teacher from the store.
+
 The driver and a worker speak over one pipe each. Driver to worker: ``(index, config JSON)``,
 or ``None`` to stop. Worker to driver: ``(kind, index, payload)``, kind ``started``,
 ``report`` (a :mod:`mbtrpo.sweep.reports` dict), ``done`` (its last report) or ``error`` (the
@@ -87,11 +90,12 @@ def run_in_processes(
     max_failures: int,
     worker_env: dict[str, str],
     lines: SweepLines,
+    after: list[int | None] | None = None,
 ) -> list[GaveUp]:
     """Run ``todo`` in up to ``workers`` worker processes; returns the runs given up on.
 
     Args:
-        todo: the runs, started in this order.
+        todo: the runs, started in this order (a run that must wait, later).
         imports: modules or files that register the sweep's tasks, imported by every worker.
         out: the result store (a path or an object-storage URI) every worker writes to.
         workers: how many runs at a time.
@@ -100,8 +104,10 @@ def run_in_processes(
         worker_env: variables each worker starts with (threads, visible GPUs): in its
             environment from the start, before numpy or torch size their thread pools.
         lines: the live view, a line per trial event.
+        after: for each run, the index of the run that must have ended before it starts (the
+            run making its teacher: :mod:`mbtrpo.sweep.teacher_order`), or None.
     """
-    pool = _Pool(todo, imports, out, max_failures, worker_env, lines)
+    pool = _Pool(todo, imports, out, max_failures, worker_env, lines, after)
     try:
         pool.run(workers)
     finally:
@@ -118,8 +124,12 @@ class _Pool:
         max_failures: int,
         worker_env: dict[str, str],
         lines: SweepLines,
+        after: list[int | None] | None = None,
     ) -> None:
         self.todo = todo
+        self.after = list(after) if after is not None else [None] * len(todo)
+        self.ended: set[int] = set()
+        """Runs done or given up on: those waiting for them may start."""
         self.imports = imports
         self.out = out
         self.max_failures = max_failures
@@ -135,15 +145,32 @@ class _Pool:
 
     def run(self, slots: int) -> None:
         while self.pending or self.workers:
-            while self.pending and len(self.workers) < slots:
+            for worker in self.workers:  # idle ones that waited for a run to end
+                if worker.job is None and not worker.stopping and worker.process.is_alive():
+                    self._feed(worker)
+            while len(self.workers) < slots and (index := self._next()) is not None:
                 worker = self._start()
-                self._give(worker, self.pending.popleft())
+                self._give(worker, index)
+            if self.pending and all(worker.job is None for worker in self.workers):
+                # Every run left waits for one that is not under way (cannot happen: a run
+                # waits for one started before it): none waits any longer.
+                self.after = [None] * len(self.todo)
+                continue
             ready = set(
                 wait([w.conn for w in self.workers] + [w.process.sentinel for w in self.workers])
             )
             for worker in list(self.workers):
                 if worker.conn in ready or worker.process.sentinel in ready:
                     self._serve(worker)
+
+    def _next(self) -> int | None:
+        """Take the first pending run that waits for nothing still to end (None: none)."""
+        for index in self.pending:
+            waits_for = self.after[index]
+            if waits_for is None or waits_for in self.ended:
+                self.pending.remove(index)
+                return index
+        return None
 
     def _start(self) -> _Worker:
         ours, theirs = self.context.Pipe()
@@ -193,11 +220,17 @@ class _Pool:
         elif worker.job is None and not worker.stopping:
             # Only now, once it is known to be alive: a worker that died right after its
             # last run is not charged with a run it never received.
-            if self.pending:
-                self._give(worker, self.pending.popleft())
-            else:
-                worker.stopping = True
-                _send(worker, None)  # nothing left: it exits, and is retired then
+            self._feed(worker)
+
+    def _feed(self, worker: _Worker) -> None:
+        """Give idle ``worker`` the next run that may start; stop it when none is left (one
+        that waits for a run to end keeps it idle until then)."""
+        index = self._next()
+        if index is not None:
+            self._give(worker, index)
+        elif not self.pending:
+            worker.stopping = True
+            _send(worker, None)  # nothing left: it exits, and is retired then
 
     def _retire(self, worker: _Worker) -> None:
         worker.process.join(timeout=10)
@@ -217,6 +250,7 @@ class _Pool:
             self.lines.reported(config, payload)
         elif kind == "done":
             worker.job = None
+            self.ended.add(index)
             self.lines.completed(config, payload)
         elif kind == "error":
             worker.job = None
@@ -233,6 +267,7 @@ class _Pool:
         else:
             self.lines.gave_up(config, why)
             self.gave_up.append(GaveUp(config, f"trial failed for good: {why}"))
+            self.ended.add(index)
 
     def stop(self) -> None:
         """End every worker still running (an interrupted sweep): their runs write nothing."""

@@ -218,12 +218,11 @@ def _trial_name(trial: Any) -> str:
     return f"{config.task}/{config.method}/seed{config.seed}/{config.run_id()}"
 
 
-def _progress_callback(total: int) -> Any:
-    """A Tune callback printing one line per trial event (the live view): start, every teacher
-    epoch and learner evaluation, retry, end."""
+def _progress_callback(lines: SweepLines) -> Any:
+    """A Tune callback printing one line per trial event (the live view, ``lines``): start,
+    every teacher epoch and learner evaluation, retry, end."""
     from ray import tune
 
-    lines = SweepLines(total)
     config_of = _config_of
 
     class Lines(tune.Callback):
@@ -266,9 +265,17 @@ def one_node(where: str) -> bool:
 
 
 def fit(
-    sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str, reuse_workers: bool
+    sweep: Sweep,
+    todo: list[ExperimentConfig],
+    store: ResultStore,
+    out: str,
+    reuse_workers: bool,
+    lines: SweepLines | None = None,
+    part: str = "",
 ) -> list[tuple[ExperimentConfig, str]]:
-    """Run ``todo`` as Tune trials; returns those that failed for good, with why.
+    """Run ``todo`` as Tune trials; returns those that failed for good, with why. ``lines``:
+    the live view (one over the sweep's parts); ``part``: the suffix of this part's Tune
+    experiment name (a sweep runs as two parts: :mod:`mbtrpo.sweep.teacher_order`).
 
     ``reuse_workers``: a trial's worker process runs the next
     trial too (a local Ray: torch, gymnasium and the pipeline imported once per CPU, not once per
@@ -308,12 +315,12 @@ def fit(
             trial_name_creator=_trial_name,
         ),
         run_config=tune.RunConfig(
-            name=f"{sweep.name}-{stamp}",
+            name=f"{sweep.name}-{stamp}{part}",
             **storage,
             failure_config=tune.FailureConfig(max_failures=sweep.max_failures),
             verbose=0,
             callbacks=[
-                _progress_callback(len(todo)),
+                _progress_callback(lines if lines is not None else SweepLines(len(todo))),
                 *tune_callbacks(
                     sweep.tracking,
                     local_out,

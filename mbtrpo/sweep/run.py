@@ -39,6 +39,7 @@ from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import run_in_processes, usable_cpus
 from mbtrpo.sweep.ray_address import check_address
 from mbtrpo.sweep.reports import SweepLines
+from mbtrpo.sweep.teacher_order import TeacherOrder, order_by_teacher
 from mbtrpo.sweep.tracking import mlflow_store_problem
 
 Executor = Literal["auto", "ray", "processes"]
@@ -100,10 +101,12 @@ def run_sweep(
         raise SweepError(problem)
     todo = plan(sweep, store, resume)
     skipped = len(sweep.configs) - len(todo)
+    # Each teacher trained once: the run that makes it first, those that take it after.
+    order = order_by_teacher(todo, store.root)
     if chosen == "processes":
-        failures = _run_here(sweep, todo, store, out)
+        failures = _run_here(sweep, order, store, out)
     else:
-        failures = _run_on_ray(sweep, todo, store, out, address, shared_storage)
+        failures = _run_on_ray(sweep, order, store, out, address, shared_storage)
     for config, why in failures:
         if not store.is_finished(config.task, config.method, config.run_id()):
             from mbtrpo.pipeline import record_failure  # torch: the driver imports it only here
@@ -146,8 +149,10 @@ Failures = list[tuple[ExperimentConfig, str]]
 """Runs whose trial gave up for good, with why: recorded as ``failed`` unless finished."""
 
 
-def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, out: str) -> Failures:
-    """Run ``todo`` in worker processes on this machine, as many at a time as a local Ray would."""
+def _run_here(sweep: Sweep, order: TeacherOrder, store: ResultStore, out: str) -> Failures:
+    """Run ``order``'s runs in worker processes on this machine, as many at a time as a local
+    Ray would; a run whose teacher another run makes starts once that run has ended."""
+    todo = order.runs
     cores = usable_cpus()
     if todo and sweep.cpus_per_trial > cores:
         raise SweepError(
@@ -157,7 +162,7 @@ def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, ou
     workers = min(len(todo), max(1, int(cores // sweep.cpus_per_trial)))
     _announce(
         sweep,
-        todo,
+        order,
         f"in {workers} worker processes here (no Ray)" if todo else "(nothing to start)",
         out,
     )
@@ -170,21 +175,31 @@ def _run_here(sweep: Sweep, todo: list[ExperimentConfig], store: ResultStore, ou
     env = {"OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", threads)}
     env["CUDA_VISIBLE_DEVICES"] = ""
     gave_up = run_in_processes(
-        todo, sweep.imports, out, workers, sweep.max_failures, env, SweepLines(len(todo))
+        todo,
+        sweep.imports,
+        out,
+        workers,
+        sweep.max_failures,
+        env,
+        SweepLines(len(todo)),
+        order.after,
     )
     return [(failure.config, failure.why) for failure in gave_up]
 
 
 def _run_on_ray(
     sweep: Sweep,
-    todo: list[ExperimentConfig],
+    order: TeacherOrder,
     store: ResultStore,
     out: str,
     address: str | None,
     shared_storage: bool,
 ) -> Failures:
-    """Run ``todo`` as Ray Tune trials, on a local Ray or the cluster at ``address``."""
+    """Run ``order``'s runs as Ray Tune trials, on a local Ray or the cluster at ``address``:
+    first the runs that make their teachers (and those that need none), then the rest."""
     from mbtrpo.sweep import ray_tune
+
+    todo = order.runs
 
     # A resume with nothing left to run starts no Ray (20-40 s of start-up and shut-down here).
     where = (
@@ -195,11 +210,17 @@ def _run_on_ray(
     if todo:
         ray_tune.check_storage(out, local=where == "local" or shared_storage)
         ray_tune.check_resources(sweep.cpus_per_trial, sweep.gpus_per_trial, local=where == "local")
-    _announce(sweep, todo, f"on Ray ({where})", out)
+    _announce(sweep, order, f"on Ray ({where})", out)
     if not todo:
         return []
     store.initialise()  # before Tune writes its state under out/_tune
-    failures = ray_tune.fit(sweep, todo, store, out, reuse_workers=ray_tune.one_node(where))
+    reuse, lines = ray_tune.one_node(where), SweepLines(len(todo))
+    failures = ray_tune.fit(sweep, order.first, store, out, reuse, lines) if order.first else []
+    # Then the runs whose teachers those made, unless Tune returned with some of those neither
+    # finished nor failed (a Ctrl-C: the sweep stops there).
+    ended = set(run_status(store)) | {config.run_id() for config, _ in failures}
+    if order.then and all(config.run_id() in ended for config in order.first):
+        failures += ray_tune.fit(sweep, order.then, store, out, reuse, lines, "-shared-teachers")
     if where == "local":
         import ray
 
@@ -209,13 +230,22 @@ def _run_on_ray(
     return failures
 
 
-def _announce(sweep: Sweep, todo: list[ExperimentConfig], where: str, out: str) -> None:
-    """The sweep's first line: its runs, those finished, those to run ``where``, and ``out``."""
+def _announce(sweep: Sweep, order: TeacherOrder, where: str, out: str) -> None:
+    """The sweep's first line: its runs, those finished, those to run ``where``, and ``out``;
+    then how many of them take their teacher from another run or from the store."""
+    todo = order.runs
     print(
         f"sweep {sweep.name}: {sweep.runs_text()}, {len(sweep.configs) - len(todo)} "
         f"already finished, {len(todo)} to run {where}; results in {out}",
         flush=True,
     )
+    if order.made_by or order.in_store:
+        makers = len(set(order.made_by.values()))
+        print(
+            f"shared teachers: {len(order.made_by)} runs take the teacher that one of "
+            f"{makers} earlier runs makes, {len(order.in_store)} one in the store",
+            flush=True,
+        )
 
 
 def print_closing_table(store_root: str, outcome: SweepOutcome) -> None:

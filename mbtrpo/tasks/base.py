@@ -10,6 +10,7 @@ planners or the teacher changes.
 
 from __future__ import annotations
 
+import numbers
 import re
 import sys
 from collections.abc import Callable, Mapping
@@ -22,10 +23,10 @@ from pydantic import BaseModel, ValidationError
 
 from mbtrpo.config.strict_yaml import describe
 from mbtrpo.errors import error_line
-from mbtrpo.types import BatchedPredicate, BatchedReward
+from mbtrpo.types import BatchedPredicate, BatchedReward, EpisodeBehaviour
 
 if TYPE_CHECKING:  # torch only where a task is built: validating a config needs none of it
-    pass
+    from torch import Tensor
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,10 @@ class Task:
     """Default size of the random data set D_rand that pretrains the dynamics model."""
     transfer_samples: int = 10_000
     """Default number of planner transitions cloned into the learner's initial policy."""
+    behaviour: EpisodeBehaviour | None = None
+    """How a policy behaved in one real episode, as named numbers (see
+    :data:`~mbtrpo.types.EpisodeBehaviour`; called through :func:`episode_behaviour`); None if
+    the task describes none."""
 
     def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """Create the environment, checking that its action space is a ``Box``."""
@@ -59,6 +64,65 @@ class Task:
                 f"{self.env_id} has {type(env.action_space).__name__}"
             )
         return env
+
+
+def episode_behaviour(
+    task: Task, states: Tensor, actions: Tensor, next_states: Tensor
+) -> dict[str, float] | None:
+    """The task's behaviour measures of one episode: ``{measure: float}``, or None when the task
+    has no :attr:`Task.behaviour` hook or the episode has no transition.
+
+    ``states[T, S]``, ``actions[T, A]``, ``next_states[T, S]``: the episode's T real transitions
+    in order. Every value is converted to a Python float (a hook may return ints, numpy or 0-d
+    tensor numbers). Raises :class:`ValueError`, in one line naming the task, when the three
+    lengths differ or the hook returns anything but a mapping of ``str`` to numbers.
+    """
+    if task.behaviour is None:
+        return None
+    lengths = {len(states), len(actions), len(next_states)}
+    if len(lengths) != 1:
+        raise ValueError(
+            f"task {task.name!r}: an episode's states, actions and next_states differ in length "
+            f"({len(states)}, {len(actions)}, {len(next_states)})"
+        )
+    if len(states) == 0:
+        return None
+    measures = task.behaviour(states, actions, next_states)
+    if not isinstance(measures, Mapping):
+        raise ValueError(
+            f"task {task.name!r}: its behaviour hook returned a {type(measures).__name__}, "
+            "not a mapping of measure names to numbers"
+        )
+    converted: dict[str, float] = {}
+    for key, value in measures.items():
+        converted[_measure_name(task, key)] = _measure_value(task, key, value)
+    return converted
+
+
+def _measure_name(task: Task, key: object) -> str:
+    if not isinstance(key, str):
+        raise ValueError(
+            f"task {task.name!r}: its behaviour hook returned the measure name {key!r:.40} of "
+            f"type {type(key).__name__}, not a str"
+        )
+    return key
+
+
+def _measure_value(task: Task, key: str, value: object) -> float:
+    # numbers.Real takes Python and numpy numbers; a one-element tensor or array converts
+    # through float() too. A str is refused although float("1.5") would take it: a hook that
+    # returns text has a bug, not a measurement.
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if not isinstance(value, (str, bytes)) and hasattr(value, "__float__"):
+        try:
+            return float(value)
+        except (TypeError, ValueError, RuntimeError):  # torch says RuntimeError for [n > 1]
+            pass
+    raise ValueError(
+        f"task {task.name!r}: its behaviour hook's measure {key!r} is a "
+        f"{type(value).__name__} ({value!r:.40}), not a number"
+    )
 
 
 TaskFactory = Callable[..., Task]

@@ -9,10 +9,16 @@ Dynamics and reward are HalfCheetah-v5's own; the batched reward then is exactly
     r = next_state[:, 17] − 0.1 · ‖action‖²
 
 and agrees with the environment's to float32 precision (``tests/test_halfcheetah.py``).
+
+The observation is HalfCheetah-v5's ``qpos[1:]`` then ``qvel`` (the x position left out), so
+entry 0 is the torso's height ``rootz`` and entry 1 its pitch ``rooty``.
+:func:`halfcheetah_behaviour` describes an episode by its forward speed and pitch
+(``tests/test_behaviour.py`` checks the indices against the simulator's ``qpos``).
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -29,6 +35,8 @@ ENV_ID = HALFCHEETAH_ENV_ID
 CONTROL_COST_WEIGHT = 0.1
 FORWARD_REWARD_WEIGHT = 1.0
 VELOCITY_INDEX = 17
+PITCH_INDEX = 1
+"""Observation entry of the torso's pitch ``rooty`` (rad, 0 upright): ``qpos[2]`` of the model."""
 
 Obs = NDArray[np.float64]
 
@@ -79,6 +87,27 @@ def halfcheetah_reward(state: Tensor, action: Tensor, next_state: Tensor) -> Ten
     return reward
 
 
+def halfcheetah_behaviour(states: Tensor, actions: Tensor, next_states: Tensor) -> dict[str, float]:
+    """How the cheetah moved in one episode, from its T transitions ([T, 18], [T, 6], [T, 18]).
+
+    - ``forward_speed``: mean of ``next_states[:, 17]``, the step's x velocity (m/s; the
+      episode's distance over its duration);
+    - ``pitch``: mean of ``next_states[:, 1]``, the torso's angle ``rooty`` (rad; 0 upright,
+      its sign MuJoCo's rotation about the y axis). The hinge is unbounded, so a cheetah that
+      rolls over adds 2π per full turn;
+    - ``flipped_fraction``: share of the steps with the torso more than π/2 from upright, the
+      angle taken modulo 2π (so that a full roll that lands upright counts as upright again).
+    """
+    pitch = next_states[:, PITCH_INDEX].double()
+    # Wrapped into [-π, π): ``%`` takes the sign of the divisor, so this holds for negative angles.
+    wrapped = (pitch + math.pi) % (2 * math.pi) - math.pi
+    return {
+        "forward_speed": next_states[:, VELOCITY_INDEX].double().mean().item(),
+        "pitch": pitch.mean().item(),
+        "flipped_fraction": (wrapped.abs() > math.pi / 2).double().mean().item(),
+    }
+
+
 def halfcheetah_task() -> Task:
     """The paper's HalfCheetah task: 50,000 random samples pretrain the model, 100,000 planner
     samples are transferred."""
@@ -88,4 +117,5 @@ def halfcheetah_task() -> Task:
         reward=halfcheetah_reward,
         pretrain_samples=50_000,
         transfer_samples=100_000,
+        behaviour=halfcheetah_behaviour,
     )

@@ -2,10 +2,15 @@
 
 These functions restate :class:`~mbtrpo.tasks.pothole_env.PotholeEnv`'s reward on batches of
 (possibly predicted) transitions; ``tests/test_pothole.py`` checks that both agree.
+:meth:`PotholeRules.behaviour` describes one real episode (its collisions, and on which side it
+passed the largest pothole).
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -63,6 +68,51 @@ class PotholeRules:
         distance: Tensor = torch.linalg.vector_norm(next_state - goal, dim=-1)
         return distance <= self.layout.goal_radius
 
+    def behaviour(self, states: Tensor, actions: Tensor, next_states: Tensor) -> dict[str, float]:
+        """How one episode went, from its T transitions in order ([T, 2] each, position units).
+
+        - ``pothole_steps``: steps whose next position lies inside a pothole (:meth:`pothole`);
+        - ``wall_contacts``: steps that touched the wall (:meth:`wall_contact`);
+        - ``large_pothole_side``: on which side the path passed the largest pothole (the first
+          of the layout's largest radius). With ``u`` the unit vector from the start to the
+          goal and ``c`` that pothole's centre, take the first step ``t`` whose next position
+          ``p = next_states[t]`` has come as far along the start→goal line as the centre,
+          ``(p − start)·u >= (c − start)·u``. The value is +1.0 when ``p`` lies to the left of
+          the line through ``c`` along ``u`` (``u × (p − c) > 0``: for the default layout,
+          above the diagonal, y > x), −1.0 to the right (below, y < x), 0.0 when ``p`` is
+          inside that pothole (the path went through it) or exactly on that line, and NaN
+          when no step gets that far (or the layout has no pothole, or its goal is its start).
+        """
+        return {
+            "pothole_steps": float(self.pothole(states, actions, next_states).sum().item()),
+            "wall_contacts": float(self.wall_contact(states, actions, next_states).sum().item()),
+            "large_pothole_side": self._large_pothole_side(next_states),
+        }
+
+    def _large_pothole_side(self, next_states: Tensor) -> float:
+        """``large_pothole_side`` of :meth:`behaviour` for the positions ``next_states[T, 2]``."""
+        holes = self.layout.pothole_array().astype(np.float64)
+        if len(holes) == 0:
+            return math.nan
+        # In float64, so that a position near the line gets its side from its coordinates
+        # rather than from rounding in the cross product.
+        x, y, radius = holes[int(np.argmax(holes[:, 2]))]  # argmax: the first of equal radii
+        start = np.asarray(self.layout.start, dtype=np.float64)
+        direction = np.asarray(self.layout.goal, dtype=np.float64) - start
+        length = float(np.linalg.norm(direction))
+        if length == 0.0:  # a layout made in code may put the goal on the start: no line
+            return math.nan
+        direction /= length
+        centre = np.array([x, y])
+        positions = next_states.detach().cpu().double().numpy()
+        passed = np.flatnonzero((positions - start) @ direction >= (centre - start) @ direction)
+        if len(passed) == 0:
+            return math.nan
+        offset = positions[passed[0]] - centre
+        if offset @ offset < radius**2:  # strictly inside, as :meth:`pothole` counts it
+            return 0.0
+        return float(np.sign(direction[0] * offset[1] - direction[1] * offset[0]))
+
     def reward(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """Progress toward the goal, minus the step cost, minus 100 per wall contact and per
         pothole entry."""
@@ -97,4 +147,5 @@ def pothole_task(options: PotholeOptions | PotholeLayout | None = None) -> Task:
         goal=rules.goal,
         pretrain_samples=3000,
         transfer_samples=10_000,
+        behaviour=rules.behaviour,
     )
