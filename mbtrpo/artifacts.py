@@ -60,11 +60,13 @@ from mbtrpo.core.planning_model import PlanningModel, Precision
 from mbtrpo.core.policy_files import NORMALISER_FILE, POLICY_FILE, load_policy, save_policy
 from mbtrpo.core.transfer import ClonedPolicy, GaussianPolicy, ObservationStatistics
 from mbtrpo.errors import error_line
-from mbtrpo.methods import Seeds, TrainedObjects, make_planner, planning_precision_of, task_of
+from mbtrpo.method_rows import TrainedObjects
+from mbtrpo.methods import make_planner, planning_precision_of, task_of
 from mbtrpo.results.artifact_verify import refuse_links, verify_files
 from mbtrpo.results.schema import artifacts_folder, file_digest
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError, ResultStore
+from mbtrpo.seeds import Seeds
 from mbtrpo.tasks import Task
 from mbtrpo.types import Planner
 

@@ -293,7 +293,7 @@ def _load_for_replay(args: argparse.Namespace) -> LoadedRun:
 def _replay_seed(args: argparse.Namespace, run: LoadedRun) -> int:
     """``--seed``, or the run's evaluation seed: the reset of its learner's recorded
     evaluations' first episode (10,000 + the run's seed)."""
-    from mbtrpo.methods import Seeds
+    from mbtrpo.seeds import Seeds
 
     return int(args.seed) if args.seed is not None else Seeds.of(run.config.seed).evaluation
 

@@ -27,8 +27,8 @@ from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.config.sections import ConfigError
 from mbtrpo.core.checkpoint import ResumeError
 from mbtrpo.core.devices import device_label
+from mbtrpo.method_rows import MethodRows
 from mbtrpo.methods import (
-    MethodRows,
     device_of,
     planning_precision_of,
     run_method,

@@ -17,7 +17,7 @@ import yaml
 import mbtrpo.pipeline
 from mbtrpo.cli import main
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.methods import MethodRows
+from mbtrpo.method_rows import MethodRows
 from mbtrpo.results.store import ResultStore
 from mbtrpo.sweep.files import load_sweep
 from mbtrpo.sweep.tracking import mlflow_store_problem

@@ -53,12 +53,17 @@ def test_registered_task_runs_end_to_end(tmp_path: Path) -> None:
     assert summary.status == "ok", summary.error
     curves = store.read("curves")
     assert set(curves["task"]) == {"pendulum"}
-    assert set(curves["stage"]) == {"pretrain", "teacher", "bc", "learner"}
+    # A user task without a behaviour hook: the clone is measured all the same.
+    assert set(curves["stage"]) == {"pretrain", "teacher", "bc", "clone", "learner"}
     assert curves.loc[curves["stage"] == "teacher", "collisions"].tolist() == [0, 0]
     learner = curves[curves["stage"] == "learner"]
     assert learner["eval_return_mean"].lt(0).all()  # Pendulum's rewards are all negative
     episodes = store.read("episodes")
-    assert set(episodes["stage"]) == {"learner"}  # 96 teacher steps end no 200-step episode
+    # 96 teacher steps end no 200-step episode; the clone's and the evaluations' episodes
+    # carry no behaviour (the task has no hook) and no goal.
+    assert set(episodes["stage"]) == {"learner", "clone", "evaluation"}
+    played = episodes[episodes["stage"].isin(["clone", "evaluation"])]
+    assert played["behaviour"].isna().all() and played["reached_goal"].isna().all()
 
 
 def test_a_user_task_gets_curves_and_a_comparison_table_from_the_report(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import mbtrpo.pipeline
 from mbtrpo.cli import main
 from mbtrpo.config.experiment import ExperimentConfig
-from mbtrpo.methods import MethodRows
+from mbtrpo.method_rows import MethodRows
 
 
 def _keys() -> list[str]:

@@ -132,6 +132,7 @@ def test_a_clone_is_measured_from_the_teachers_start_states(tmp_path: Path) -> N
     assert len(teacher) >= 1
     assert sorted(set(cloned["teacher_episode"])) == teacher["episode"].tolist()[-2:]
     assert len(cloned) == 2 * min(2, len(teacher))
+    assert cloned["reached_goal"].notna().all()  # Pothole has a goal: each episode says
     chosen = teacher[teacher["episode"].isin(cloned["teacher_episode"])]
     assert clone["teacher_return_mean"] == pytest.approx(chosen["episode_return"].mean())
     deterministic = cloned[cloned["protocol"] == "deterministic"]
@@ -150,7 +151,7 @@ def test_a_clone_is_measured_from_the_teachers_start_states(tmp_path: Path) -> N
 
 def test_measuring_the_clone_leaves_the_learner_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     """The learner's rows are those of a run whose clone is not measured."""
-    import mbtrpo.methods as methods
+    import mbtrpo.transfer_stage as transfer_stage
     from mbtrpo.core.inheritance import CloneMeasure
 
     config = tiny_config(method="mbtrpo")
@@ -166,7 +167,7 @@ def test_measuring_the_clone_leaves_the_learner_alone(monkeypatch: pytest.Monkey
     measured = learner_rows()
     nan = float("nan")
     monkeypatch.setattr(
-        methods, "measure_clone", lambda *args: CloneMeasure(nan, nan, nan, nan, nan, [])
+        transfer_stage, "measure_clone", lambda *args: CloneMeasure(nan, nan, nan, nan, nan, [])
     )
     assert learner_rows() == measured
 
@@ -234,3 +235,38 @@ def test_the_nagabandi_preset_writes_out_their_imitation() -> None:
     assert written.run_id() == fewer.run_id()
     with pytest.raises(ConfigError, match=r"transfer\.preset: unknown preset 'nagabandi'"):
         build_config({"method": "mbmf", "transfer": {"preset": "nagabandi"}})
+
+
+def test_a_behaviour_filter_clones_the_matching_teacher_episodes_only() -> None:
+    from mbtrpo.core.inheritance import teacher_behaviours
+    from mbtrpo.transfer_stage import cloned_pairs
+
+    teacher, config = _teacher("mbtrpo")
+    task = task_of(config)
+    behaviours = teacher_behaviours(task, teacher)
+    side = behaviours[0]["large_pothole_side"]
+    assert side == side  # a finished episode that passed the largest pothole
+    wanted = {"large_pothole_side": side}
+    filtered = config.model_copy(
+        update={"transfer": config.transfer.model_copy(update={"behaviour_filter": wanted})}
+    )
+    states, labels = cloned_pairs(task, filtered, teacher)
+    matching = [
+        record
+        for record, behaviour in zip(teacher.episodes, behaviours, strict=True)
+        if behaviour["large_pothole_side"] == side
+    ]
+    assert len(states) == len(labels) == sum(record.length for record in matching)
+    first = matching[0]
+    start = first.real_samples - teacher.pretrain_samples - first.length
+    assert torch.equal(states[0], teacher.planner_data.states[start])
+    assert filtered.run_id() != config.run_id()
+    nowhere = config.model_copy(
+        update={
+            "transfer": config.transfer.model_copy(
+                update={"behaviour_filter": {"large_pothole_side": 7.0}}
+            )
+        }
+    )
+    with pytest.raises(ValueError, match="no finished teacher episode"):
+        cloned_pairs(task, nowhere, teacher)

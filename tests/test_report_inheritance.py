@@ -20,8 +20,8 @@ from mbtrpo.report.inheritance import (
     SECTION,
     _behaviours,
     inheritance,
-    inheritance_blocks,
 )
+from mbtrpo.report.inheritance_tables import inheritance_blocks
 from mbtrpo.report.load import load
 from mbtrpo.report.summary import summary_table
 from mbtrpo.report.variants import Variant

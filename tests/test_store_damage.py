@@ -427,7 +427,7 @@ def test_a_run_killed_before_its_first_table_file_leaves_a_store_that_opens(
 def test_the_marker_is_written_before_any_artefact(tmp_path: Path, monkeypatch) -> None:
     from mbtrpo import artifacts
     from mbtrpo.config.experiment import ExperimentConfig
-    from mbtrpo.methods import TrainedObjects
+    from mbtrpo.method_rows import TrainedObjects
 
     seen = []
 
@@ -488,7 +488,7 @@ def test_artefacts_that_cannot_be_written_are_one_line_and_leave_no_folder(
     from mbtrpo.artifacts import write_artifacts
     from mbtrpo.config.experiment import ExperimentConfig
     from mbtrpo.core.dynamics import DeltaDynamicsModel
-    from mbtrpo.methods import TrainedObjects
+    from mbtrpo.method_rows import TrainedObjects
 
     def full(*args: object, **kwargs: object) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")

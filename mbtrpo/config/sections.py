@@ -46,7 +46,7 @@ MIN_LOG_STD, MAX_LOG_STD = -20.0, 2.0
 """Log standard deviations of the Gaussian policies (σ from 2e-9 to 7.4)."""
 SEED_LIMIT = 2**31
 """Seeds stay below 2³¹: sb3 seeds numpy's legacy generator (below 2³²) with the seed plus an
-environment index, and the named streams add offsets (:class:`mbtrpo.methods.Seeds`)."""
+environment index, and the named streams add offsets (:class:`mbtrpo.seeds.Seeds`)."""
 
 
 class DynamicsConfig(StrictModel):
@@ -179,6 +179,11 @@ class TransferConfig(StrictModel):
     """Episodes the clone acts in per DAgger iteration."""
     dagger_action_noise: Float = Field(0.0, ge=0, le=10)
     """Std of the Gaussian noise added to the clone's mean action in DAgger's rollouts."""
+    behaviour_filter: dict[str, Float] | None = None
+    """Clone only the transitions of the teacher's finished episodes whose behaviour measures
+    (the task's hook, :attr:`mbtrpo.tasks.base.Task.behaviour`) equal these values, among the
+    ``samples`` most recent: e.g. ``{large_pothole_side: 1}``, the Pothole episodes that pass
+    the largest pothole on the left (the mode-averaging experiment). None: every transition."""
     dagger_epochs: Int | None = Field(None, ge=0, le=MAX_EPOCHS)
     """BC epochs of each DAgger refit (a new fit on all pairs so far, from the same initial
     weights); None: ``epochs``."""

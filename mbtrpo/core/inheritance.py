@@ -45,6 +45,8 @@ class PlayedEpisode:
     """:func:`~mbtrpo.tasks.base.episode_behaviour` of its transitions (None: no hook)."""
     states: np.ndarray[Any, Any]
     """The states the policy acted in, [length, S] (DAgger labels them)."""
+    reached_goal: bool | None = None
+    """Whether its last step reached the goal (the task's goal predicate; None: no goal)."""
 
     def behaviour_json(self) -> str | None:
         """The behaviour as the ``behaviour`` column holds it."""
@@ -75,15 +77,14 @@ def play_episode(
         total += float(reward)
         done = terminated or truncated
         observation = next_observation
-    behaviour = None
+    behaviour, reached_goal = None, None
     if task is not None:
-        behaviour = episode_behaviour(
-            task,
-            torch.as_tensor(np.asarray(states)),
-            torch.as_tensor(np.asarray(actions)),
-            torch.as_tensor(np.asarray(next_states)),
-        )
-    return PlayedEpisode(total, len(states), behaviour, np.asarray(states))
+        tensors = [torch.as_tensor(np.asarray(x)) for x in (states, actions, next_states)]
+        behaviour = episode_behaviour(task, *tensors)
+        if task.goal is not None:  # the task's own predicate, on the episode's last step
+            with torch.inference_mode():
+                reached_goal = bool(task.goal(*(t[-1:] for t in tensors))[0])
+    return PlayedEpisode(total, len(states), behaviour, np.asarray(states), reached_goal)
 
 
 def model_policy(model: BaseAlgorithm, deterministic: bool) -> Policy:

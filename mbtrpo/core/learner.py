@@ -268,6 +268,7 @@ def _as_plain(played: list[PlayedEpisode], protocol: str) -> list[dict[str, Any]
             "episode_return": episode.episode_return,
             "length": episode.length,
             "behaviour": episode.behaviour_json(),
+            "reached_goal": episode.reached_goal,
         }
         for episode in played
     ]

@@ -68,7 +68,7 @@ class TeacherResult:
 
 @dataclass(frozen=True)
 class TeacherSeeds:
-    """The teacher's random streams (named by :class:`mbtrpo.methods.Seeds`)."""
+    """The teacher's random streams (named by :class:`mbtrpo.seeds.Seeds`)."""
 
     random_data: int
     """D_rand: the random policy's actions and its environment's first reset."""

@@ -26,7 +26,8 @@ from mbtrpo.report.comparisons import (
 )
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
 from mbtrpo.report.figures import FigureResult, build_figures
-from mbtrpo.report.inheritance import inheritance, inheritance_blocks, write_inheritance
+from mbtrpo.report.inheritance import inheritance, write_inheritance
+from mbtrpo.report.inheritance_tables import inheritance_blocks
 from mbtrpo.report.learning import task_learners
 from mbtrpo.report.load import load
 from mbtrpo.report.readings import READINGS_NOTE, readings_table, shown, write_readings
