@@ -8,8 +8,18 @@ Objectives: ``teacher_goals`` (goals reached so far), ``teacher_reward`` (mean s
 epoch so far), reported after every teacher epoch; ``eval_return`` (latest evaluation return)
 and ``eval_return_mean`` (mean of the evaluations so far: rewards learning fast), reported after
 every learner evaluation. The scheduler (ASHA or median stopping) stops poor trials on those
-reports. The Optuna study lives in ``OUT/optuna.journal`` (``optuna.storages.JournalStorage``:
-open it with ``optuna-dashboard OUT/optuna.journal``); a search started again with ``--resume``
+reports. What the clone inherited (``clone_retention``, ``clone_return``,
+``clone_explained_variance``, ``jumpstart``), and any objective of a trial of several seeds
+(``seeds:``), is reported once, at the trial's end: each seed's run one after another, each
+value read back from the store, the objective their mean (:mod:`mbtrpo.sweep.tune_metrics`).
+
+Every trial writes to the one result store in ``OUT``, so runs of one teacher share it
+(:mod:`mbtrpo.teachers`); when the searched settings leave the teacher unchanged (a search over
+the transfer and the learner), each seed's teacher is made once, before the search
+(:mod:`mbtrpo.sweep.tune_teachers`).
+
+The Optuna study lives in ``OUT/optuna.journal`` (``optuna.storages.JournalStorage``: open it
+with ``optuna-dashboard OUT/optuna.journal``); a search started again with ``--resume``
 continues it. At the end ``OUT/best_config.yaml`` (ready for ``mbtrpo run --config``) and
 ``OUT/trials.parquet`` (every trial: parameters, objective, state) are written. Finished trials
 also write their runs to the result store in ``OUT``. ``OUT`` may be an object-storage URI
@@ -21,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,15 +47,15 @@ from mbtrpo.results.check import verify_store
 from mbtrpo.results.storage import Location
 from mbtrpo.results.store import ResultsError, ResultStore, write_table
 from mbtrpo.sweep.errors import SweepError
-from mbtrpo.sweep.files import (
-    resolve_imports,
-)
+from mbtrpo.sweep.files import resolve_imports
 from mbtrpo.sweep.ray_address import check_address
 from mbtrpo.sweep.ray_tune import check_resources, check_storage, connect
 from mbtrpo.sweep.tracking import mlflow_store_problem, tune_callbacks
 from mbtrpo.sweep.trial import run_trial
 from mbtrpo.sweep.tune_file import TEACHER_METRICS, TuneSpec, load_tune_file, tune_config
 from mbtrpo.sweep.tune_journal import MirrorJournal, fetch_journal, journal_backend, mirror_journal
+from mbtrpo.sweep.tune_metrics import SEEDS_FINITE, run_objective, seed_column, seed_mean
+from mbtrpo.sweep.tune_teachers import make_teachers
 
 if TYPE_CHECKING:
     from mbtrpo.core.learner import Evaluation
@@ -57,12 +68,12 @@ def _tune_trial(params: dict[str, Any], spec_json: str, out: str, imports: list[
 
     spec = TuneSpec.model_validate_json(spec_json)
     metric = spec.objective.metric
+    if spec.reports_once:
+        _trial_of_seeds(params, spec, out, imports)
+        return
 
     def config_of() -> ExperimentConfig:
-        try:
-            return tune_config(spec, params)
-        except ConfigError as error:
-            raise ValueError(f"sampled constants rejected: {error}") from None
+        return _sampled(spec, params)
 
     state: dict[str, float] = {
         "goals": 0.0,
@@ -113,10 +124,50 @@ FINISHED = "run_finished"
 """The key of a trial's last report, true once its run's rows are written."""
 
 
+def _sampled(spec: TuneSpec, params: dict[str, Any], seed: int | None = None) -> ExperimentConfig:
+    """The trial's experiment at ``seed`` (default: the first of its seeds)."""
+    try:
+        return tune_config(spec, params, seed)
+    except ConfigError as error:
+        raise ValueError(f"sampled constants rejected: {error}") from None
+
+
+def _trial_of_seeds(params: dict[str, Any], spec: TuneSpec, out: str, imports: list[str]) -> None:
+    """A trial that reports once: one run per seed of ``spec``, one after another, then one
+    report: the mean of their values (read from the store) over the seeds where it is finite,
+    that count, and each seed's value."""
+    from ray import tune
+
+    store = ResultStore.open(out)
+    values: dict[int, float] = {}
+    goals = real_samples = 0
+    for seed in spec.run_seeds:
+        summary = run_trial(imports, partial(_sampled, spec, params, seed), out, Progress())
+        if summary.status != "ok":
+            raise RuntimeError(f"run failed (seed {seed}): {summary.error}")
+        values[seed] = run_objective(store, _sampled(spec, params, seed), spec.objective.metric)
+        goals += summary.goals
+        real_samples += summary.real_samples
+    mean = seed_mean(values)
+    tune.report(
+        {
+            "objective": mean.value,
+            FINISHED: True,
+            SEEDS_FINITE: mean.finite,
+            **{seed_column(seed): value for seed, value in mean.per_seed.items()},
+            "goals": goals,
+            "real_samples": real_samples,
+        }
+    )
+
+
 def pruning_search(base: type[Any]) -> type[Any]:
     """Ray's ``OptunaSearch`` telling Optuna that a trial a scheduler stopped (ASHA, the median
     rule) was **pruned**: Ray's own tells Optuna it completed with its partial objective, which
-    Optuna's samplers then learn from as if final. ``base`` is the class (imported late: Ray)."""
+    Optuna's samplers then learn from as if final. A trial that ran to its end with a NaN
+    objective (every seed's value NaN: :mod:`mbtrpo.sweep.tune_metrics`) is told **failed**, as
+    Optuna's own ``optimize`` records it: Ray's tells it complete, which Optuna refuses, and the
+    trial would stay running in the study for good. ``base`` is the class (imported late: Ray)."""
     import optuna
 
     class PruningOptunaSearch(base):  # type: ignore[misc]
@@ -124,10 +175,13 @@ def pruning_search(base: type[Any]) -> type[Any]:
             self, trial_id: str, result: dict[str, Any] | None = None, error: bool = False
         ) -> None:
             stopped = result is not None and not error and not result.get(FINISHED, False)
-            if not stopped or trial_id in self._completed_trials:
+            objective = (result or {}).get("objective")
+            nan = isinstance(objective, float) and math.isnan(objective)
+            if trial_id in self._completed_trials or not (stopped or (nan and not error)):
                 super().on_trial_complete(trial_id, result, error)
                 return
-            self._ot_study.tell(self._ot_trials[trial_id], state=optuna.trial.TrialState.PRUNED)
+            state = optuna.trial.TrialState.PRUNED if stopped else optuna.trial.TrialState.FAIL
+            self._ot_study.tell(self._ot_trials[trial_id], state=state)
             self._completed_trials.add(trial_id)
 
     return PruningOptunaSearch
@@ -174,6 +228,8 @@ def run_tune(
     check_storage(str(root), local=where == "local" or shared_storage)
     check_resources(spec.cpus_per_trial, spec.gpus_per_trial, local=where == "local")
     store.initialise()
+    imports = resolve_imports(spec.imports, Path(path).parent)
+    make_teachers(spec, store, imports, where)
     storage = optuna.storages.JournalStorage(journal_backend(root))
     searcher = ConcurrencyLimiter(
         pruning_search(OptunaSearch)(
@@ -213,7 +269,7 @@ def run_tune(
             _tune_trial,
             spec_json=spec.model_dump_json(),
             out=str(root),
-            imports=resolve_imports(spec.imports, Path(path).parent),
+            imports=imports,
         ),
         {"cpu": spec.cpus_per_trial, "gpu": spec.gpus_per_trial},
     )
@@ -270,11 +326,13 @@ def _state(result: Any) -> str:
 
 def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     frame = grid.get_dataframe()
+    per_seed = [seed_column(seed) for seed in spec.run_seeds] if spec.reports_once else []
     keep = [
         c
         for c in frame.columns
         if c.startswith("config/")
         or c in ("trial_id", "objective", "training_iteration", "time_total_s", "done")
+        or c in (SEEDS_FINITE, *per_seed)
     ]
     trials = frame[keep].rename(columns=lambda c: c.removeprefix("config/"))
     if "objective" not in trials:  # no trial reported (each failed before its first epoch)
@@ -282,6 +340,7 @@ def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     trials["state"] = [_state(grid[i]) for i in range(len(grid))]
     trials = trials.astype({c: "string" for c in trials.columns if trials[c].dtype == object})
     write_table(pa.Table.from_pandas(trials, preserve_index=False), root / "trials.parquet")
+    _say_seeds_left_out(spec, trials)
     finite = trials[pd.to_numeric(trials["objective"], errors="coerce").notna()]
     if (finite["state"] == "TERMINATED").any():  # a stopped trial's objective is partial
         finite = finite[finite["state"] == "TERMINATED"]
@@ -291,9 +350,43 @@ def _write_outcome(root: Location, spec: TuneSpec, grid: Any) -> None:
     best = {key: best_row[key] for key in spec.search_space}
     best = {k: (v.item() if hasattr(v, "item") else v) for k, v in best.items()}
     config = tune_config(spec, best)
+    seeds = spec.run_seeds
+    over = (
+        f", the mean over seeds {', '.join(map(str, seeds))}; the configuration of seed "
+        f"{seeds[0]} (--set seed=N for another)"
+        if len(seeds) > 1
+        else ""
+    )
     text = (
         f"# Best of search {spec.name}: objective {spec.objective.metric} = "
-        f"{best_row['objective']} ({spec.objective.mode})\n"
+        f"{best_row['objective']} ({spec.objective.mode}){over}\n"
         + yaml.safe_dump(json.loads(config.canonical_json()), sort_keys=True)
     )
     (root / "best_config.yaml").write_bytes(text.encode())  # whole: renamed into place, or one PUT
+
+
+def _say_seeds_left_out(spec: TuneSpec, trials: pd.DataFrame) -> None:
+    """One line when some trial's objective is a mean over fewer than its seeds (a seed's value
+    was NaN: :mod:`mbtrpo.sweep.tune_metrics`)."""
+    seeds = spec.run_seeds
+    if len(seeds) < 2 or SEEDS_FINITE not in trials:
+        return
+    counts = pd.to_numeric(trials[SEEDS_FINITE], errors="coerce")
+    short = trials[counts.notna() & (counts < len(seeds))]
+    if short.empty:
+        return
+    nan_seeds = sorted(
+        {
+            seed
+            for seed in seeds
+            if seed_column(seed) in short
+            and pd.to_numeric(short[seed_column(seed)], errors="coerce").isna().any()
+        }
+    )
+    print(
+        f"tune {spec.name}: {len(short)} of {len(trials)} trials' objectives are means over "
+        f"fewer than their {len(seeds)} seeds ({spec.objective.metric} NaN for seed"
+        f"{'' if len(nan_seeds) == 1 else 's'} {', '.join(map(str, nan_seeds))}); "
+        f"trials.parquet's {SEEDS_FINITE} counts them",
+        flush=True,
+    )

@@ -13,17 +13,23 @@ The format (``mbtrpo tune FILE``, :mod:`mbtrpo.sweep.tune`)::
     budget: {trials: 12, max_concurrent: 2}
     scheduler: {type: asha, grace_period: 2, reduction_factor: 2}
 
+``seed: N`` runs each trial at seed N (default 0); ``seeds: [0, 1, 2]`` runs each trial once per
+seed, one run after another, and its objective is the mean over them
+(:mod:`mbtrpo.sweep.tune_metrics`). ``seed`` also seeds Optuna's sampler, with or without
+``seeds``.
+
 :func:`load_tune_file` refuses, in one line, a file whose search could sample a value the
 configuration refuses, that searches a setting the method never reads (every trial the same
-run), or whose objective the method cannot report.
+run), whose objective the method cannot report, or whose scheduler would have nothing to stop
+trials on (an objective reported once per trial).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from mbtrpo.config.building import build_from_base
 from mbtrpo.config.experiment import ExperimentConfig
@@ -40,7 +46,14 @@ from mbtrpo.sweep.files import (
 )
 
 TEACHER_METRICS = ("teacher_goals", "teacher_reward")
+"""Reported after every teacher epoch (of a single-seed trial)."""
 LEARNER_METRICS = ("eval_return", "eval_return_mean")
+"""Reported after every learner evaluation (of a single-seed trial)."""
+CLONE_METRICS = ("clone_retention", "clone_return", "clone_explained_variance", "jumpstart")
+"""What the clone inherited, measured once per transfer run before TRPO's first update (curves
+stage ``clone``: ``retention``, ``eval_return_mean``, ``explained_variance``; ``jumpstart``: the
+learner's step-0 evaluation, stage ``learner`` step 0 ``eval_return_mean``); reported once, at
+the trial's end, from the result store."""
 
 
 class Distribution(StrictModel):
@@ -108,7 +121,16 @@ class Distribution(StrictModel):
 
 
 class Objective(StrictModel):
-    metric: Literal["teacher_goals", "teacher_reward", "eval_return", "eval_return_mean"]
+    metric: Literal[
+        "teacher_goals",
+        "teacher_reward",
+        "eval_return",
+        "eval_return_mean",
+        "clone_retention",
+        "clone_return",
+        "clone_explained_variance",
+        "jumpstart",
+    ]
     mode: Literal["max", "min"] = "max"
 
 
@@ -123,29 +145,61 @@ class Scheduler(StrictModel):
     reduction_factor: Int = Field(2, gt=1)
 
 
+MAX_SEEDS = 100
+"""The most seeds a trial runs (``seeds``): each is a whole run."""
+
+
 class TuneSpec(TrialsSpec):
     """The contents of one tune file: the base experiment, its search space and budget."""
 
     task: str = "pothole"
     method: MethodName
     seed: Int = Field(0, ge=0, lt=SEED_LIMIT)
+    """The seed of every trial's run (without ``seeds``) and of Optuna's sampler."""
+    seeds: list[Annotated[Int, Field(ge=0, lt=SEED_LIMIT)]] | None = Field(
+        None, min_length=1, max_length=MAX_SEEDS
+    )
+    """The seeds of every trial's runs, one run each, in this order; the trial's objective is
+    their mean. None: ``seed`` alone."""
     search_space: dict[str, Distribution] = Field(min_length=1)
     objective: Objective
     budget: Budget
     scheduler: Scheduler = Scheduler()
+
+    @field_validator("seeds")
+    @classmethod
+    def _each_seed_once(cls, seeds: list[int] | None) -> list[int] | None:
+        for i, seed in enumerate(seeds or []):
+            if seed in (seeds or [])[:i]:
+                raise ValueError(f"seed {seed} repeats: a trial runs each seed once")
+        return seeds
+
+    @property
+    def run_seeds(self) -> list[int]:
+        """The seeds a trial runs, in order: ``seeds``, else ``[seed]``."""
+        return list(self.seeds) if self.seeds is not None else [self.seed]
+
+    @property
+    def reports_once(self) -> bool:
+        """Whether a trial reports its objective once, at its end, read from the store (a clone
+        metric, or several seeds), rather than after every teacher epoch or evaluation."""
+        return self.objective.metric in CLONE_METRICS or len(self.run_seeds) > 1
 
 
 _SPEC_FIELDS = ("experiment", "task", "method", "seed")
 """What a tune file sets at its top (:func:`tune_config`), never searched."""
 
 
-def tune_config(spec: TuneSpec, values: dict[str, Any]) -> ExperimentConfig:
-    """The experiment of ``spec`` with the searched ``values`` (dotted keys) set."""
+def tune_config(
+    spec: TuneSpec, values: dict[str, Any], seed: int | None = None
+) -> ExperimentConfig:
+    """The experiment of ``spec`` with the searched ``values`` (dotted keys) set, at ``seed``
+    (default: the first of the trial's seeds, :attr:`TuneSpec.run_seeds`)."""
     overrides = {
         "experiment": spec.name,
         "task": spec.task,
         "method": spec.method,
-        "seed": spec.seed,
+        "seed": spec.run_seeds[0] if seed is None else seed,
     }
     return build_from_base(spec.base, overrides, list(values.items()))
 
@@ -160,6 +214,7 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
     for key, distribution in spec.search_space.items():
         if key in _SPEC_FIELDS:
             field = "name" if key == "experiment" else key  # the file's name is the experiment
+            field = "seeds" if key == "seed" and spec.seeds is not None else field
             raise SweepFileError(
                 f"tune file {shown}: search_space.{key}: the tune file's {field} sets it; a "
                 "search samples the settings of one experiment"
@@ -209,21 +264,37 @@ def load_tune_file(path: str | Path) -> tuple[TuneSpec, dict[str, Any]]:
             raise SweepFileError(
                 f"tune file {shown}: search_space: every range at its {end} end: {error}"
             ) from None
-    learner_metric = spec.objective.metric in LEARNER_METRICS
-    if learner_metric and not config.method_record.learner:
+    metric = spec.objective.metric
+    if metric in CLONE_METRICS and not config.method_record.transfers:
         raise SweepFileError(
-            f"tune file {shown}: objective.metric {spec.objective.metric} needs a learner method"
+            f"tune file {shown}: objective.metric {metric} needs a method that transfers "
+            "(mbmf, mbtrpo)"
         )
-    reports = config.teacher.epochs if not learner_metric else config.learner.max_evaluations()
+    learner_metric = metric in LEARNER_METRICS
+    if learner_metric and not config.method_record.learner:
+        raise SweepFileError(f"tune file {shown}: objective.metric {metric} needs a learner method")
+    if metric in TEACHER_METRICS:
+        reports, switch = config.teacher.epochs, "teacher.epochs 0"
+    elif metric in LEARNER_METRICS or metric == "jumpstart":
+        reports, switch = config.learner.max_evaluations(), "learner.eval_every 0"
+    else:  # the clone is measured in every transfer run
+        reports, switch = 1, ""
     if reports == 0:
-        switch = "learner.eval_every 0" if learner_metric else "teacher.epochs 0"
+        raise SweepFileError(f"tune file {shown}: objective.metric {metric}: {switch} reports none")
+    if spec.reports_once and spec.scheduler.type != "none":
+        why = (
+            f"{len(spec.run_seeds)} seeds"
+            if len(spec.run_seeds) > 1
+            else f"objective.metric {metric}"
+        )
         raise SweepFileError(
-            f"tune file {shown}: objective.metric {spec.objective.metric}: {switch} reports none"
+            f"tune file {shown}: scheduler.type {spec.scheduler.type}: a trial of {why} reports "
+            "once, at its end, so no scheduler can stop it early; use scheduler: {type: none}"
         )
     # ASHA's rungs lie within the reports a trial makes (plus Tune's last one); Ray asserts it.
     if spec.scheduler.type == "asha" and spec.scheduler.grace_period > reports + 1:
         raise SweepFileError(
             f"tune file {shown}: scheduler.grace_period {spec.scheduler.grace_period}: longer "
-            f"than a trial, which reports {spec.objective.metric} {reports} times"
+            f"than a trial, which reports {metric} {reports} times"
         )
     return spec, space
