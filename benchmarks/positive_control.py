@@ -25,7 +25,9 @@ import torch
 from mbtrpo.artifacts import load_run
 from mbtrpo.config.sections import TransferConfig
 from mbtrpo.core.positive_control import clone_expert
+from mbtrpo.errors import error_line
 from mbtrpo.provenance import cpu_description
+from mbtrpo.results.storage import ResultsError
 
 
 def main() -> None:
@@ -37,8 +39,16 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    for name in ("samples", "episodes"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be at least 1")
+    if args.epochs < 0:
+        parser.error("--epochs must be at least 0")
     torch.set_num_threads(1)
-    run = load_run(args.store, args.run_id)
+    try:
+        run = load_run(args.store, args.run_id)
+    except (ResultsError, KeyError, ValueError, OSError) as error:
+        parser.error(f"run {args.run_id} of {args.store}: {error_line(error)}")
     if run.policy is None:
         parser.error(f"run {args.run_id} ({run.config.method}) has no TRPO policy")
     transfer = run.config.transfer.model_copy(update={"epochs": args.epochs})

@@ -184,7 +184,12 @@ class RunCheckpoints:
 
     def start_over(self) -> None:
         """Delete the checkpoints and take no shared teacher: the run starts from its
-        beginning (what it continued from could not be continued exactly)."""
+        beginning (what it continued from could not be continued exactly). A shared teacher it
+        had taken is removed too, so that the teacher this run makes replaces it: otherwise
+        every later run of its id would fail to continue it and make the teacher again."""
+        if self.teacher_shared and self.shared is not None:
+            with contextlib.suppress(OSError, pa.ArrowException):
+                self.shared.file.delete()
         self.delete()
         self._take_shared = False
 

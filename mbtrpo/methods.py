@@ -194,6 +194,12 @@ def run_method(
     progress = progress or Progress()
     method = config.method_record
     seeds = Seeds.of(config.seed)
+    if method.transfers and config.transfer.behaviour_filter and task.behaviour is None:
+        # Before the teacher: the filter could match no episode of a task that measures none.
+        raise ValueError(
+            f"transfer.behaviour_filter: task {task.name!r} measures no behaviour (its Task "
+            "has no behaviour hook)"
+        )
     teacher_checkpoints = learner_checkpoints = None
     if checkpoints is not None:
         every = config.checkpoints

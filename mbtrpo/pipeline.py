@@ -72,8 +72,11 @@ class RunResult:
 
 
 def steps_to_goal(episodes: pd.DataFrame) -> np.ndarray[Any, np.dtype[np.float64]]:
-    """Lengths of the goal-reaching episodes of an ``episodes`` frame (Table I's sample)."""
-    return episodes.loc[episodes["reached_goal"].astype(bool), "length"].to_numpy(float)
+    """Lengths of the teacher's goal-reaching episodes in an ``episodes`` frame (Table I's
+    sample; the clone's, DAgger's and the evaluations' episodes say whether they reached the
+    goal too, but they are not the teacher's)."""
+    teacher = episodes[episodes["stage"].astype(str) == Stage.TEACHER]
+    return teacher.loc[teacher["reached_goal"].fillna(False).astype(bool), "length"].to_numpy(float)
 
 
 def run_result(store: ResultStore, config: ExperimentConfig, run_id: str) -> RunResult:

@@ -270,3 +270,18 @@ def test_a_behaviour_filter_clones_the_matching_teacher_episodes_only() -> None:
     )
     with pytest.raises(ValueError, match="no finished teacher episode"):
         cloned_pairs(task, nowhere, teacher)
+
+
+def test_only_the_teachers_episodes_count_goals() -> None:
+    """The clone's and the evaluations' episodes say whether they reached the goal, but Table
+    I's goals and steps to goal are the planner's."""
+    from mbtrpo.pipeline import steps_to_goal
+
+    episodes = pd.DataFrame(
+        {
+            "stage": ["teacher", "teacher", "clone", "evaluation", "learner"],
+            "reached_goal": [True, False, True, True, None],
+            "length": [120, 400, 90, 95, 400],
+        }
+    )
+    assert steps_to_goal(episodes).tolist() == [120.0]

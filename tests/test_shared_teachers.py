@@ -506,3 +506,30 @@ def test_on_ray_the_later_runs_start_only_once_every_maker_has_ended(
     interrupted["now"] = False  # the makers ended (failed: the later runs make their own)
     assert len(_run_on_ray(sweep, order, store, str(store.root), None, False)) == 4
     assert parts == [(makers, ""), ([c.run_id() for c in order.then], "-shared-teachers")]
+
+
+def test_a_shared_teacher_that_cannot_be_continued_is_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run whose shared teacher does not replay makes its own, and its teacher replaces the
+    shared one: the next run of that teacher id takes it again instead of failing once more."""
+    import mbtrpo.core.teacher as teacher_module
+    from mbtrpo.core.checkpoint import ResumeError
+
+    first = _config(method="mbtrpo")
+    _run(first, tmp_path)
+    file = teacher_file(Location.of(tmp_path), "pothole", shared_teacher_id(first) or "")
+    before = file.path.stat().st_mtime_ns
+    real_replay = teacher_module.replay
+
+    def refuses(*args: Any) -> Any:
+        raise ResumeError("the environment replays differently")
+
+    monkeypatch.setattr(teacher_module, "replay", refuses)
+    second = _config(method="mbtrpo", **OTHER_TRANSFER)
+    made = _run(second, tmp_path)
+    assert made.epochs == first.teacher.epochs  # it made its own teacher
+    assert file.path.stat().st_mtime_ns != before  # and shared it in place of the other
+    monkeypatch.setattr(teacher_module, "replay", real_replay)
+    third = _run(_config(method="mbtrpo", **{"transfer.samples": 50}), tmp_path)
+    assert third.epochs == 0  # the replaced teacher is taken

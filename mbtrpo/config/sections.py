@@ -179,7 +179,7 @@ class TransferConfig(StrictModel):
     """Episodes the clone acts in per DAgger iteration."""
     dagger_action_noise: Float = Field(0.0, ge=0, le=10)
     """Std of the Gaussian noise added to the clone's mean action in DAgger's rollouts."""
-    behaviour_filter: dict[str, Float] | None = None
+    behaviour_filter: dict[str, Float] | None = Field(None, min_length=1)
     """Clone only the transitions of the teacher's finished episodes whose behaviour measures
     (the task's hook, :attr:`mbtrpo.tasks.base.Task.behaviour`) equal these values, among the
     ``samples`` most recent: e.g. ``{large_pothole_side: 1}``, the Pothole episodes that pass

@@ -149,7 +149,9 @@ def retention(clone_return: float, teacher_return: float) -> float:
     return clone_return / teacher_return
 
 
-def _mean_std(values: list[float]) -> tuple[float, float]:
+def mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and sample standard deviation of returns (std NaN for one value; both NaN for
+    none)."""
     if not values:
         return math.nan, math.nan
     std = float(np.std(values, ddof=1)) if len(values) > 1 else math.nan
@@ -204,8 +206,8 @@ def measure_clone(
         protocol: [e.played.episode_return for e in played if e.protocol == protocol]
         for protocol in ("deterministic", "stochastic")
     }
-    mean, std = _mean_std(by_protocol["deterministic"])
-    drawn_mean, drawn_std = _mean_std(by_protocol["stochastic"])
+    mean, std = mean_std(by_protocol["deterministic"])
+    drawn_mean, drawn_std = mean_std(by_protocol["stochastic"])
     return CloneMeasure(teacher_mean, mean, std, drawn_mean, drawn_std, played)
 
 

@@ -37,7 +37,7 @@ from torch import Tensor, nn
 
 from mbtrpo.config.sections import LearnerConfig
 from mbtrpo.core.checkpoint import EpisodeRecorder, StageCheckpoints, State
-from mbtrpo.core.inheritance import PlayedEpisode, model_policy, play_episode
+from mbtrpo.core.inheritance import PlayedEpisode, mean_std, model_policy, play_episode
 from mbtrpo.core.learner_state import learner_checkpoint, restore_learner
 from mbtrpo.core.minibatches import minibatch_epochs
 from mbtrpo.core.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
@@ -236,11 +236,6 @@ def evaluate_played(
         return _episodes(model, env, episodes, seed, False, seed_every_episode, task)
 
 
-def _mean_std(returns: list[float]) -> tuple[float, float]:
-    """Mean and sample std (NaN for one episode) of returns."""
-    return float(np.mean(returns)), float(np.std(returns, ddof=1)) if len(returns) > 1 else math.nan
-
-
 def _episodes(
     model: BaseAlgorithm,
     env: gym.Env[Any, Any],
@@ -315,8 +310,8 @@ class _Progress(BaseCallback):
         each, task = self.after_update, self.task
         played = evaluate_played(self.model, self.eval_env, episodes, seed, True, each, task)
         drawn = evaluate_played(self.model, self.eval_env, episodes, seed, False, each, task)
-        mean, std = _mean_std([episode.episode_return for episode in played])
-        drawn_mean, drawn_std = _mean_std([episode.episode_return for episode in drawn])
+        mean, std = mean_std([episode.episode_return for episode in played])
+        drawn_mean, drawn_std = mean_std([episode.episode_return for episode in drawn])
         evaluation = Evaluation(
             learner_samples=self.num_timesteps,
             return_mean=mean,

@@ -95,7 +95,11 @@ def summary_table(
         config = ExperimentConfig.from_stored(str(group["config"].iloc[0]))
         counts_goals, counts_collisions = task_measures(config.task, config.task_options)
         run_curves = curves[curves["run_id"].isin(ids)]
-        run_episodes = episodes[episodes["run_id"].isin(ids)]
+        # Only a teacher's episodes count goals (the clone's and the evaluations' say whether
+        # they reached it too, but they are not the planner's).
+        run_episodes = episodes[
+            episodes["run_id"].isin(ids) & (episodes["stage"].astype(str) == Stage.TEACHER)
+        ]
         goals_per_run = (
             run_episodes.groupby("run_id", observed=True)["reached_goal"]
             .sum()
@@ -103,7 +107,6 @@ def summary_table(
             .to_numpy(float)
         )
         to_goal = run_episodes.loc[run_episodes["reached_goal"].astype(bool), "length"]
-        # Learner episodes leave reached_goal empty: only a teacher's episodes count goals.
         counts_goals = counts_goals and bool(run_episodes["reached_goal"].notna().any())
         collisions = run_curves.groupby("run_id", observed=True)["collisions"].mean()
         # Each run's last evaluation (its learner's final policy, mean action).
