@@ -18,11 +18,10 @@ from mbtrpo import __version__
 from mbtrpo.report.claim import Claim, claims_table, judged, margins_used
 from mbtrpo.report.claims import aggregation_claims, learner_claims, planner_claims, table1_claims
 from mbtrpo.report.comparisons import (
-    COMPARISONS_NOTE,
-    TaskComparison,
     check_baseline,
     check_thresholds,
     compare_variants,
+    comparison_blocks,
 )
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
 from mbtrpo.report.figures import FigureResult, build_figures
@@ -117,20 +116,6 @@ def verdict_method(claims: list[Claim]) -> str:
 CHECKLIST_SHOWN = ["claim (paper)", "where", "measured effect", "effect [95% CI]", "n", "verdict"]
 CHECKLIST_SHOWN += ["why"]
 """The checklist's columns in report.md and .html (claims.csv has all)."""
-
-
-def comparison_blocks(comparisons: list[TaskComparison]) -> list[Block]:
-    """The section for any experiment: per task and kind, its figure and its table."""
-    blocks: list[Block] = [
-        Heading("Every variant against a baseline (any experiment)"),
-        Paragraph(COMPARISONS_NOTE),
-    ]
-    for c in comparisons:
-        blocks.append(Heading(f"{c.task}: {c.kind} against {c.baseline}", 3))
-        if c.figure is not None:
-            blocks.append(Figure(c.figure[0], c.figure[1], f"{c.task}: {c.kind}"))
-        blocks += [Table(c.table), *runs_behind(list(c.selections.values()))]
-    return blocks
 
 
 def _figure_blocks(figure: FigureResult) -> list[Block]:
@@ -245,7 +230,7 @@ def build_report(
     inherited = inheritance(data)
     write_inheritance(inherited, out_dir)
     blocks += inheritance_blocks(inherited)
-    blocks += comparison_blocks(compare_variants(data, out_dir, baseline))
+    blocks += comparison_blocks(compare_variants(data, out_dir, baseline, thresholds))
     blocks += [*failures(data), *configurations(data)]
 
     report_md = out_dir / "report.md"

@@ -6,14 +6,23 @@ method with its compared switches) with one setting of it (:func:`~mbtrpo.report
 and draws:
 
 - learners (methods with TRPO): evaluation return against real samples (teacher's included),
-  mean and 95% band over seeds; per run the final return, the mean of the last 3 evaluations and
-  the area under the curve divided by its span (the curve's mean height);
+  mean and 95% band over seeds, and per run two tables of measures. The first holds Figure 8's
+  claims, each measured as the checklist measures it (:func:`mbtrpo.report.learning.run_measures`):
+  the jumpstart (the first evaluation return), the time to the task's threshold (real samples,
+  teacher's included; a run that never reaches it counts its last sample count; fewer is
+  better) and the asymptote (the mean of the last 3 evaluations). The second holds the final
+  return and the area under the curve divided by its span (the curve's mean height);
 - teachers alone: reward per epoch, with the mean reward per epoch and the last epoch's reward.
 
 Each measure of each variant is compared with the baseline's (``--baseline VARIANT``; default
 ``trpo`` for learners and ``rs-planner`` for teachers, else the first label) by the verdict rule
-of :mod:`mbtrpo.report.verdicts`, "higher is better", each task's comparisons one family; no
-equivalence margin is known for a user's task, so none is tested.
+of :mod:`mbtrpo.report.verdicts` ("higher is better", but "fewer is better" for the time to the
+threshold, whose verdicts censored runs could overturn are left undecided as in the checklist,
+:class:`mbtrpo.report.claim.Claim`), each table one Holm family; no equivalence margin is known
+for a user's task, so none is tested. The threshold is the one the checklist uses for the
+task's Figure 8 or 9 (:func:`mbtrpo.report.learning.task_learners`: given, Pothole's 50, or
+HalfCheetah's midpoint), for another task only a ``--threshold`` given for it; without one the
+time to the threshold is left out.
 """
 
 from __future__ import annotations
@@ -28,17 +37,30 @@ import numpy as np
 import pandas as pd
 
 from mbtrpo.config.method_table import METHODS
+from mbtrpo.report.claim import NO_DATA, UNDECIDED, Bound, Claim, bound_of, judged
+from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table
 from mbtrpo.report.figures import BAND_TEXT, _draw, _Line
+from mbtrpo.report.learning import FINAL_POINTS, run_measures, task_learners
 from mbtrpo.report.load import ReportData, Selection, one_setting
+from mbtrpo.report.sections import runs_behind
 from mbtrpo.report.series import align, band, learner_curves, teacher_metric
 from mbtrpo.report.summary import mean_std_text
-from mbtrpo.report.verdicts import Comparison, compare, decide, verdict_of
+from mbtrpo.report.verdicts import compare
 from mbtrpo.results.store import ResultsError
 
 DEFAULT_BASELINES = ("trpo", "rs-planner")
 PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 PREFIX = "compare-"
 """File names of this section's figures: ``compare-<task>-learners.png`` and ``-teachers``."""
+JUMPSTART = "jumpstart (first evaluation return)"
+ASYMPTOTE = f"asymptote (mean of the last {FINAL_POINTS} evaluations)"
+FINAL = "final evaluation return"
+AREA = "area under the curve / its span"
+
+
+def time_measure(threshold: float) -> str:
+    """The name (and column) of the time to ``threshold``: real samples, teacher's included."""
+    return f"real samples to {threshold:g} (fewer is better)"
 
 
 @dataclass(frozen=True)
@@ -46,6 +68,21 @@ class Measure:
     name: str
     values: dict[str, np.ndarray]
     """Per variant label: one value per run (seed)."""
+    higher_is_better: bool = True
+    reached: dict[str, np.ndarray] | None = None
+    """For a time to a threshold: per variant label, whether each run reached it (the others
+    count their last sample count)."""
+
+
+@dataclass(frozen=True)
+class ComparisonTable:
+    """One table of a task's variants: one Holm family."""
+
+    caption: str
+    frame: pd.DataFrame
+    judged: dict[tuple[str, str], Claim]
+    """Per (variant label, measure name), but the baseline's: its comparison with the baseline,
+    as judged in this table's family (the effect is the variant's mean minus the baseline's)."""
 
 
 @dataclass(frozen=True)
@@ -57,8 +94,17 @@ class TaskComparison:
     """``learners`` or ``teachers``."""
     baseline: str
     selections: dict[str, Selection]
-    table: pd.DataFrame
+    tables: tuple[ComparisonTable, ...]
     figure: tuple[Path, Path] | None
+    threshold: float = math.nan
+    """Learners: the evaluation return of the time to the threshold (NaN: none, left out)."""
+
+    @property
+    def table(self) -> pd.DataFrame:
+        """Every table's columns side by side, one row per variant."""
+        first, *others = [t.frame for t in self.tables]
+        rest = [frame.drop(columns=["variant", "seeds"]) for frame in others]
+        return pd.concat([first, *rest], axis=1)
 
 
 def variants_of(data: ReportData, task: str) -> dict[str, Selection]:
@@ -74,18 +120,33 @@ def variants_of(data: ReportData, task: str) -> dict[str, Selection]:
     return chosen
 
 
-def _learner_measures(data: ReportData, selections: dict[str, Selection]) -> list[Measure]:
-    final, last3, area = {}, {}, {}
-    for label, selection in selections.items():
-        curves = list(learner_curves(data, selection).values())
+def figure_threshold(data: ReportData, task: str, given: Mapping[str, float]) -> float:
+    """The threshold of ``task``'s time to threshold: the checklist's for a task of Figures 8–9
+    (:func:`~mbtrpo.report.learning.task_learners`), else ``given``'s; NaN without one."""
+    from mbtrpo.report.build import LEARNER_FIGURES  # build imports this module
+
+    if task in LEARNER_FIGURES.values():
+        return float(task_learners(data, task, given).threshold)
+    return float(given.get(task, math.nan))
+
+
+def _learner_measures(
+    data: ReportData, selections: dict[str, Selection], threshold: float
+) -> tuple[list[Measure], list[Measure]]:
+    """Figure 8's measures (the checklist's own, :func:`run_measures`) and the curve's others."""
+    measured = {label: run_measures(data, s, threshold) for label, s in selections.items()}
+    final, area = {}, {}
+    for label, m in measured.items():
+        curves = list(m.curves.values())
         final[label] = np.array([c.returns[-1] for c in curves], float)
-        last3[label] = np.array([c.returns[-3:].mean() for c in curves], float)
         area[label] = np.array([_mean_height(c.real_samples, c.returns) for c in curves], float)
-    return [
-        Measure("final evaluation return", final),
-        Measure("mean of the last 3 evaluations", last3),
-        Measure("area under the curve / its span", area),
-    ]
+    figure8 = [Measure(JUMPSTART, {k: m.start for k, m in measured.items()})]
+    if math.isfinite(threshold):
+        times = {k: m.time_to_threshold for k, m in measured.items()}
+        reached = {k: m.reached for k, m in measured.items()}
+        figure8.append(Measure(time_measure(threshold), times, False, reached))
+    figure8.append(Measure(ASYMPTOTE, {k: m.final for k, m in measured.items()}))
+    return figure8, [Measure(FINAL, final), Measure(AREA, area)]
 
 
 def _mean_height(x: np.ndarray, y: np.ndarray) -> float:
@@ -106,34 +167,95 @@ def _teacher_measures(data: ReportData, selections: dict[str, Selection]) -> lis
     ]
 
 
-def _cell(comparison: Comparison | None) -> str:
-    if comparison is None:
-        return "no data"
-    verdict = verdict_of(comparison)
-    if verdict == "undecided":
-        verdict = f"undecided ({comparison.seeds_text()} needed)"
-    return f"{comparison.format(1)} {verdict}"
+def _claim(measure: Measure, label: str, baseline: str) -> Claim:
+    """``label``'s measure against the baseline's, as the checklist judges a claim: a time to a
+    threshold that no run of either reached has no data, and censored runs bound the effect."""
+    first, second = measure.values[label], measure.values[baseline]
+    bound: Bound = "exact"
+    note = ""
+    if measure.reached is not None:
+        ours, theirs = measure.reached[label], measure.reached[baseline]
+        if not ours.any() and not theirs.any():
+            first = second = np.array([])
+            note = "no run of either reached it"
+        bound = bound_of(not ours.all(), not theirs.all())
+    effect = compare(first, second, measure.higher_is_better, math.nan)
+    return Claim("", "", measure.name, effect, measure.higher_is_better, note=note, bound=bound)
 
 
-def _table(measures: list[Measure], baseline: str, labels: list[str]) -> pd.DataFrame:
+def _cell(claim: Claim, digits: int) -> str:
+    effect, verdict = claim.effect, claim.verdict
+    if effect is None:
+        return f"{NO_DATA} ({claim.note})" if claim.note else NO_DATA
+    if claim.censored:
+        verdict = f"{UNDECIDED} (runs that never reached it leave it open)"
+    elif verdict == UNDECIDED:
+        verdict = f"{UNDECIDED} ({effect.seeds_text()} needed)"
+    return f"{effect.format(digits)} {verdict}"
+
+
+def _value(measure: Measure, label: str) -> str:
+    """The variant's mean ± std; for a time, with the runs that reached the threshold."""
+    values = measure.values[label]
+    if measure.reached is None:
+        return mean_std_text(values)
+    if len(values) == 0:
+        return "–"
+    spread = f" ± {values.std(ddof=1):,.0f}" if len(values) > 1 else ""
+    reached = measure.reached[label]
+    note = "" if reached.all() else "; the others count their last sample count"
+    return f"{values.mean():,.0f}{spread} ({int(reached.sum())}/{len(reached)} reached{note})"
+
+
+def _table(
+    measures: list[Measure], baseline: str, labels: list[str], caption: str = ""
+) -> ComparisonTable:
     """Rows: variants; per measure its mean ± std and (but the baseline's row) the comparison
     with the baseline; all comparisons of the table one family."""
     keys = [(label, m.name) for label in labels if label != baseline for m in measures]
     by_key = {m.name: m for m in measures}
-    raw = [
-        compare(by_key[name].values[label], by_key[name].values[baseline], True, math.nan)
-        for label, name in keys
-    ]
-    decided = dict(zip(keys, decide(raw), strict=True))
+    claims = judged([_claim(by_key[name], label, baseline) for label, name in keys])
+    decided = dict(zip(keys, claims, strict=True))
     rows = []
     for label in labels:
         row = {"variant": label, "seeds": str(len(measures[0].values[label]))}
         for m in measures:
-            row[m.name] = mean_std_text(m.values[label])
-            against = f"{m.name}, − {baseline}"
-            row[against] = "baseline" if label == baseline else _cell(decided[label, m.name])
+            row[m.name] = _value(m, label)
+            digits = 1 if m.reached is None else 0
+            cell = "baseline" if label == baseline else _cell(decided[label, m.name], digits)
+            row[f"{m.name}, − {baseline}"] = cell
         rows.append(row)
-    return pd.DataFrame(rows)
+    return ComparisonTable(caption, pd.DataFrame(rows), decided)
+
+
+def _learner_tables(
+    data: ReportData, group: dict[str, Selection], base: str, threshold: float
+) -> tuple[ComparisonTable, ...]:
+    figure8, others = _learner_measures(data, group, threshold)
+    time = (
+        f"the time to threshold {threshold:g} (real samples, teacher's included, fewer is "
+        "better; a run that never reaches it counts its last sample count, as in the "
+        "checklist, and a verdict those runs could overturn is undecided)"
+        if math.isfinite(threshold)
+        else "no time to threshold (no threshold known for this task: `--threshold`)"
+    )
+    labels = list(group)
+    return (
+        _table(
+            figure8,
+            base,
+            labels,
+            f"Figure 8's claims per variant: the jumpstart (first evaluation return), {time} and "
+            f"the asymptote (mean of the last {FINAL_POINTS} evaluations); one Holm family",
+        ),
+        _table(
+            others,
+            base,
+            labels,
+            "The curve's other measures: the final evaluation return and the area under the "
+            "curve divided by its span; one Holm family",
+        ),
+    )
 
 
 def _safe(name: str) -> str:
@@ -170,10 +292,16 @@ def _baseline(labels: list[str], asked: str | None) -> str:
     return next((name for name in DEFAULT_BASELINES if name in labels), labels[0])
 
 
-def compare_variants(data: ReportData, out: Path, baseline: str | None) -> list[TaskComparison]:
+def compare_variants(
+    data: ReportData,
+    out: Path,
+    baseline: str | None,
+    thresholds: Mapping[str, float] | None = None,
+) -> list[TaskComparison]:
     """Every task's learners and teachers, each kind against its baseline; figures into
     ``out``. ``baseline`` has been checked (:func:`check_baseline`) before anything was written;
-    one that names no variant of a task's kind falls back to that kind's default."""
+    one that names no variant of a task's kind falls back to that kind's default.
+    ``thresholds``: the ``--threshold`` values (:func:`figure_threshold`)."""
     for stale in [*out.glob(f"{PREFIX}*.png"), *out.glob(f"{PREFIX}*.svg")]:
         stale.unlink()
     results = []
@@ -181,19 +309,19 @@ def compare_variants(data: ReportData, out: Path, baseline: str | None) -> list[
         selections = variants_of(data, task)
         learners = {k: s for k, s in selections.items() if _is_learner(s)}
         teachers = {k: s for k, s in selections.items() if not _is_learner(s)}
-        for kind, group in (("learners", learners), ("teachers", teachers)):
-            if not group:
-                continue
-            labels = list(group)
-            base = _baseline(labels, baseline)
-            measures = (
-                _learner_measures(data, group)
-                if kind == "learners"
-                else _teacher_measures(data, group)
+        if learners:
+            base = _baseline(list(learners), baseline)
+            threshold = figure_threshold(data, task, thresholds or {})
+            tables = _learner_tables(data, learners, base, threshold)
+            figure = _figure(data, task, "learners", learners, out)
+            results.append(
+                TaskComparison(task, "learners", base, learners, tables, figure, threshold)
             )
-            table = _table(measures, base, labels)
-            figure = _figure(data, task, kind, group, out)
-            results.append(TaskComparison(task, kind, base, group, table, figure))
+        if teachers:
+            base = _baseline(list(teachers), baseline)
+            table = _table(_teacher_measures(data, teachers), base, list(teachers))
+            figure = _figure(data, task, "teachers", teachers, out)
+            results.append(TaskComparison(task, "teachers", base, teachers, (table,), figure))
     return results
 
 
@@ -226,6 +354,25 @@ COMPARISONS_NOTE = (
     "and teachers apart, each against a baseline (`mbtrpo report --baseline VARIANT`): per "
     "variant the mean ± std over seeds of each measure, and its difference from the baseline "
     "(mean over seeds [Welch 95% confidence interval]) with a verdict by the checklist's rule "
-    "('higher is better'; each table one Holm–Bonferroni family; no equivalence margin is known "
-    f"for an arbitrary task, so none is tested). Curves: {BAND_TEXT}"
+    "('higher is better', but 'fewer is better' for the time to a threshold; no equivalence "
+    "margin is known for an arbitrary task, so none is tested). Learners have two tables, each "
+    "its own Holm–Bonferroni family: Figure 8's claims per variant (jumpstart, time to the "
+    "threshold the checklist uses for the task, asymptote, measured as the checklist measures "
+    "them), then the final return and the area under the curve; teachers one table, one "
+    f"family. Curves: {BAND_TEXT}"
 )
+
+
+def comparison_blocks(comparisons: list[TaskComparison]) -> list[Block]:
+    """The section for any experiment: per task and kind, its figure and its tables."""
+    blocks: list[Block] = [
+        Heading("Every variant against a baseline (any experiment)"),
+        Paragraph(COMPARISONS_NOTE),
+    ]
+    for c in comparisons:
+        blocks.append(Heading(f"{c.task}: {c.kind} against {c.baseline}", 3))
+        if c.figure is not None:
+            blocks.append(Figure(c.figure[0], c.figure[1], f"{c.task}: {c.kind}"))
+        blocks += [Table(t.frame, t.caption) for t in c.tables]
+        blocks += runs_behind(list(c.selections.values()))
+    return blocks

@@ -372,7 +372,8 @@ def _started_from(teacher: pd.DataFrame, played: pd.DataFrame) -> pd.DataFrame:
         if math.isfinite(index)
     }
     keys = zip(teacher["run_id"].astype(str), _floats(teacher, "episode"), strict=True)
-    return teacher[[key in started for key in keys]]
+    # A boolean array, not a list: an empty list would select no columns instead of no rows.
+    return teacher[np.array([key in started for key in keys], dtype=bool)]
 
 
 def _untrained_rows(data: ReportData, untrained: Selection) -> list[dict[str, object]]:
