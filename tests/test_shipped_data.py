@@ -544,3 +544,22 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
         "15.2 ± 1.5 | -3.7 [-12.7, 5.4] undecided (> 100 seeds needed) |",
     ):
         assert row in report, row
+
+
+def test_the_shipped_transfer_search_gives_the_readme_best_setting() -> None:
+    # README "Pothole: what the clone inherits": 24 trials over seeds 0-2 by the jumpstart; the
+    # best is the return-weighted labels without DAgger, 162 epochs, 4,382 samples, 15.3; the
+    # fifteen best trials all clone the weighted labels.
+    trials = pd.read_parquet(DATA / "tune-transfer" / "trials.parquet")
+    assert len(trials) == 24 and (trials["state"] == "TERMINATED").all()
+    assert (trials["seeds_finite"] == 3).all()
+    ranked = trials.sort_values("objective", ascending=False)
+    best = ranked.iloc[0]
+    assert (best["transfer.labels"], best["transfer.dagger_iterations"]) == ("weighted", 0)
+    assert (best["transfer.epochs"], best["transfer.samples"]) == (162, 4382)
+    assert round(float(best["objective"]), 1) == 15.3
+    assert (ranked["transfer.labels"].iloc[:15] == "weighted").all()
+    config = build_config(read_config_file(DATA / "tune-transfer" / "best_config.yaml"))
+    assert config.transfer.labels == "weighted" and config.learner.timesteps == 0
+    runs = ResultStore(DATA / "tune-transfer").read("runs")
+    assert len(runs) == 24 * 3 + 3  # every trial's three seeds and the three teachers
