@@ -533,17 +533,20 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     points = sorted(set(curves.loc[curves["stage"] == "learner", "learner_samples"]))
     assert points == [0, *range(10_240, 100_000, 10_240), 100_352]
     report = (out / "report.md").read_text()  # every variant against TRPO: the page's table
-    for row in (  # each row's first six cells
-        "| mbmf (critic pre-training) | 10 | 44.2 ± 16.7 | 24.8 [11.0, 38.7] supported "
-        "| 43.9 ± 16.9 | 25.0 [10.9, 39.1] supported |",
-        "| mbtrpo | 10 | 37.1 ± 24.6 | 17.8 [-1.0, 36.6] undecided (36 seeds needed) | 37.3 ± 24.3 "
-        "| 18.4 [-0.2, 37.0] undecided (33 seeds needed) |",
-        "| mbtrpo (critic pre-training) | 10 | 48.4 ± 16.4 | 29.1 [15.4, 42.8] supported "
-        "| -602.1 ± 2053.8 | -620.9 [-2090.2, 848.3] undecided (> 100 seeds needed) |",
-        "| trpo (log std 0) | 10 | 15.5 ± 1.2 | -3.8 [-12.7, 5.0] undecided (> 100 seeds needed) | "
-        "15.2 ± 1.5 | -3.7 [-12.7, 5.4] undecided (> 100 seeds needed) |",
+    for row in (  # the final evaluation (the second table's first cells)
+        "| mbmf (critic pre-training) | 10 | 44.2 ± 16.7 | 24.8 [11.0, 38.7] supported |",
+        "| mbtrpo | 10 | 37.1 ± 24.6 | 17.8 [-1.0, 36.6] undecided (33 seeds needed) |",
+        "| mbtrpo (critic pre-training) | 10 | 48.4 ± 16.4 | 29.1 [15.4, 42.8] supported |",
+        "| trpo (log std 0) | 10 | 15.5 ± 1.2 | -3.8 [-12.7, 5.0] undecided (> 100 seeds needed) |",
     ):
         assert row in report, row
+    for cells in (  # the mean of the last 3 evaluations (the first table's last cells)
+        "| 43.9 ± 16.9 | 25.0 [10.9, 39.1] supported |",
+        "| 37.3 ± 24.3 | 18.4 [-0.2, 37.0] undecided (33 seeds needed) |",
+        "| -602.1 ± 2053.8 | -620.9 [-2090.2, 848.3] undecided (> 100 seeds needed) |",
+        "| 15.2 ± 1.5 | -3.7 [-12.7, 5.4] undecided (> 100 seeds needed) |",
+    ):
+        assert cells in report, cells
 
 
 def test_the_shipped_transfer_search_gives_the_readme_best_setting() -> None:
