@@ -566,3 +566,48 @@ def test_the_shipped_transfer_search_gives_the_readme_best_setting() -> None:
     assert config.transfer.labels == "weighted" and config.learner.timesteps == 0
     runs = ResultStore(DATA / "tune-transfer").read("runs")
     assert len(runs) == 24 * 3 + 3  # every trial's three seeds and the three teachers
+
+
+def test_the_transfer_variants_store_regenerates_the_readme_inheritance(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    # README "What the clone inherits" and docs/findings/pothole-transfer.md: 117 runs; the
+    # report's inheritance rows and each variant's Figure 8 jumpstart against TRPO.
+    runs = ResultStore(DATA / "fig8-transfer").read("runs")
+    planned = {
+        c.run_id()
+        for name in [
+            *(f"fig8_transfer_seeds{s}.yaml" for s in ("0-1", "2-3", "4-5", "6-7", "8-9")),
+            "fig8_mode_averaging.yaml",
+            "fig8_tuned_transfer.yaml",
+        ]
+        for c in load_sweep(SWEEPS / name).configs
+    }
+    assert set(runs["run_id"]) == planned and len(planned) == 117
+    out = _report("fig8-transfer", tmp_path_factory)
+    report = (out / "report.md").read_text()
+    for cells in (
+        "| mbtrpo | 0, 1, 2, 3, 4, 5, 6, 7, 8, 9 | -62.52 ± 42.31 | -100.21 ± 38.14 "
+        "| 0.09 ± 0.01 |",
+        "| mbmf | 0, 1, 2, 3, 4, 5, 6, 7, 8, 9 | -67.08 ± 25.58 | -79.48 ± 13.46 | 0.06 ± 0.01 |",
+        "| mbtrpo (labels top-k) | 0, 1, 2, 3, 4, 5, 6, 7, 8, 9 | -143.91 ± 119.94 "
+        "| -116.98 ± 45.55 | 0.25 ± 0.03 |",
+        "| mbtrpo (labels weighted) | 3, 4, 5, 6, 7, 8, 9 | 0.28 ± 0.02 | -109.45 ± 35.79 "
+        "| 0.35 ± 0.03 |",
+        "| mbtrpo | clone | 0, 1, 2, 3, 4, 5, 6, 7, 8, 9 | -3215.2 ± 2071.5 | -5306.7 ± 2099.6 "
+        "| 32.7 ± 20.7 |",
+        "| mbtrpo | 10 | -3215.2 ± 2071.5 | -3216.1 [-4698.0, -1734.3] opposite |",
+        "| mbtrpo (labels weighted) | 7 | 15.0 ± 0.8 | 14.0 [12.9, 15.2] supported |",
+        "| 8.9 ± 6.8 | -10.0 [-20.1, 0.1] undecided (36 seeds needed) |",
+    ):
+        assert cells in report, cells
+    from analysis.mode_averaging import per_run
+
+    arms = per_run(DATA / "fig8-transfer").groupby("arm")
+    steps = arms["pothole_steps"].mean().round(1).to_dict()
+    assert steps == {"all data": 32.7, "left only (+1)": 19.8, "right only (-1)": 25.1}
+    assert arms["reached_goal"].sum().to_dict() == {
+        "all data": 10,
+        "left only (+1)": 10,
+        "right only (-1)": 8,
+    }
