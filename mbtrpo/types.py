@@ -7,7 +7,7 @@ the tasks, the planners and the teacher agree on shapes without importing one an
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -28,6 +28,12 @@ EpisodeBehaviour = Callable[["Tensor", "Tensor", "Tensor"], dict[str, float]]
 Describes how a policy behaved in ONE episode, from its ``T >= 1`` real transitions in order
 (float32 CPU tensors). Values are plain Python floats (NaN where a measure is undefined for that
 episode); keys are short snake_case names, the same keys for every episode of a task.
+"""
+
+EpisodeGait = Callable[[Mapping[str, float]], "str | None"]
+"""``gait(measures) -> name``: which gait (mode of moving) ONE episode shows, from its behaviour
+measures (:data:`EpisodeBehaviour`'s output, as stored); None where the measures cannot tell
+(a key missing or NaN). The names are the task's own words, e.g. ``"flipped"``.
 """
 
 

@@ -18,7 +18,7 @@ from mbtrpo.report.inheritance import (
     CSV_NAME,
     NO_TRANSFER,
     SECTION,
-    _behaviours,
+    behaviour_table,
     inheritance,
 )
 from mbtrpo.report.inheritance_tables import inheritance_blocks
@@ -291,7 +291,7 @@ def test_malformed_behaviour_reads_as_missing() -> None:
             ]
         }
     )
-    frame = _behaviours(episodes)
+    frame = behaviour_table(episodes)
     assert frame["a"].tolist()[0] == 1.0
     assert all(math.isnan(v) for v in frame["a"].tolist()[1:])
     assert math.isnan(frame.loc[0, "b"]) and frame.loc[4, "c"] == 1.0

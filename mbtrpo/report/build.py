@@ -4,7 +4,8 @@
 table1.md, table1.csv, claims.csv, readings.md, readings.csv (the claims under each reading of
 the paper's open choices, :mod:`mbtrpo.report.readings`), table1_readings.md and .csv (Table I
 under each reading beside the paper's, :mod:`mbtrpo.report.table1_readings`), inheritance.csv
-(what the clone inherited, :mod:`mbtrpo.report.inheritance`), fig4–fig9 as PNG
+(what the clone inherited, :mod:`mbtrpo.report.inheritance`), gaits.csv (how the learners
+end, :mod:`mbtrpo.report.gaits`), fig4–fig9 as PNG
 and SVG (those with data), and the marker :data:`REPORT_MARKER` that says the folder is a report's.
 """
 
@@ -30,6 +31,7 @@ from mbtrpo.report.comparisons import (
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table, to_html, to_markdown
 from mbtrpo.report.family import ReportFamily
 from mbtrpo.report.figures import FigureResult, build_figures
+from mbtrpo.report.gaits import gait_blocks, gait_groups, write_gaits
 from mbtrpo.report.inheritance import inheritance, write_inheritance
 from mbtrpo.report.inheritance_tables import inheritance_blocks
 from mbtrpo.report.learning import TaskLearners, task_learners
@@ -64,6 +66,7 @@ REPORT_FILES = (
     "table1_readings.md",
     "table1_readings.csv",
     "inheritance.csv",
+    "gaits.csv",
     *(f"fig{n}.{ext}" for n in range(4, 10) for ext in ("png", "svg")),
 )
 """Every file the report writes (removed before writing, so that none is left over)."""
@@ -222,15 +225,17 @@ def build_report(
     blocks: list[Block] = [Heading(title, 1), *provenance(data, f"mbtrpo {__version__} on {now}")]
     inherited = inheritance(data)
     write_inheritance(inherited, out_dir)
+    gaits = gait_groups(data)
+    write_gaits(gaits, out_dir)
     comparisons = comparison_blocks(compared)
     if paper:
         assert readings is not None
         blocks += _paper_blocks(data, out_dir, learners, claims, readings, family.tests)
-        blocks += [*inheritance_blocks(inherited), *comparisons]
+        blocks += [*inheritance_blocks(inherited), *gait_blocks(gaits), *comparisons]
     else:
         failed = [f"{len(data.failed)} runs failed (listed at the end)"] if len(data.failed) else []
         blocks += [Paragraph(OWN_REPORT_NOTE), *notes_blocks(failed)]
-        blocks += [*comparisons, *inheritance_blocks(inherited)]
+        blocks += [*comparisons, *inheritance_blocks(inherited), *gait_blocks(gaits)]
     blocks += [*failures(data), *configurations(data)]
 
     report_md = out_dir / "report.md"

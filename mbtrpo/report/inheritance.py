@@ -252,7 +252,7 @@ def _number(value: object) -> float:
     return math.nan
 
 
-def _behaviours(episodes: pd.DataFrame) -> pd.DataFrame:
+def behaviour_table(episodes: pd.DataFrame) -> pd.DataFrame:
     """One row per episode (indexed as ``episodes``), one column per behaviour key; NaN where
     an episode has no such key, a null, or no behaviour at all."""
     parsed = []
@@ -267,12 +267,12 @@ def _behaviours(episodes: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(parsed, index=episodes.index, dtype=float)
 
 
-def _stage(data: ReportData, stage: Stage, run_ids: Iterable[str]) -> pd.DataFrame:
+def stage_episodes(data: ReportData, stage: Stage, run_ids: Iterable[str]) -> pd.DataFrame:
     table = data.episodes
     return table[(table["stage"] == stage) & table["run_id"].isin(set(run_ids))]
 
 
-def _protocol(episodes: pd.DataFrame, protocol: str) -> pd.DataFrame:
+def protocol_episodes(episodes: pd.DataFrame, protocol: str) -> pd.DataFrame:
     if "protocol" not in episodes:
         return episodes.iloc[:0]
     return episodes[episodes["protocol"] == protocol]
@@ -284,7 +284,7 @@ def _behaviour_rows(
     """Per behaviour key the mean over each run's ``episodes``; for :data:`SIDE_KEY` the share of
     each run's episodes per side. Each summarised over the seeds of ``selection``; quantities
     named :data:`BEHAVIOUR` + key (+ ``: side``)."""
-    behaviours = _behaviours(episodes)
+    behaviours = behaviour_table(episodes)
     run_ids = episodes["run_id"].astype(str).to_numpy()
     rows = []
     for key in behaviours.columns:
@@ -353,14 +353,15 @@ def _clone_rows(data: ReportData, group: Group) -> list[dict[str, object]]:
     drawn = _floats(clone, "eval_stochastic_return_mean")
     rows.append(_row(selection, CLONE, DRAWN_RETURN, _by_seed(selection, drawn)))
 
-    played = _protocol(_stage(data, Stage.CLONE, selection.run_ids), "deterministic")
-    teacher = _started_from(_stage(data, Stage.TEACHER, selection.run_ids), played)
+    clone_episodes = stage_episodes(data, Stage.CLONE, selection.run_ids)
+    played = protocol_episodes(clone_episodes, "deterministic")
+    teacher = started_from(stage_episodes(data, Stage.TEACHER, selection.run_ids), played)
     rows += _behaviour_rows(selection, TEACHER, teacher)
     rows += _behaviour_rows(selection, CLONE, played)
     return rows
 
 
-def _started_from(teacher: pd.DataFrame, played: pd.DataFrame) -> pd.DataFrame:
+def started_from(teacher: pd.DataFrame, played: pd.DataFrame) -> pd.DataFrame:
     """The teacher episodes (rows of ``teacher``) whose start states the clone's episodes
     (``played``) began from: the same run, ``episode`` = the clone episode's
     ``teacher_episode``."""
@@ -381,7 +382,7 @@ def _untrained_rows(data: ReportData, untrained: Selection) -> list[dict[str, ob
     behaviour of that evaluation's deterministic episodes."""
     curves = data.curves[data.curves["run_id"].isin(set(untrained.run_ids))]
     first = _last_per_run(curves[(curves["stage"] == Stage.LEARNER) & (curves["step"] == 0)])
-    evaluation = _stage(data, Stage.EVALUATION, untrained.run_ids)
+    evaluation = stage_episodes(data, Stage.EVALUATION, untrained.run_ids)
     if "evaluation" in evaluation:
         evaluation = evaluation[evaluation["evaluation"] == 0]
     return [
@@ -392,7 +393,7 @@ def _untrained_rows(data: ReportData, untrained: Selection) -> list[dict[str, ob
             DRAWN_RETURN,
             _by_seed(untrained, _floats(first, "eval_stochastic_return_mean")),
         ),
-        *_behaviour_rows(untrained, UNTRAINED, _protocol(evaluation, "deterministic")),
+        *_behaviour_rows(untrained, UNTRAINED, protocol_episodes(evaluation, "deterministic")),
     ]
 
 

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ValidationError
 
 from mbtrpo.config.strict_yaml import describe
 from mbtrpo.errors import error_line
-from mbtrpo.types import BatchedPredicate, BatchedReward, EpisodeBehaviour
+from mbtrpo.types import BatchedPredicate, BatchedReward, EpisodeBehaviour, EpisodeGait
 
 if TYPE_CHECKING:  # torch only where a task is built: validating a config needs none of it
     from torch import Tensor
@@ -53,6 +53,12 @@ class Task:
     """How a policy behaved in one real episode, as named numbers (see
     :data:`~mbtrpo.types.EpisodeBehaviour`; called through :func:`episode_behaviour`); None if
     the task describes none."""
+    gait: EpisodeGait | None = None
+    """Which gait one episode shows, from its :attr:`behaviour` measures (see
+    :data:`~mbtrpo.types.EpisodeGait`); the report counts how many learners end in each. None
+    if the task names no gaits."""
+    gaits: tuple[str, ...] = ()
+    """The names :attr:`gait` returns, in the order the report shows them."""
 
     def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """Create the environment, checking that its action space is a ``Box``."""
@@ -282,3 +288,14 @@ def task_measures(name: str, options: Mapping[str, Any] | None = None) -> tuple[
     except Exception:  # a display choice must never end the caller
         return True, True
     return task.goal is not None, task.collision is not None
+
+
+def task_gaits(name: str, options: Mapping[str, Any] | None = None) -> Task | None:
+    """The task ``name`` (with ``options``) where it names gaits (:attr:`Task.gait`), else
+    None; None too for a task this process cannot build (a plugin not imported): the report
+    then counts no gaits rather than failing."""
+    try:
+        task = make_task(name, options)
+    except Exception:  # a display choice must never end the caller
+        return None
+    return task if task.gait is not None else None

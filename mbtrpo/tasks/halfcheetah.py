@@ -13,12 +13,15 @@ and agrees with the environment's to float32 precision (``tests/test_halfcheetah
 The observation is HalfCheetah-v5's ``qpos[1:]`` then ``qvel`` (the x position left out), so
 entry 0 is the torso's height ``rootz`` and entry 1 its pitch ``rooty``.
 :func:`halfcheetah_behaviour` describes an episode by its forward speed and pitch
-(``tests/test_behaviour.py`` checks the indices against the simulator's ``qpos``).
+(``tests/test_behaviour.py`` checks the indices against the simulator's ``qpos``), and
+:func:`halfcheetah_gait` names the gait an episode shows from those measures (upright,
+nose-down, on its back, standing still, ...), so that the report counts how learners end.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
@@ -108,6 +111,50 @@ def halfcheetah_behaviour(states: Tensor, actions: Tensor, next_states: Tensor) 
     }
 
 
+FLIPPED, STILL, BACKWARD, NOSE_DOWN, NOSE_UP, UPRIGHT = (
+    "flipped",
+    "still",
+    "backward",
+    "nose-down",
+    "nose-up",
+    "upright",
+)
+GAITS = (UPRIGHT, NOSE_DOWN, NOSE_UP, FLIPPED, BACKWARD, STILL)
+"""HalfCheetah's gaits, in the report's order (:func:`halfcheetah_gait`)."""
+STILL_SPEED = 0.5
+"""m/s: an episode slower than this (either way) is standing still. Upright runs of TRPO from
+scratch reach 4–5 m/s and the on-its-back gait about 2 m/s; a clone that explains little of its
+labels stays within ±0.02 m/s."""
+TILT = 0.7
+"""rad (40°): an episode whose mean pitch is further than this from level runs nose-down (a
+positive pitch: MuJoCo's rotation about y lowers the head) or nose-up. An upright runner leans
+0.0–0.45 rad; the nose-down gait of ``data/cheetah-fig9-10`` seed 4 holds 1.05–1.15 rad."""
+
+
+def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
+    """The gait of one episode from :func:`halfcheetah_behaviour`'s measures, the first that
+    holds of: ``flipped`` (more than half its steps more than π/2 from upright: on its back),
+    ``still`` (|forward speed| < :data:`STILL_SPEED`), ``backward`` (forward speed below
+    −:data:`STILL_SPEED`), ``nose-down`` / ``nose-up`` (mean pitch, taken modulo 2π, beyond
+    ±:data:`TILT`), ``upright``. None when a measure is missing or NaN."""
+    values = [measures.get(key, math.nan) for key in ("flipped_fraction", "forward_speed", "pitch")]
+    if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+        return None
+    flipped, speed, pitch = (float(v) for v in values)
+    if flipped > 0.5:
+        return FLIPPED
+    if abs(speed) < STILL_SPEED:
+        return STILL
+    if speed < 0:
+        return BACKWARD
+    level = (pitch + math.pi) % (2 * math.pi) - math.pi
+    if level > TILT:
+        return NOSE_DOWN
+    if level < -TILT:
+        return NOSE_UP
+    return UPRIGHT
+
+
 def halfcheetah_task() -> Task:
     """The paper's HalfCheetah task: 50,000 random samples pretrain the model, 100,000 planner
     samples are transferred."""
@@ -118,4 +165,6 @@ def halfcheetah_task() -> Task:
         pretrain_samples=50_000,
         transfer_samples=100_000,
         behaviour=halfcheetah_behaviour,
+        gait=halfcheetah_gait,
+        gaits=GAITS,
     )
