@@ -640,17 +640,24 @@ def test_the_shipped_planner_search_predates_pruning_as_the_docs_say() -> None:
     assert int((runs["status"] == "ok").sum()) == 3
 
 
-def test_the_first_batch_at_the_papers_transfer_budget_is_the_notes() -> None:
-    # The issue note's seed-0 table (sweeps/fig9_transfer_seed0.yaml, 5 of its 8 runs finished):
-    # each variant's clone retention, fit and final learner return.
-    planned = {c.run_id() for c in load_sweep(SWEEPS / "fig9_transfer_seed0.yaml").configs}
+def test_the_store_at_the_papers_transfer_budget_is_the_notes() -> None:
+    # The issue notes' seed-0 table (sweeps/fig9_transfer_seed0.yaml, all 8 runs): each
+    # variant's clone retention, fit and final learner return. Later seeds' files and the TRPO
+    # file ship into the same store: every run is one of theirs.
+    files = sorted(SWEEPS.glob("fig9_transfer_*.yaml"))
+    planned = {c.run_id() for f in files for c in load_sweep(f).configs}
+    seed0 = {c.run_id() for c in load_sweep(SWEEPS / "fig9_transfer_seed0.yaml").configs}
     runs = ResultStore(DATA / "cheetah-fig9-transfer").read("runs")
-    assert set(runs["run_id"]) <= planned and len(runs) == 5 and (runs["status"] == "ok").all()
+    assert set(runs["run_id"]) <= planned and (runs["status"] == "ok").all()
+    assert seed0 <= set(runs["run_id"]) and len(seed0) == 8
     curves = ResultStore(DATA / "cheetah-fig9-transfer").read("curves")
     clone = curves[curves["stage"] == "clone"].set_index("run_id")
     assert round(clone.loc["db914b09f21fce32", "explained_variance"], 3) == 0.355
     assert round(clone.loc["01dc7ac52ed5580b", "explained_variance"], 2) == 0.10
-    assert (clone["retention"].abs() < 0.05).all()  # no clone moves
+    assert (clone.loc[sorted(seed0), "retention"].abs() < 0.05).all()  # no seed-0 clone moves
     learner = curves[curves["stage"] == "learner"].sort_values("learner_samples")
     final = learner.groupby("run_id")["eval_return_mean"].last().round(1).to_dict()
     assert final["01dc7ac52ed5580b"] == 2040.5 and final["db914b09f21fce32"] == 4115.9
+    # MB-MF on the shared random-shooting teacher: BC, DAgger, top-k, top-k + DAgger.
+    assert final["9b9a010280f8d2d0"] == 1459.9 and final["da909294cf5fca66"] == 3191.5
+    assert round(clone.loc["5b571fb501cdf79b", "explained_variance"], 2) == 0.43
