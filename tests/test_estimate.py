@@ -237,3 +237,54 @@ def test_a_teacher_run_shorter_than_its_pretraining_figure_measures_no_rate() ->
     longer = _config(method="rs-planner", seed=2, teacher={"epochs": 40})  # no same-settings run
     _, sources = estimate_seconds(longer, rates_from(runs, PRETRAIN), 3000)
     assert sources[0] == "random_shooting on pothole: 24.0 ms/step (default)"
+
+
+def test_a_transfer_run_adds_its_cloning_passes_and_daggers_labels() -> None:
+    from mbtrpo.config.method_table import PlannerKind
+    from mbtrpo.sweep.dry_run import transfer_sizes
+    from mbtrpo.sweep.estimate import (
+        CLONING_SECONDS_FIXED,
+        CLONING_SECONDS_PER_BATCH,
+        DEFAULT_LABEL_SECONDS,
+        TransferSizes,
+        cloning_seconds,
+    )
+
+    sizes = TransferSizes(samples=100_000, horizon=1000)
+    bc = _config(task="halfcheetah", method="mbtrpo", teacher={"epochs": 196})
+    seconds, labels = cloning_seconds(bc, sizes)
+    per_pair = CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / 256
+    assert labels == 0 and seconds == pytest.approx(30 * 100_000 * 0.9 * per_pair)
+    # The Nagabandi preset: 300 epochs at batch 512, then 3 refits on 100,000 + 2,000 i pairs.
+    dagger = _config(
+        task="halfcheetah",
+        method="mbtrpo",
+        teacher={"epochs": 196},
+        transfer={"epochs": 300, "batch_size": 512, "dagger_iterations": 3, "dagger_rollouts": 2},
+    )
+    seconds, labels = cloning_seconds(dagger, sizes)
+    per_pair = CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / 512
+    pair_epochs = 300 * 100_000 + sum(300 * (100_000 + 2 * 1000 * i) for i in (1, 2, 3))
+    assert labels == 6000 and seconds == pytest.approx(pair_epochs * 0.9 * per_pair)
+    # A teacher shorter than the transfer budget clones what it has.
+    short = _config(task="halfcheetah", method="mbmf", teacher={"epochs": 10})
+    assert cloning_seconds(short, sizes)[0] == pytest.approx(
+        30 * 5120 * 0.9 * (CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / 256)
+    )
+    assert cloning_seconds(_config(method="trpo"), sizes) == (0.0, 0.0)
+
+    # In the estimate of a run on a shared teacher: the labels at the planner's default.
+    rates = rates_from(_runs(), PRETRAIN)
+    without, _ = estimate_seconds(dagger, rates, 50_000, teacher_shared=True)
+    priced, sources = estimate_seconds(
+        dagger, rates, 50_000, teacher_shared=True, transfer_sizes=sizes
+    )
+    label = DEFAULT_LABEL_SECONDS[("halfcheetah", PlannerKind.EFFECTIVE_ACTION)]
+    assert priced - without == pytest.approx(cloning_seconds(dagger, sizes)[0] + 6000 * label)
+    assert any(s.startswith("DAgger labels on halfcheetah: 25 ms per state") for s in sources)
+    # The task's sizes as the dry run reads them: HalfCheetah's defaults and episode limit.
+    found = transfer_sizes([dagger, _config(method="mbmf"), _config(method="trpo")])
+    assert sorted((s.samples, s.horizon) for s in found.values()) == [
+        (10_000, 400),
+        (100_000, 1000),
+    ]

@@ -6,12 +6,15 @@ and says so."""
 
 from __future__ import annotations
 
+import json
 import sys
+from collections.abc import Sequence
 
+from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.errors import printable
 from mbtrpo.results.check import verify_store
 from mbtrpo.results.store import ResultStore
-from mbtrpo.sweep.estimate import estimate_seconds, rates_from, settings_key
+from mbtrpo.sweep.estimate import TransferSizes, estimate_seconds, rates_from, settings_key
 from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import usable_cpus
 from mbtrpo.sweep.run import run_status
@@ -32,6 +35,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     run_ids = [config.run_id() for config in sweep.configs]
     present = sum(run_id in status for run_id in run_ids)
     pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
+    sizes = transfer_sizes(sweep.configs)
     rates = rates_from(runs, pretrain)
     # The teachers the runs to do share: in the store already, or made by an earlier run.
     order = order_by_teacher(
@@ -53,7 +57,11 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
             key = (settings_key(config), bool(shared))
             if key not in estimates:
                 estimates[key] = estimate_seconds(
-                    config, rates, pretrain[config.task], teacher_shared=bool(shared)
+                    config,
+                    rates,
+                    pretrain[config.task],
+                    teacher_shared=bool(shared),
+                    transfer_sizes=sizes.get(_task_key(config)),
                 )
             seconds, used = estimates[key]
             sources |= set(used)
@@ -86,3 +94,27 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
         f"({slots} trial{'s' if slots != 1 else ''} at a time on {cores} cores); "
         "rough: see mbtrpo/sweep/estimate.py"
     )
+
+
+def _task_key(config: ExperimentConfig) -> str:
+    return json.dumps([config.task, config.task_options], sort_keys=True)
+
+
+def transfer_sizes(configs: Sequence[ExperimentConfig]) -> dict[str, TransferSizes]:
+    """Per task and options of the transfer runs in ``configs``: the task's default of
+    transferred samples and its episode limit (from an environment made and closed once)."""
+    from mbtrpo.tasks import make_task
+
+    sizes = {}
+    for config in configs:
+        key = _task_key(config)
+        if key in sizes or not config.method_record.transfers:
+            continue
+        task = make_task(config.task, config.task_options)
+        env = task.make_env()
+        try:
+            horizon = env.spec.max_episode_steps if env.spec is not None else None
+        finally:
+            env.close()
+        sizes[key] = TransferSizes(task.transfer_samples, horizon)
+    return sizes

@@ -17,6 +17,15 @@ A run is estimated from the store's finished runs (status ``ok``), most specific
    and task, labelled as other settings;
 3. otherwise the defaults below, measured on this project's 2-core machine (one thread per run).
 
+A transfer run (MB-MF, MB-TRPO) priced by its parts adds its transfer stage at measured
+defaults (``benchmarks/transfer_cost.py``): behaviour cloning's passes over the cloned pairs
+(:data:`CLONING_SECONDS_FIXED`, :data:`CLONING_SECONDS_PER_BATCH`) and, with DAgger, each
+iteration's rollouts labelled by the teacher's planner (:data:`DEFAULT_LABEL_SECONDS` per
+visited state, at most the task's episode horizon per rollout) and its refit on every pair so
+far. At the paper's 30 epochs
+this is seconds; the Nagabandi preset's 300 epochs and 3 x 2 rollouts on HalfCheetah add about
+five minutes a run.
+
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
 its wall time (runs written before the column), which counts the time other work on the machine
 took from it. An estimate is rough either way and says where each figure came from.
@@ -69,6 +78,21 @@ HalfCheetah's 50,000 samples and 4 s for Pothole's 3,000 at 60 epochs (``data/ch
 ``data/table1``). Counting those samples at the planner's rate instead made a 30-epoch
 HalfCheetah teacher twice as long as it is."""
 
+CLONING_SECONDS_FIXED, CLONING_SECONDS_PER_BATCH = 0.77e-6, 2.66e-4
+"""Behaviour cloning's CPU seconds per training pair and epoch are about
+``CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / batch_size`` (the default 64x64 policy,
+one thread): ``benchmarks/transfer_cost.py`` measured 2.85, 1.79 and 1.29 µs at batch 128, 256
+and 512 on HalfCheetah's sizes (Pothole's: 2.86, 1.76, 1.24)."""
+DEFAULT_LABEL_SECONDS: dict[tuple[str, PlannerKind], float] = {
+    ("pothole", PlannerKind.RANDOM_SHOOTING): 0.023,
+    ("pothole", PlannerKind.EFFECTIVE_ACTION): 0.025,
+    ("halfcheetah", PlannerKind.RANDOM_SHOOTING): 0.022,
+    ("halfcheetah", PlannerKind.EFFECTIVE_ACTION): 0.025,
+}
+"""Seconds per DAgger label (one plan from a visited state, no fine-tuning), at the paper's
+constants: ``benchmarks/transfer_cost.py`` (22.0-25.0 ms per plan)."""
+FALLBACK_LABEL_SECONDS = 0.025
+
 _TEACHER_BUDGET = ("epochs", "steps_per_epoch", "pretrain_samples")
 """Teacher settings that set how many steps a run takes, not what one step costs."""
 
@@ -100,6 +124,38 @@ def learner_steps(config: ExperimentConfig) -> int:
         return 0
     rollout = config.learner.n_steps * config.learner.n_envs
     return -(-config.learner.timesteps // rollout) * rollout
+
+
+@dataclass(frozen=True)
+class TransferSizes:
+    """What a transfer run's cost depends on beyond its configuration: the task's defaults."""
+
+    samples: int
+    """The task's default of transferred samples (``transfer.samples: null``)."""
+    horizon: int | None
+    """The task's episode limit (steps; None: none), which bounds a DAgger rollout."""
+
+
+def cloning_seconds(config: ExperimentConfig, sizes: TransferSizes) -> tuple[float, float]:
+    """``(seconds, DAgger labels)`` of ``config``'s transfer stage: behaviour cloning's passes
+    (the first fit and each DAgger refit on all pairs so far; the held-out share not trained
+    on) at ``CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / batch`` per pair and epoch,
+    and the number of states DAgger labels (each rollout counted at the task's horizon: an
+    upper bound where episodes end early). (0, 0) for a run that clones nothing."""
+    if not config.method_record.transfers:
+        return 0.0, 0.0
+    transfer = config.transfer
+    wanted = transfer.samples if transfer.samples is not None else sizes.samples
+    pairs = min(wanted, planner_steps(config))
+    trained = 1.0 - transfer.validation_fraction
+    per_pair = CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / transfer.batch_size
+    pair_epochs = transfer.epochs * pairs
+    refit_epochs = transfer.dagger_epochs if transfer.dagger_epochs is not None else transfer.epochs
+    rollout = transfer.dagger_rollouts * (sizes.horizon or 1000)
+    for iteration in range(1, transfer.dagger_iterations + 1):
+        pair_epochs += refit_epochs * (pairs + iteration * rollout)
+    labels = transfer.dagger_iterations * rollout
+    return pair_epochs * trained * per_pair, float(labels)
 
 
 def settings_key(config: ExperimentConfig) -> str:
@@ -297,8 +353,12 @@ def estimate_seconds(
     rates: Rates,
     task_pretrain_samples: int,
     teacher_shared: bool = False,
+    transfer_sizes: TransferSizes | None = None,
 ) -> tuple[float, list[str]]:
     """The estimated CPU seconds of one run, and where its figures came from.
+
+    ``transfer_sizes``: the task's transfer defaults; None leaves the transfer stage unpriced
+    (a run priced by its parts then counts its teacher and learner only).
 
     ``teacher_shared``: the run takes its teacher from the store (:mod:`mbtrpo.run.teachers`: one
     there already, or made by an earlier run of the sweep), so its teacher part counts zero and
@@ -323,6 +383,20 @@ def estimate_seconds(
             sources.append(
                 f"pretraining on {config.task}: {PRETRAIN_SECONDS * 1000:.3f} ms per random "
                 "sample and epoch (default)"
+            )
+    if transfer_sizes is not None and config.method_record.transfers:
+        cloning, labels = cloning_seconds(config, transfer_sizes)
+        seconds += cloning
+        sources.append(
+            f"behaviour cloning on {config.task}: {cloning:.0f} s at batch "
+            f"{config.transfer.batch_size} (default, benchmarks/transfer_cost.py)"
+        )
+        if labels and kind is not None:
+            label_rate = DEFAULT_LABEL_SECONDS.get((config.task, kind), FALLBACK_LABEL_SECONDS)
+            seconds += labels * label_rate
+            sources.append(
+                f"DAgger labels on {config.task}: {label_rate * 1000:.0f} ms per state by the "
+                f"{kind.value} planner, at most {labels:.0f} states (default)"
             )
     if config.method_record.learner:
         rate, source = rates.learner_rate(config)
