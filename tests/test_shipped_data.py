@@ -643,9 +643,12 @@ def test_the_shipped_planner_search_predates_pruning_as_the_docs_say() -> None:
 def test_the_store_at_the_papers_transfer_budget_is_the_notes() -> None:
     # The issue notes' seed-0 table (sweeps/fig9_transfer_seed0.yaml, all 8 runs): each
     # variant's clone retention, fit and final learner return. Later seeds' files and the TRPO
-    # file ship into the same store: every run is one of theirs.
+    # file ship into the same store: every run is one of theirs, or one of data/cheetah-fig9-10's
+    # ten TRPO runs (shipped beside them with --also: the same settings but the experiment).
     files = sorted(SWEEPS.glob("fig9_transfer_*.yaml"))
     planned = {c.run_id() for f in files for c in load_sweep(f).configs}
+    ten = ResultStore(DATA / "cheetah-fig9-10").read("runs")
+    planned |= set(ten.loc[ten["method"] == "trpo", "run_id"])
     seed0 = {c.run_id() for c in load_sweep(SWEEPS / "fig9_transfer_seed0.yaml").configs}
     runs = ResultStore(DATA / "cheetah-fig9-transfer").read("runs")
     assert set(runs["run_id"]) <= planned and (runs["status"] == "ok").all()
