@@ -152,9 +152,14 @@ def _checked_inputs(args: argparse.Namespace) -> tuple[ExperimentConfig, ResultS
         from mbtrpo.run.resolved import device_of  # torch: only once the configuration is valid
 
         device_of(config)  # a device this machine lacks is bad input, before any write
-        from mbtrpo.tasks import task_problem
+        from mbtrpo.tasks import behaviour_filter_problem, task_problem
 
         task_refused = task_problem(config.task, config.task_options)  # a plugin's mistake
+        behaviour_filter = config.transfer.behaviour_filter
+        if task_refused is None and behaviour_filter and config.method_record.transfers:
+            task_refused = behaviour_filter_problem(
+                config.task, config.task_options, behaviour_filter
+            )
         if task_refused is not None:
             fail(task_refused)
         store = open_for_writing(args.out)

@@ -880,3 +880,32 @@ def test_a_tune_distribution_with_a_field_of_another_kind_is_refused(
     path = _tune_file(tmp_path / "t.yaml", search_space=space)
     assert message in _refused(["tune", str(path), "--out", str(tmp_path / "out")], capsys)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_a_behaviour_filter_key_the_task_does_not_measure_is_refused_before_work(
+    command: str, tmp_path: Path, capsys, no_work, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A misspelt measure would match no teacher episode: found only after the teacher (an hour
+    # on HalfCheetah) unless refused first.
+    monkeypatch.chdir(tmp_path)
+    setting = "transfer.behaviour_filter"
+    if command == "run":
+        argv = ["run", "--out", "out", "--method", "mbtrpo", "--quiet"]
+        argv += ["--set", f"{setting}={{large_potole_side: 1}}"]
+    else:
+        grid = {"tasks": ["pothole"], "methods": ["mbtrpo"], "seeds": [0]}
+        grid["set"] = {setting: {"large_potole_side": 1.0}}
+        argv = ["sweep", str(write_sweep(tmp_path / "s.yaml", [grid])), "--out", "out"]
+    message = _refused(argv, capsys)
+    assert "transfer.behaviour_filter: task 'pothole' measures no 'large_potole_side'" in message
+    assert "(its measures: pothole_steps, wall_contacts, large_pothole_side)" in message
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_behaviour_filter_on_a_declared_measure_passes_the_check() -> None:
+    from mbtrpo.tasks import behaviour_filter_problem
+
+    assert behaviour_filter_problem("pothole", None, {"large_pothole_side": 1.0}) is None
+    assert behaviour_filter_problem("halfcheetah", None, {"flipped_fraction": 0.0}) is None
+    assert "measures no 'side'" in str(behaviour_filter_problem("halfcheetah", None, {"side": 1}))

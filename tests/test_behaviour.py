@@ -248,3 +248,17 @@ def test_lengths_that_differ_are_refused() -> None:
         episode_behaviour(
             make_task("pothole"), torch.zeros(3, 2), torch.zeros(2, 2), torch.zeros(3, 2)
         )
+
+
+@pytest.mark.parametrize(
+    ("name", "state_dim", "action_dim"), [("pothole", 2, 2), ("halfcheetah", 18, 6)]
+)
+def test_the_declared_measure_names_are_what_the_hook_returns(
+    name: str, state_dim: int, action_dim: int
+) -> None:
+    task = make_task(name)
+    generator = torch.Generator().manual_seed(0)
+    states = torch.rand(5, state_dim, generator=generator) * 10
+    actions = torch.rand(5, action_dim, generator=generator)
+    measures = episode_behaviour(task, states, actions, states + 0.1)
+    assert measures is not None and tuple(measures) == task.behaviour_names

@@ -369,12 +369,26 @@ def load_sweep(
 def refuse_unbuildable_tasks(configs: list[ExperimentConfig], where: str) -> None:
     """Raise :class:`SweepFileError` for the first task of ``configs`` registered by a user's
     module that cannot be built here (:func:`mbtrpo.tasks.task_problem`); the built-in tasks
-    are left alone (building Pothole imports torch, which a sweep's driver does not need)."""
-    from mbtrpo.tasks import BUILT_IN_TASKS, task_problem
+    are left alone (building Pothole imports torch, which a sweep's driver does not need),
+    but for a run with a ``transfer.behaviour_filter``, whose keys must be measures of its
+    task (:func:`mbtrpo.tasks.behaviour_filter_problem`)."""
+    from mbtrpo.tasks import BUILT_IN_TASKS, behaviour_filter_problem, task_problem
 
     asked: set[tuple[str, str]] = set()
+    filters: set[tuple[str, str, str]] = set()
     for config in configs:
         key = (config.task, json.dumps(config.task_options, sort_keys=True))
+        wanted = config.transfer.behaviour_filter
+        if wanted and config.method_record.transfers:  # a misspelt key: refused before the teacher
+            asked_filter = (*key, json.dumps(wanted, sort_keys=True))
+            problem = (
+                None
+                if asked_filter in filters
+                else behaviour_filter_problem(config.task, config.task_options, wanted)
+            )
+            filters.add(asked_filter)
+            if problem is not None:
+                raise SweepFileError(f"{where}: {problem}")
         if config.task in BUILT_IN_TASKS or key in asked:
             continue
         asked.add(key)

@@ -11,6 +11,7 @@ from typing import Any
 from mbtrpo.environments import POTHOLE_ENV_ID, register_environments
 from mbtrpo.tasks.base import (
     Task,
+    behaviour_filter_problem,
     make_task,
     normalise_task_options,
     register_task,
@@ -60,6 +61,7 @@ __all__ = [
     "PotholeOptions",
     "PotholeRules",
     "Task",
+    "behaviour_filter_problem",
     "halfcheetah_task",
     "make_task",
     "normalise_task_options",

@@ -53,6 +53,9 @@ class Task:
     """How a policy behaved in one real episode, as named numbers (see
     :data:`~mbtrpo.types.EpisodeBehaviour`; called through :func:`episode_behaviour`); None if
     the task describes none."""
+    behaviour_names: tuple[str, ...] = ()
+    """The measure names :attr:`behaviour` returns; empty: not declared (a
+    ``transfer.behaviour_filter`` key is then checked only against the measured episodes)."""
     gait: EpisodeGait | None = None
     """Which gait one episode shows, from its :attr:`behaviour` measures (see
     :data:`~mbtrpo.types.EpisodeGait`); the report counts how many learners end in each. None
@@ -299,3 +302,27 @@ def task_gaits(name: str, options: Mapping[str, Any] | None = None) -> Task | No
     except Exception:  # a display choice must never end the caller
         return None
     return task if task.gait is not None else None
+
+
+def behaviour_filter_problem(
+    name: str, options: Mapping[str, Any] | None, wanted: Mapping[str, float]
+) -> str | None:
+    """Why ``transfer.behaviour_filter`` ``wanted`` can match no episode of the task ``name``,
+    in one line, or None: the task measures no behaviour, or names a filter key among none of
+    its declared measures (:attr:`Task.behaviour_names`). Asked before any work, so that a
+    misspelt key is not found after an hour of teacher. A task that cannot be built here is
+    left to :func:`task_problem`."""
+    try:
+        task = make_task(name, options)
+    except Exception:
+        return None
+    if task.behaviour is None:
+        return f"transfer.behaviour_filter: task {name!r} measures no behaviour (no behaviour hook)"
+    unknown = sorted(set(wanted) - set(task.behaviour_names)) if task.behaviour_names else []
+    if unknown:
+        known = ", ".join(task.behaviour_names)
+        return (
+            f"transfer.behaviour_filter: task {name!r} measures no {', '.join(map(repr, unknown))} "
+            f"(its measures: {known})"
+        )
+    return None

@@ -165,6 +165,7 @@ def halfcheetah_task() -> Task:
         pretrain_samples=50_000,
         transfer_samples=100_000,
         behaviour=halfcheetah_behaviour,
+        behaviour_names=("forward_speed", "pitch", "flipped_fraction"),
         gait=halfcheetah_gait,
         gaits=GAITS,
     )

@@ -148,4 +148,5 @@ def pothole_task(options: PotholeOptions | PotholeLayout | None = None) -> Task:
         pretrain_samples=3000,
         transfer_samples=10_000,
         behaviour=rules.behaviour,
+        behaviour_names=("pothole_steps", "wall_contacts", "large_pothole_side"),
     )
