@@ -403,6 +403,14 @@ def test_runs_are_ordered_so_that_each_teacher_is_made_once(tmp_path: Path) -> N
     order = order_by_teacher(sweep.configs[1:], Location.of(tmp_path / "out"))
     assert order.in_store == {sweep.configs[2].run_id()}
     assert order.made_by == {sweep.configs[3].run_id(): sweep.configs[1].run_id()}
+    # Written by other code (a commit since): as good as absent, so its runs wait for one maker.
+    file = _shared_file(tmp_path / "out", sweep.configs[0])
+    saved = torch.load(file, weights_only=True)
+    torch.save({**saved, "source": "0" * 64}, file)
+    order = order_by_teacher(sweep.configs[1:], Location.of(tmp_path / "out"))
+    assert order.in_store == set()
+    assert order.made_by == {sweep.configs[3].run_id(): sweep.configs[1].run_id()}
+    assert [c.run_id() for c in order.first] == [c.run_id() for c in sweep.configs[1:3]]
 
 
 @pytest.mark.parametrize("executor", ["processes", "ray"])

@@ -23,7 +23,9 @@ replaces it. Sharing is part of the checkpoints (``checkpoints.enabled``, the de
 without them neither takes nor leaves a teacher. Shared teachers are kept when runs finish.
 
 This module imports no torch until a teacher is read or written: a sweep's driver, which never
-imports torch, orders its runs by teacher with it (:mod:`mbtrpo.sweep.teacher_order`).
+imports torch, orders its runs by teacher with it (:mod:`mbtrpo.sweep.teacher_order`), and reads
+only the teachers its runs would take, to set aside those written by other code
+(:func:`made_by_this_code`).
 """
 
 from __future__ import annotations
@@ -192,3 +194,32 @@ class SharedTeacher:
             from mbtrpo.errors import error_line
 
             self.notice(f"shared teacher {self.file} not written ({error_line(error)})")
+
+
+def run_source(task: str) -> str:
+    """:func:`~mbtrpo.provenance.source_fingerprint` of the code a run of ``task`` computes
+    with: the package's, and a user's task's own module and package too."""
+    from mbtrpo.provenance import source_fingerprint
+    from mbtrpo.tasks import BUILT_IN_TASKS
+    from mbtrpo.tasks.base import task_source_files
+
+    task_files = () if task in BUILT_IN_TASKS else task_source_files(task)
+    return source_fingerprint(task_files=task_files)
+
+
+def made_by_this_code(root: Location, task: str, shared_id: str) -> bool:
+    """Whether the shared teacher ``shared_id`` of ``task`` in the store at ``root`` was
+    written by the running code (:func:`run_source`), so that a run would take it. A file that
+    cannot be read, or was written by other code (a commit since, other package versions), is
+    not: the runs of its id make the teacher again, and the first of them replaces it."""
+    from mbtrpo.provenance import code_version
+    from mbtrpo.run.checkpoints import other_code
+
+    file = teacher_file(root, task, shared_id)
+    if link_problem(root, file) is not None or not file.is_file():
+        return False
+    try:
+        saved = read_teacher(file)
+    except UnfitFile:
+        return False
+    return other_code(saved, code_version(), run_source(task)) is None

@@ -8,7 +8,9 @@ others must start only once it has, or each would train the teacher again:
             the runs that share no teacher (``trpo``, ``checkpoints.enabled: false``)
     then    every other run, each after the run that makes its teacher
 
-Runs whose teacher is in the store already go with the first. The worker-process executor
+Runs whose teacher is in the store already, written by this code, go with the first; a teacher
+file written by other code (a commit since it was made) counts as absent, so that its runs wait
+for one maker rather than each making the teacher again. The worker-process executor
 starts each later run as soon as its maker has ended (:attr:`TeacherOrder.after`); Ray Tune runs
 the two parts one after the other. A maker that fails leaves no teacher: the runs after it each
 make their own. Run ids and ``--only`` are untouched (this only orders the runs to do).
@@ -20,7 +22,7 @@ from dataclasses import dataclass, field
 
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.results.storage import Location
-from mbtrpo.run.teachers import shared_teacher_id, teachers_in_store
+from mbtrpo.run.teachers import made_by_this_code, shared_teacher_id, teachers_in_store
 
 
 @dataclass
@@ -47,8 +49,11 @@ class TeacherOrder:
 
 def order_by_teacher(todo: list[ExperimentConfig], store_root: Location) -> TeacherOrder:
     """``todo`` ordered by teacher (see the module's docstring); ``store_root``'s shared
-    teachers are looked up by name (one listing, no file read)."""
-    present = teachers_in_store(store_root)
+    teachers are listed once, and the file of each that a run of ``todo`` would take is read
+    to see whether this code wrote it (:func:`~mbtrpo.run.teachers.made_by_this_code`)."""
+    listed = teachers_in_store(store_root)
+    wanted = {(c.task, i) for c in todo if (i := shared_teacher_id(c)) is not None}
+    present = {key for key in listed & wanted if made_by_this_code(store_root, *key)}
     makers: dict[tuple[str, str], ExperimentConfig] = {}
     first: list[ExperimentConfig] = []
     later: list[tuple[ExperimentConfig, tuple[str, str]]] = []
