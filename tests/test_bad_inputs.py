@@ -701,23 +701,32 @@ def test_the_shipped_smoke_sweep_passes_the_stricter_checks(tmp_path: Path) -> N
 
 
 @pytest.fixture
-def silent_endpoint() -> Any:
-    """An address on 127.0.0.1 that accepts connections and never answers."""
+def silent_endpoint(monkeypatch: pytest.MonkeyPatch) -> Any:
+    """An address on 127.0.0.1 that accepts connections and never answers. The first request
+    waits 1 s for an answer here instead of its 5 s (the refusal is the same)."""
     import socket
     import threading
 
+    import mbtrpo.results.filesystems
+
+    monkeypatch.setattr(mbtrpo.results.filesystems, "FIRST_ANSWER_S", 1.0)
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(16)
+    listener.settimeout(0.05)  # so that the thread sees the test end at once
     accepted: list[socket.socket] = []
+    done = threading.Event()
 
     def accept() -> None:
-        with contextlib.suppress(OSError):
-            while True:
+        while not done.is_set():
+            with contextlib.suppress(TimeoutError):
                 accepted.append(listener.accept()[0])
 
-    threading.Thread(target=accept, daemon=True).start()
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
     yield f"http://127.0.0.1:{listener.getsockname()[1]}"
+    done.set()
+    thread.join(5)
     listener.close()
     for connection in accepted:
         connection.close()
@@ -738,7 +747,8 @@ def test_an_endpoint_that_never_answers_is_one_line_after_its_first_request(
     uri: str,
     what: str,
 ) -> None:
-    """One request waits FIRST_ANSWER_S (5 s), not every retry its full timeout (97 s before)."""
+    """One request waits FIRST_ANSWER_S (5 s; 1 s here), not every retry its full timeout (97 s
+    before)."""
     for name, value in variables.items():
         monkeypatch.setenv(name, value.format(address=silent_endpoint))
     monkeypatch.setenv("AWS_ACCESS_KEY_ID", "key")

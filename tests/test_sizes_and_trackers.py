@@ -23,25 +23,32 @@ from tests.test_bad_inputs import ONE_RUN, TINY_RUN, _refused
 
 
 @pytest.fixture
-def silent_server() -> Iterator[str]:
-    """``http://127.0.0.1:PORT``: accepts connections, reads nothing, never answers."""
+def silent_server(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    """``http://127.0.0.1:PORT``: accepts connections, reads nothing, never answers. The
+    commands wait 1 s for an answer here instead of their 5 s (the refusal is the same)."""
+    import mbtrpo.sweep.servers
+
+    monkeypatch.setattr(mbtrpo.sweep.servers, "ANSWER_TIMEOUT_S", 1.0)
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(16)
+    listener.settimeout(0.05)  # so that the thread sees the test end at once
     accepted: list[socket.socket] = []
+    done = threading.Event()
 
     def accept() -> None:
-        with contextlib.suppress(OSError):
-            while True:
+        while not done.is_set():
+            with contextlib.suppress(TimeoutError):
                 accepted.append(listener.accept()[0])
 
     thread = threading.Thread(target=accept, daemon=True)
     thread.start()
     yield f"http://127.0.0.1:{listener.getsockname()[1]}"
+    done.set()
+    thread.join(5)
     listener.close()
     for connection in accepted:
         connection.close()
-    thread.join(5)
 
 
 # -- a sweep's size, counted before its runs are built -----------------------------------------
@@ -108,7 +115,7 @@ def test_run_with_a_silent_mlflow_server_is_one_line_within_seconds(
     out = tmp_path / "out"
     message = _refused(["run", *TINY_RUN, "--track", "mlflow", "--out", str(out)], capsys)
     assert f"--track MLFLOW_TRACKING_URI {silent_server}: " in message
-    assert "accepted the connection but did not answer within 5 s" in message
+    assert "accepted the connection but did not answer within 1 s" in message
     assert not out.exists()
 
 
@@ -124,7 +131,7 @@ def test_a_sweep_with_a_silent_mlflow_server_is_refused_before_ray(
         tmp_path / "s.yaml", [ONE_RUN], tracking=["mlflow"], mlflow_tracking_uri=silent_server
     )
     message = _refused(["sweep", str(sweep), "--out", str(tmp_path / "o")], capsys)
-    assert "did not answer within 5 s" in message
+    assert "did not answer within 1 s" in message
     assert not (tmp_path / "o").exists()
 
 

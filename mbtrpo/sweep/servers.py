@@ -25,13 +25,16 @@ ANSWER_TIMEOUT_S = 5.0
 """How long an HTTP server may take to answer one request before it is called silent."""
 
 
-def http_problem(url: str, timeout: float = ANSWER_TIMEOUT_S) -> str | None:
+def http_problem(url: str, timeout: float | None = None) -> str | None:
     """Why no HTTP server answers one GET of ``url`` within about ``timeout`` seconds, in
     words (``accepted the connection but did not answer within 5 s``, ``no server answers
     there ([Errno 111] Connection refused)``), or None once any answer comes, an error status
     included (a server is there; what it says is its client's business). The request runs in
     a thread waited on for ``timeout`` plus a second: a name lookup that hangs, or a server
-    that sends its answer a byte at a time, cannot hold the command longer."""
+    that sends its answer a byte at a time, cannot hold the command longer. ``timeout`` None:
+    :data:`ANSWER_TIMEOUT_S` as it is when called (tests lower it)."""
+    if timeout is None:
+        timeout = ANSWER_TIMEOUT_S
     import threading
     import urllib.error
     import urllib.request
