@@ -46,8 +46,9 @@ ROOTY, ROOTZ = 2, 1
 
 
 def turned_over(env: Any, seed: int, settle: int) -> Any:
-    """``env`` reset with ``seed``, the torso turned on its back, settled under zero action;
-    returns the observation to play from."""
+    """``env`` reset with ``seed``, the torso turned on its back and settled under zero action
+    for ``settle`` steps; then reset again and set to that settled state, so that the episode
+    played from it has its full 1,000 steps. Returns the observation to play from."""
     env.reset(seed=seed)
     inner = env.unwrapped
     qpos, qvel = inner.data.qpos.copy(), inner.data.qvel.copy()
@@ -55,10 +56,12 @@ def turned_over(env: Any, seed: int, settle: int) -> Any:
     qpos[ROOTZ] += 0.4
     inner.set_state(qpos, np.zeros_like(qvel))
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
-    observation = None
     for _ in range(settle):
-        observation, *_ = env.step(zero)
-    return observation
+        env.step(zero)
+    settled_qpos, settled_qvel = inner.data.qpos.copy(), inner.data.qvel.copy()
+    env.reset(seed=seed)  # the time limit counts from here
+    inner.set_state(settled_qpos, settled_qvel)
+    return np.append(np.concatenate([settled_qpos[1:], settled_qvel]), 0.0)
 
 
 def _teacher_states(
@@ -72,6 +75,8 @@ def _teacher_states(
     ends = np.flatnonzero(np.asarray(saved["state"]["ends"], dtype=bool))
     starts = np.concatenate([[0], ends[:-1] + 1])
     middles = ((starts + ends) // 2)[-episodes:]
+    if len(middles) < episodes:
+        raise SystemExit(f"{path}: the teacher finished {len(middles)} episodes, not {episodes}")
     return str(saved["teacher_id"]), [states[i] for i in middles]
 
 

@@ -4,7 +4,7 @@ In one process, one thread, measured as CPU time of this thread:
 
 - **behaviour cloning**: :func:`mbtrpo.core.transfer.clone_behaviour` on random pairs of the
   task's sizes (state and action dimensions, the learner's default 64x64 policy), seconds per
-  pair and epoch at batch 128, 256 (the default) and 512 (the Nagabandi preset), after one
+  trained pair (the held-out tenth not counted; its validation pass is) and epoch at batch 128, 256 (the default) and 512 (the Nagabandi preset), after one
   warm-up fit (the process's first fit costs about five times as much);
 - **DAgger's labels**: one plan of each planner (random shooting at K=400; the effective-action
   planner, pool reading) from a state of the task, on the default 2x500 dynamics model
@@ -41,7 +41,8 @@ from mbtrpo.tasks import make_task
 
 
 def cloning_seconds(states: int, actions: int, pairs: int, epochs: int, batch: int) -> float:
-    """CPU seconds per pair and epoch of behaviour cloning at ``batch``."""
+    """CPU seconds per *trained* pair and epoch of behaviour cloning at ``batch`` (the
+    held-out share's validation pass included), as the dry run counts them."""
     generator = torch.Generator().manual_seed(0)
     inputs = torch.randn(pairs, states, generator=generator)
     labels = torch.rand(pairs, actions, generator=generator) * 2 - 1
@@ -49,7 +50,8 @@ def cloning_seconds(states: int, actions: int, pairs: int, epochs: int, batch: i
     hidden = tuple(LearnerConfig().net_arch)
     started = time.thread_time()
     clone_behaviour(inputs, labels, hidden, config, torch.Generator().manual_seed(1))
-    return (time.thread_time() - started) / (pairs * epochs)
+    trained = pairs - round(config.validation_fraction * pairs)
+    return (time.thread_time() - started) / (trained * epochs)
 
 
 def plan_milliseconds(task_name: str, repeats: int) -> dict[str, float]:

@@ -159,3 +159,13 @@ def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...]
         digest.update(len(encoded).to_bytes(8, "big") + encoded)
         digest.update(len(content).to_bytes(8, "big") + content)
     return digest.hexdigest()
+
+
+def run_source_fingerprint(task: str) -> str:
+    """:func:`source_fingerprint` of the code a run of ``task`` computes with: the package's,
+    and a user's task's own module and package too (a built-in task adds none)."""
+    from mbtrpo.tasks import BUILT_IN_TASKS
+    from mbtrpo.tasks.base import task_source_files
+
+    task_files = () if task in BUILT_IN_TASKS else task_source_files(task)
+    return source_fingerprint(task_files=task_files)

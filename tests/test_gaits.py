@@ -124,3 +124,19 @@ def test_runs_without_behaviour_are_named_not_counted() -> None:
 
 def test_a_store_of_a_task_without_gaits_has_no_section() -> None:
     assert gait_blocks(gait_groups(load(DATA / "fig8-transfer"))) == []
+
+
+def test_a_gait_rule_that_fails_or_names_nothing_counts_as_unknown() -> None:
+    import dataclasses
+
+    from mbtrpo.report.gaits import UNKNOWN, _named
+
+    def broken(measures: object) -> str:
+        raise KeyError("pitch")
+
+    episodes = pd.DataFrame({"behaviour": [json.dumps(measures(1.0, 0.0, 0.0))] * 2})
+    task = make_task("halfcheetah")
+    for rule in (broken, lambda m: 7, lambda m: ""):
+        counts = _named(dataclasses.replace(task, gait=rule), episodes)
+        assert counts == {UNKNOWN: 2}
+    assert _named(task, episodes) == {UPRIGHT: 2}

@@ -48,6 +48,8 @@ CSV_NAME = "gaits.csv"
 """One row per learner run: its gait, its last evaluation's episodes per gait, its final return."""
 MIXED = "mixed"
 """A run whose last evaluation shows no gait in more than half of its episodes."""
+UNKNOWN = "unknown"
+"""An episode whose measures the task's rule cannot name."""
 NOTE = (
     "How each learner moves at its last evaluation, named by the task's gait rule from the "
     "behaviour measures of each deterministic evaluation episode (a task without such a rule "
@@ -87,20 +89,25 @@ class GaitGroup:
 
 
 def _named(task: Task, episodes: pd.DataFrame) -> Counter[str]:
-    """Episodes per gait by ``task``'s rule; ``unknown`` where it cannot tell."""
+    """Episodes per gait by ``task``'s rule; ``unknown`` where it cannot tell, or where a
+    user's rule fails or names no word (a display must never end the report)."""
     assert task.gait is not None
     counts: Counter[str] = Counter()
     measures = behaviour_table(episodes)
     for _, row in measures.iterrows():
         known = {str(key): float(value) for key, value in row.items() if math.isfinite(value)}
-        counts[task.gait(known) or "unknown"] += 1
+        try:
+            gait = task.gait(known)
+        except Exception:  # a user's rule, on measures it did not expect
+            gait = None
+        counts[gait if isinstance(gait, str) and gait else UNKNOWN] += 1
     return counts
 
 
 def _majority(counts: Counter[str]) -> str:
     total = sum(counts.values())
     gait, most = counts.most_common(1)[0]
-    return gait if most * 2 > total and gait != "unknown" else MIXED
+    return gait if most * 2 > total and gait != UNKNOWN else MIXED
 
 
 def _run_gaits(
@@ -119,7 +126,8 @@ def _run_gaits(
         own = evaluation[evaluation["run_id"] == run_id]
         if "evaluation" in own and not own.empty:
             own = own[own["evaluation"] == own["evaluation"].max()]
-        if own.empty or behaviour_table(own).empty or behaviour_table(own).isna().all().all():
+        measures = behaviour_table(own)
+        if own.empty or measures.empty or measures.isna().all().all():
             unmeasured.append(run_id)
             continue
         counts = _named(task, own)
@@ -161,8 +169,8 @@ def _order(groups: list[GaitGroup]) -> list[str]:
     seen = {run.gait for g in groups for run in g.runs}
     seen |= {gait for g in groups for run in g.runs for gait in (*run.episodes, *run.teacher)}
     declared = list(groups[0].task.gaits) if groups else []
-    extra = sorted(seen - set(declared) - {MIXED, "unknown"})
-    return [g for g in [*declared, *extra, MIXED, "unknown"] if g in seen]
+    extra = sorted(seen - set(declared) - {MIXED, UNKNOWN})
+    return [g for g in [*declared, *extra, MIXED, UNKNOWN] if g in seen]
 
 
 def _counts_text(counts: Counter[str] | dict[str, int], order: list[str]) -> str:
@@ -185,7 +193,7 @@ def gaits_table(groups: list[GaitGroup]) -> pd.DataFrame:
             "seeds": ", ".join(str(run.seed) for run in runs) or "–",
         }
         for gait in order:
-            if gait != "unknown":
+            if gait != UNKNOWN:
                 row[f"runs {gait}"] = per_gait.get(gait, 0)
         returns = []
         for gait in order:
@@ -213,9 +221,10 @@ def gait_blocks(groups: list[GaitGroup]) -> list[Block]:
     for task in sorted({g.selection.task for g in groups}):
         on_task = [g for g in groups if g.selection.task == task]
         blocks += [Heading(f"{SECTION} on {task}", 3)]
-        blocks.append(
-            Table(gaits_table(on_task), f"Learners per gait at the last evaluation, {task}")
-        )
+        counted = [g for g in on_task if g.runs]
+        if counted:  # a table of dashes says less than the note below
+            caption = f"Learners per gait at the last evaluation, {task}"
+            blocks.append(Table(gaits_table(counted), caption))
         unmeasured = [
             f"{g.selection.label}: {len(g.unmeasured)} run(s) stored before the learner's "
             "evaluation episodes carried behaviour measures, not counted "

@@ -29,7 +29,7 @@ from mbtrpo.config.sections import ConfigError
 from mbtrpo.core.checkpoint import ResumeError
 from mbtrpo.core.devices import device_label
 from mbtrpo.errors import error_line
-from mbtrpo.provenance import code_version, package_versions
+from mbtrpo.provenance import code_version, package_versions, run_source_fingerprint
 from mbtrpo.results.lock import claim_run
 from mbtrpo.results.records import Stage
 from mbtrpo.results.schema import SCHEMA_VERSION
@@ -40,7 +40,7 @@ from mbtrpo.run.method_rows import MethodRows
 from mbtrpo.run.methods import run_method
 from mbtrpo.run.progress import Progress
 from mbtrpo.run.resolved import ResolvedRun, device_of, resolve_run
-from mbtrpo.run.teachers import SharedTeacher, run_source, shared_teacher_id
+from mbtrpo.run.teachers import SharedTeacher, shared_teacher_id
 
 
 @dataclass(frozen=True)
@@ -300,7 +300,7 @@ def _checkpoints(
         return None
     notice = progress.on_notice if progress is not None else None
     # A user's task computes with its own code too (its factory's module and package).
-    source = run_source(config.task)
+    source = run_source_fingerprint(config.task)
     checkpoints = RunCheckpoints(
         store.root,
         config.task,

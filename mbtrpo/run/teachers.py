@@ -22,9 +22,9 @@ foreign, other code) is named in one line and not used, and a run that made its 
 replaces it. Sharing is part of the checkpoints (``checkpoints.enabled``, the default): a run
 without them neither takes nor leaves a teacher. Shared teachers are kept when runs finish.
 
-This module imports no torch until a teacher is read or written: a sweep's driver, which never
-imports torch, orders its runs by teacher with it (:mod:`mbtrpo.sweep.teacher_order`), and reads
-only the teachers its runs would take, to set aside those written by other code
+This module imports no torch until a teacher is read or written: a sweep's driver orders its
+runs by teacher with it (:mod:`mbtrpo.sweep.teacher_order`), and imports torch only to read the
+teachers of a local store that its runs would take, to set aside those written by other code
 (:func:`made_by_this_code`).
 """
 
@@ -93,8 +93,8 @@ def teacher_file(root: Location, task: str, shared_id: str) -> Location:
 
 def teachers_in_store(root: Location) -> set[tuple[str, str]]:
     """``(task, teacher id)`` of every file in a shared teacher's place in the store at ``root``,
-    from one listing (not read: a sweep's driver orders its runs by them; a run checks the file
-    it uses)."""
+    from one listing (not read: :func:`made_by_this_code` reads one; a run checks the file it
+    uses)."""
     found = set()
     for file in (root / TEACHERS).files():
         parts = file.parts_below(root)
@@ -196,23 +196,21 @@ class SharedTeacher:
             self.notice(f"shared teacher {self.file} not written ({error_line(error)})")
 
 
-def run_source(task: str) -> str:
-    """:func:`~mbtrpo.provenance.source_fingerprint` of the code a run of ``task`` computes
-    with: the package's, and a user's task's own module and package too."""
-    from mbtrpo.provenance import source_fingerprint
-    from mbtrpo.tasks import BUILT_IN_TASKS
-    from mbtrpo.tasks.base import task_source_files
-
-    task_files = () if task in BUILT_IN_TASKS else task_source_files(task)
-    return source_fingerprint(task_files=task_files)
-
-
 def made_by_this_code(root: Location, task: str, shared_id: str) -> bool:
     """Whether the shared teacher ``shared_id`` of ``task`` in the store at ``root`` was
-    written by the running code (:func:`run_source`), so that a run would take it. A file that
-    cannot be read, or was written by other code (a commit since, other package versions), is
-    not: the runs of its id make the teacher again, and the first of them replaces it."""
-    from mbtrpo.provenance import code_version
+    written by the running code (:func:`~mbtrpo.provenance.run_source_fingerprint`), so that a
+    run would take it. A file that cannot be read, or was written by other code (a commit
+    since, other package versions), is not: the runs of its id make the teacher again, and the
+    first of them replaces it.
+
+    Reads the whole file (torch, tens of MB for a HalfCheetah teacher) on a local store only;
+    on object storage every listed teacher counts as this code's, unread (a download each,
+    before any run, would cost more than it saves). It cannot see the planning precision a
+    run resolves ``auto`` to, nor a cluster whose workers run other package versions than the
+    driver: such a teacher still counts as present, and its runs each make their own."""
+    if root.local is None:
+        return True
+    from mbtrpo.provenance import code_version, run_source_fingerprint
     from mbtrpo.run.checkpoints import other_code
 
     file = teacher_file(root, task, shared_id)
@@ -222,4 +220,4 @@ def made_by_this_code(root: Location, task: str, shared_id: str) -> bool:
         saved = read_teacher(file)
     except UnfitFile:
         return False
-    return other_code(saved, code_version(), run_source(task)) is None
+    return other_code(saved, code_version(), run_source_fingerprint(task)) is None

@@ -10,6 +10,8 @@ import json
 import sys
 from collections.abc import Sequence
 
+import gymnasium as gym
+
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.errors import printable
 from mbtrpo.results.check import verify_store
@@ -19,6 +21,7 @@ from mbtrpo.sweep.files import Sweep
 from mbtrpo.sweep.processes import usable_cpus
 from mbtrpo.sweep.run import run_status
 from mbtrpo.sweep.teacher_order import order_by_teacher
+from mbtrpo.tasks.base import Task
 
 
 def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
@@ -35,7 +38,7 @@ def print_dry_run(sweep: Sweep, out: str, resume: bool) -> None:
     run_ids = [config.run_id() for config in sweep.configs]
     present = sum(run_id in status for run_id in run_ids)
     pretrain = {task: make_task(task).pretrain_samples for task in {c.task for c in sweep.configs}}
-    sizes = transfer_sizes(sweep.configs)
+    sizes = transfer_sizes([c for c in sweep.configs if status.get(c.run_id()) != "ok"])
     rates = rates_from(runs, pretrain)
     # The teachers the runs to do share: in the store already, or made by an earlier run.
     order = order_by_teacher(
@@ -102,7 +105,7 @@ def _task_key(config: ExperimentConfig) -> str:
 
 def transfer_sizes(configs: Sequence[ExperimentConfig]) -> dict[str, TransferSizes]:
     """Per task and options of the transfer runs in ``configs``: the task's default of
-    transferred samples and its episode limit (from an environment made and closed once)."""
+    transferred samples and its episode limit (:func:`episode_limit`: no environment made)."""
     from mbtrpo.tasks import make_task
 
     sizes = {}
@@ -111,10 +114,23 @@ def transfer_sizes(configs: Sequence[ExperimentConfig]) -> dict[str, TransferSiz
         if key in sizes or not config.method_record.transfers:
             continue
         task = make_task(config.task, config.task_options)
-        env = task.make_env()
-        try:
-            horizon = env.spec.max_episode_steps if env.spec is not None else None
-        finally:
-            env.close()
-        sizes[key] = TransferSizes(task.transfer_samples, horizon)
+        sizes[key] = TransferSizes(task.transfer_samples, episode_limit(task))
     return sizes
+
+
+def episode_limit(task: Task) -> int | None:
+    """The task's episode limit in steps, without making its environment (a dry run may be for
+    a cluster whose simulator this machine lacks): an environment argument that carries its
+    own ``max_episode_steps`` (Pothole's layout), else the task's :attr:`~Task.episode_steps`,
+    else the registered limit; None if none says."""
+    for value in task.env_kwargs.values():
+        limit = getattr(value, "max_episode_steps", None)
+        if isinstance(limit, int) and not isinstance(limit, bool):
+            return limit
+    if task.episode_steps is not None:
+        return task.episode_steps
+    try:
+        registered = gym.spec(task.env_id).max_episode_steps
+    except Exception:  # gymnasium's NameNotFound and the like: left unpriced, not refused
+        return None
+    return registered if isinstance(registered, int) else None

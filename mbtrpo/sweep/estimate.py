@@ -22,9 +22,10 @@ defaults (``benchmarks/transfer_cost.py``): behaviour cloning's passes over the 
 (:data:`CLONING_SECONDS_FIXED`, :data:`CLONING_SECONDS_PER_BATCH`) and, with DAgger, each
 iteration's rollouts labelled by the teacher's planner (:data:`DEFAULT_LABEL_SECONDS` per
 visited state, at most the task's episode horizon per rollout) and its refit on every pair so
-far. At the paper's 30 epochs
-this is seconds; the Nagabandi preset's 300 epochs and 3 x 2 rollouts on HalfCheetah add about
-five minutes a run.
+far. At the paper's 30 epochs this is seconds; the Nagabandi preset's 300 epochs and 3 x 2
+rollouts on HalfCheetah add about five minutes a run. Not priced: the clone's measurement
+episodes, DAgger's environment steps and critic pre-training (seconds each), and a
+``transfer.behaviour_filter``'s smaller set of pairs (priced as unfiltered).
 
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
 its wall time (runs written before the column), which counts the time other work on the machine
@@ -78,11 +79,13 @@ HalfCheetah's 50,000 samples and 4 s for Pothole's 3,000 at 60 epochs (``data/ch
 ``data/table1``). Counting those samples at the planner's rate instead made a 30-epoch
 HalfCheetah teacher twice as long as it is."""
 
-CLONING_SECONDS_FIXED, CLONING_SECONDS_PER_BATCH = 0.77e-6, 2.66e-4
-"""Behaviour cloning's CPU seconds per training pair and epoch are about
-``CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / batch_size`` (the default 64x64 policy,
-one thread): ``benchmarks/transfer_cost.py`` measured 2.85, 1.79 and 1.29 µs at batch 128, 256
-and 512 on HalfCheetah's sizes (Pothole's: 2.86, 1.76, 1.24)."""
+CLONING_SECONDS_FIXED, CLONING_SECONDS_PER_BATCH = 0.85e-6, 2.97e-4
+"""Behaviour cloning's CPU seconds per trained pair and epoch (its validation pass included)
+are about ``CLONING_SECONDS_FIXED + CLONING_SECONDS_PER_BATCH / batch_size`` (the default
+64x64 policy, one thread): ``benchmarks/transfer_cost.py`` measured 3.17, 1.99 and 1.43 µs at
+batch 128, 256 and 512 on HalfCheetah's sizes (Pothole's: 3.17, 1.96, 1.37), the figures that
+price the measured DAgger runs of ``data/cheetah-fig9-transfer`` within their range; repeated
+under a sweep's load, the same benchmark gave up to 40% more (BENCHMARKS.md)."""
 DEFAULT_LABEL_SECONDS: dict[tuple[str, PlannerKind], float] = {
     ("pothole", PlannerKind.RANDOM_SHOOTING): 0.023,
     ("pothole", PlannerKind.EFFECTIVE_ACTION): 0.025,
@@ -90,7 +93,7 @@ DEFAULT_LABEL_SECONDS: dict[tuple[str, PlannerKind], float] = {
     ("halfcheetah", PlannerKind.EFFECTIVE_ACTION): 0.025,
 }
 """Seconds per DAgger label (one plan from a visited state, no fine-tuning), at the paper's
-constants: ``benchmarks/transfer_cost.py`` (22.0-25.0 ms per plan)."""
+constants: ``benchmarks/transfer_cost.py`` (21.9-25.0 ms per plan; up to 33 ms under load)."""
 FALLBACK_LABEL_SECONDS = 0.025
 
 _TEACHER_BUDGET = ("epochs", "steps_per_epoch", "pretrain_samples")

@@ -119,7 +119,7 @@ def run_sweep(
         with store.writing() if failures else contextlib.nullcontext():
             for config, why in failures:
                 if not store.is_finished(config.task, config.method, config.run_id()):
-                    from mbtrpo.run import record_failure  # torch: the driver's only here
+                    from mbtrpo.run import record_failure  # torch, as reading a teacher does
 
                     record_failure(config, store, why)
     except ResultsError as error:  # a repair holds the store

@@ -53,6 +53,9 @@ class Task:
     """How a policy behaved in one real episode, as named numbers (see
     :data:`~mbtrpo.types.EpisodeBehaviour`; called through :func:`episode_behaviour`); None if
     the task describes none."""
+    episode_steps: int | None = None
+    """The episode limit (steps) where the environment's registration does not say it (a
+    wrapper registered around another id); only the dry run's estimate reads it."""
     behaviour_names: tuple[str, ...] = ()
     """The measure names :attr:`behaviour` returns; empty: not declared (a
     ``transfer.behaviour_filter`` key is then checked only against the measured episodes)."""

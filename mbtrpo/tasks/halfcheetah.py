@@ -128,7 +128,10 @@ labels stays within ±0.02 m/s."""
 TILT = 0.7
 """rad (40°): an episode whose mean pitch is further than this from level runs nose-down (a
 positive pitch: MuJoCo's rotation about y lowers the head) or nose-up. An upright runner leans
-0.0–0.45 rad; the nose-down gait of ``data/cheetah-fig9-10`` seed 4 holds 1.05–1.15 rad."""
+0.0–0.45 rad; the nose-down gait of ``data/cheetah-fig9-10`` seed 4 holds 1.05–1.15 rad.
+The episode's mean pitch is wrapped, not each step's: an episode on its back for 40–50% of its
+steps (not ``flipped``) may read as nose-down, one that rolls over and lands upright as
+nose-up; such episodes are rare among the shipped learners, whose gaits hold all episode."""
 
 
 def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
@@ -165,6 +168,7 @@ def halfcheetah_task() -> Task:
         pretrain_samples=50_000,
         transfer_samples=100_000,
         behaviour=halfcheetah_behaviour,
+        episode_steps=1000,  # HalfCheetah-v5's TimeLimit, inside this id's wrapper
         behaviour_names=("forward_speed", "pitch", "flipped_fraction"),
         gait=halfcheetah_gait,
         gaits=GAITS,
