@@ -169,8 +169,9 @@ def _untrained(data: ReportData, task: str, variant: Variant) -> Selection:
 
 
 def groups_of(data: ReportData, runs: pd.DataFrame) -> list[Group]:
-    """Per task, per variant label and setting: ``runs`` (rows of ``data.runs``, the measured
-    transfer runs), one per seed."""
+    """Per task, per variant label and setting: ``runs`` (rows of ``data.runs``: the measured
+    transfer runs here, every learner run for :mod:`mbtrpo.report.gaits`), one per seed, each
+    with the TRPO runs beside it (:func:`_untrained`)."""
     groups = []
     for task in sorted(set(runs["task"])):
         on_task = runs[runs["task"] == task]

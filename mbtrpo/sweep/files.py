@@ -381,14 +381,11 @@ def refuse_unbuildable_tasks(configs: list[ExperimentConfig], where: str) -> Non
         wanted = config.transfer.behaviour_filter
         if wanted and config.method_record.transfers:  # a misspelt key: refused before the teacher
             asked_filter = (*key, json.dumps(wanted, sort_keys=True))
-            problem = (
-                None
-                if asked_filter in filters
-                else behaviour_filter_problem(config.task, config.task_options, wanted)
-            )
-            filters.add(asked_filter)
-            if problem is not None:
-                raise SweepFileError(f"{where}: {problem}")
+            if asked_filter not in filters:
+                filters.add(asked_filter)
+                problem = behaviour_filter_problem(config.task, config.task_options, wanted)
+                if problem is not None:
+                    raise SweepFileError(f"{where}: {problem}")
         if config.task in BUILT_IN_TASKS or key in asked:
             continue
         asked.add(key)

@@ -311,8 +311,8 @@ def behaviour_filter_problem(
     name: str, options: Mapping[str, Any] | None, wanted: Mapping[str, float]
 ) -> str | None:
     """Why ``transfer.behaviour_filter`` ``wanted`` can match no episode of the task ``name``,
-    in one line, or None: the task measures no behaviour, or names a filter key among none of
-    its declared measures (:attr:`Task.behaviour_names`). Asked before any work, so that a
+    in one line, or None: the task measures no behaviour, or a filter key is none of its
+    declared measures (:attr:`Task.behaviour_names`). Asked before any work, so that a
     misspelt key is not found after an hour of teacher. A task that cannot be built here is
     left to :func:`task_problem`."""
     try:
