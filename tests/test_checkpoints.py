@@ -457,3 +457,28 @@ def test_a_user_tasks_whole_package_is_part_of_its_checkpoints_source(
     assert not before.startswith("unreadable")
     (package / "envs" / "physics.py").write_text("GRAVITY = 1.62\n")
     assert source_fingerprint.__wrapped__(task_files=files) != before
+
+
+def test_check_names_a_checkpoint_no_run_could_continue_from(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mbtrpo.cli import main
+
+    config = _stopped_teacher(tmp_path, monkeypatch)
+    (file,) = tmp_path.glob("checkpoints/*/*/*/teacher.pt")
+    assert check_store(tmp_path) == []  # a checkpoint its run continues from
+    # Written by other code: a note, not a leftover (the code that wrote it continues from it).
+    _rewrite(file, lambda s: s.update(source="0" * 64))
+    assert check_store(tmp_path) == []
+    assert f"note: checkpoint {file} was written by other code" in capsys.readouterr().err
+    _rewrite(file, lambda s: s.update(run_id="0" * 16))
+    (problem,) = check_store(tmp_path)
+    assert not problem.damage and problem.path.local == file
+    assert "belongs to run '0000000000000000', not its folder's" in problem.line()
+    assert problem.line().endswith("its run would start over")
+    file.write_bytes(b"not a torch file")
+    (problem,) = check_store(tmp_path)
+    assert "a checkpoint that is unreadable" in problem.line()
+    assert main(["check", str(tmp_path), "--repair"]) == 0
+    assert not file.exists() and "sound" in capsys.readouterr().out
+    assert run_experiment(config, ResultStore.open(tmp_path)).status == "ok"

@@ -53,11 +53,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mbtrpo.results.artifact_check import (
-    artifact_leftovers,
-    artifact_problems,
-    checkpoint_folders,
-)
+from mbtrpo.results.artifact_check import artifact_leftovers, artifact_problems
+from mbtrpo.results.checkpoint_check import checkpoint_problems
 from mbtrpo.results.compact import (
     COMPACT,
     INDEX,
@@ -286,7 +283,7 @@ def check_store(
         )
     if CHECKPOINTS not in linked:
         finished = {key[2] for key, (_, content) in runs.items() if content.status == "ok"}
-        problems += _checkpoint_problems(root, finished)
+        problems += checkpoint_problems(root, finished, read=artifact_hashes)
     if TEACHERS not in linked:  # the shared teachers' files are read by `mbtrpo check` only
         problems += teacher_problems(root, read=artifact_hashes)
     if artifact_hashes:  # `mbtrpo check`: Ray Tune's pickles only where this key sealed them
@@ -384,23 +381,6 @@ def _run_problems(
                     problems.append(
                         Problem(f.path, "no runs row: rows of an interrupted run", damage=False)
                     )
-    return problems
-
-
-def _checkpoint_problems(root: Location, finished: set[str]) -> list[Problem]:
-    """Checkpoints of finished runs (leftovers), and what is not a file in a checkpoint's
-    place: a run continues from its checkpoints and replaces them, so a folder there would
-    fail the run at its first save."""
-    problems: list[Problem] = []
-    for folder in checkpoint_folders(root):
-        if folder.name in finished:
-            problems.append(Problem(folder, "checkpoints of a finished run", damage=False))
-            continue
-        problems += [
-            Problem(entry, "a checkpoint that is not a file", damage=False)
-            for entry in folder.children()
-            if entry.name.endswith(".pt") and not entry.is_file()
-        ]
     return problems
 
 

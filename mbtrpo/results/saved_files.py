@@ -16,6 +16,8 @@ from mbtrpo.results.storage import Location
 
 TEACHER_FORMAT = "mbtrpo-teacher-1"
 TEACHER_FILE = "teacher.pt"
+CHECKPOINT_FORMAT = "mbtrpo-checkpoint-1"
+"""The ``format`` of a run's checkpoint (:mod:`mbtrpo.run.checkpoints`)."""
 
 
 class UnfitFile(Exception):
@@ -56,3 +58,47 @@ def read_teacher(file: Location) -> dict[str, Any]:
     if saved.get("teacher_id") != file.parent.name:
         raise UnfitFile(f"holds teacher {str(saved.get('teacher_id'))[:40]!r}, not its folder's")
     return saved
+
+
+def other_code(saved: dict[str, Any], code_version: str, source: str) -> str | None:
+    """None when ``saved`` was written under the running ``source`` fingerprint (or, written
+    before the fingerprint was kept, by the same ``code_version``); else who wrote it, in words
+    (``mbtrpo v0, this is v1``, ``other code or package versions (...)``)."""
+    written_source = saved.get("source")
+    if written_source is None:  # written before the fingerprint was kept: its version decides
+        if saved.get("code_version") == code_version:
+            return None
+        return f"mbtrpo {saved.get('code_version')}, this is {code_version}"
+    if written_source == source:
+        return None
+    # The commit may be the same (a dirty tree): the fingerprints say what differs.
+    return (
+        f"other code or package versions (source {str(written_source)[:8]}, this is "
+        f"{source[:8]}; mbtrpo {saved.get('code_version')})"
+    )
+
+
+def checkpoint_problem(file: Location, run_id: str) -> tuple[str | None, dict[str, Any]]:
+    """Why no code can restore the checkpoint ``file`` of run ``run_id``, in words (unreadable,
+    not a checkpoint, another run's), or None; and what it holds (empty when unreadable).
+    Whether its state fits its stage and its settings the run's is known only to the run."""
+    try:
+        saved = read_saved(file, CHECKPOINT_FORMAT, "an mbtrpo checkpoint")
+    except UnfitFile as why:
+        return str(why), {}
+    if saved.get("run_id") != run_id:
+        return f"belongs to run {str(saved.get('run_id'))[:40]!r}, not its folder's", saved
+    return None, saved
+
+
+def written_elsewhere(saved: dict[str, Any], task: str) -> str | None:
+    """Who wrote the checkpoint ``saved`` of a run of ``task``, in words, when not the code
+    that asks (:func:`other_code`; a user's task module counts), else None; None too for a
+    user's task not imported here, whose code cannot be compared."""
+    from mbtrpo.provenance import code_version, run_source_fingerprint
+
+    try:
+        source = run_source_fingerprint(task)
+    except Exception:
+        return None
+    return other_code(saved, code_version(), source)

@@ -46,7 +46,13 @@ from mbtrpo.core.planning_model import Precision
 from mbtrpo.errors import ResultsError
 from mbtrpo.results.links import refuse_link
 from mbtrpo.results.problems import link_problem
-from mbtrpo.results.saved_files import UnfitFile, read_saved, write_saved
+from mbtrpo.results.saved_files import (
+    CHECKPOINT_FORMAT,
+    UnfitFile,
+    other_code,
+    read_saved,
+    write_saved,
+)
 from mbtrpo.results.schema import CHECKPOINTS
 from mbtrpo.results.storage import Location
 
@@ -54,7 +60,7 @@ if TYPE_CHECKING:
     from mbtrpo.config.experiment import ExperimentConfig
     from mbtrpo.run.teachers import SharedTeacher
 
-FORMAT = "mbtrpo-checkpoint-1"
+FORMAT = CHECKPOINT_FORMAT
 STAGES = ("teacher", "learner")
 STATE_KEYS: dict[str, tuple[str, ...]] = {
     "teacher": (  # mbtrpo.core.teacher_state.teacher_checkpoint's
@@ -300,24 +306,6 @@ def _progress_of(stage: str, state: State) -> str:
     if stage == "teacher":
         return f"teacher after epoch {len(state.get('epochs', []))}"
     return f"learner after {state.get('num_timesteps', '?')} TRPO steps"
-
-
-def other_code(saved: dict[str, Any], code_version: str, source: str) -> str | None:
-    """None when ``saved`` was written under the running ``source`` fingerprint (or, written
-    before the fingerprint was kept, by the same ``code_version``); else who wrote it, in words
-    (``mbtrpo v0, this is v1``, ``other code or package versions (...)``)."""
-    written_source = saved.get("source")
-    if written_source is None:  # written before the fingerprint was kept: its version decides
-        if saved.get("code_version") == code_version:
-            return None
-        return f"mbtrpo {saved.get('code_version')}, this is {code_version}"
-    if written_source == source:
-        return None
-    # The commit may be the same (a dirty tree): the fingerprints say what differs.
-    return (
-        f"other code or package versions (source {str(written_source)[:8]}, this is "
-        f"{source[:8]}; mbtrpo {saved.get('code_version')})"
-    )
 
 
 def resume_line(

@@ -144,7 +144,8 @@ class SharedTeacher:
 
     def _unfit(self, planning_precision: str | None) -> State | str:
         """The shared state, or why it is not used, in words."""
-        from mbtrpo.run.checkpoints import other_code, unfit_state
+        from mbtrpo.results.saved_files import other_code
+        from mbtrpo.run.checkpoints import unfit_state
 
         if not self.file.is_file():
             return "is not a file"
@@ -211,7 +212,7 @@ def made_by_this_code(root: Location, task: str, shared_id: str) -> bool:
     if root.local is None:
         return True
     from mbtrpo.provenance import code_version, run_source_fingerprint
-    from mbtrpo.run.checkpoints import other_code
+    from mbtrpo.results.saved_files import other_code
 
     file = teacher_file(root, task, shared_id)
     if link_problem(root, file) is not None or not file.is_file():
