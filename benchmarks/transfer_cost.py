@@ -4,8 +4,9 @@ In one process, one thread, measured as CPU time of this thread:
 
 - **behaviour cloning**: :func:`mbtrpo.core.transfer.clone_behaviour` on random pairs of the
   task's sizes (state and action dimensions, the learner's default 64x64 policy), seconds per
-  trained pair (the held-out tenth not counted; its validation pass is) and epoch at batch 128, 256 (the default) and 512 (the Nagabandi preset), after one
-  warm-up fit (the process's first fit costs about five times as much);
+  trained pair (the held-out tenth not counted; its validation pass is) and epoch at batch 128,
+  256 (the default) and 512 (the Nagabandi preset), after one warm-up fit (the process's first
+  fit costs about five times as much);
 - **DAgger's labels**: one plan of each planner (random shooting at K=400; the effective-action
   planner, pool reading) from a state of the task, on the default 2x500 dynamics model
   (untrained: a plan's cost does not depend on the weights; the effective-action planner
