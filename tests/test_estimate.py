@@ -213,8 +213,26 @@ def test_a_runs_cpu_seconds_are_preferred_to_its_wall_time() -> None:
         ]
     )  # fmt: skip
     rates = rates_from(rows, PRETRAIN)
+    # Beside a run with CPU seconds, the wall-only one is left out: load stretched it.
     seconds, _ = estimate_seconds(_config(method="mbtrpo", seed=2), rates, 3000)
-    assert seconds == pytest.approx(400.0)
+    assert seconds == pytest.approx(300.0)
+    # Alone, its wall time stands in, as it does for a figure no CPU-measured run gives.
+    seconds, _ = estimate_seconds(
+        _config(method="mbtrpo", seed=2), rates_from(rows[1:], PRETRAIN), 3000
+    )
+    assert seconds == pytest.approx(500.0)
+    trpo = [_config(method="trpo", seed=seed, learner={"timesteps": 4096}) for seed in (0, 1)]
+    mixed = pd.DataFrame(
+        [
+            {"config": trpo[0].canonical_json(), "status": "ok", "wall_time_s": 8.0,
+             "cpu_time_s": 4.096},
+            {"config": trpo[1].canonical_json(), "status": "ok", "wall_time_s": 40.0,
+             "cpu_time_s": float("nan")},
+        ]
+    )  # fmt: skip
+    other = _config(method="trpo", seed=2, learner={"timesteps": 8192})  # priced by the rate
+    seconds, sources = estimate_seconds(other, rates_from(mixed, PRETRAIN), 3000)
+    assert seconds == pytest.approx(8192 * 0.001) and "1 run with these" in sources[0]
 
 
 def test_a_finished_run_records_its_cpu_seconds(tmp_path: Path) -> None:

@@ -29,7 +29,7 @@ episodes, DAgger's environment steps and critic pre-training (seconds each), and
 
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
 its wall time (runs written before the column), which counts the time other work on the machine
-took from it. An estimate is rough either way and says where each figure came from.
+took from it; where runs of both kinds measure one figure, the wall times are left out. An estimate is rough either way and says where each figure came from.
 
 A run that takes its teacher from the store (:mod:`mbtrpo.run.teachers`) is priced by its parts with
 the teacher at zero. Its own recorded time counts no teacher: a teacher-only run of that kind
@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import pandas as pd
 
@@ -325,9 +326,25 @@ def run_seconds(run: pd.Series) -> float:
 
 
 def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
-    """Rates measured on the finished runs of ``runs`` (the store's ``runs`` table)."""
+    """Rates measured on the finished runs of ``runs`` (the store's ``runs`` table). Where runs
+    with CPU seconds and runs with a wall time only measure the same figure, the wall times are
+    left out: load on the machine stretched them (twice the CPU time, for the HalfCheetah TRPO
+    runs made beside other work)."""
     rates = Rates()
-    for _, run in runs[runs["status"] == "ok"].iterrows():
+    finished = [run for _, run in runs[runs["status"] == "ok"].iterrows()]
+    finished.sort(key=lambda run: not _has_cpu_seconds(run))  # CPU-measured runs first
+    measured_in_cpu: set[tuple[str, object]] = set()
+
+    def add(
+        table: str, totals: dict[Any, _Total], key: Any, seconds: float, steps: float, cpu: bool
+    ) -> None:
+        if cpu:
+            measured_in_cpu.add((table, key))
+        elif (table, key) in measured_in_cpu:
+            return
+        totals.setdefault(key, _Total()).add(seconds, steps)
+
+    for run in finished:
         seconds = run_seconds(run)
         if not seconds > 0:  # a missing or zero time measures nothing
             continue
@@ -335,7 +352,8 @@ def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
             config = ExperimentConfig.from_stored(str(run["config"]))
         except ValueError:
             continue
-        rates.same_settings.setdefault(settings_key(config), _Total()).add(seconds, 1)
+        cpu = _has_cpu_seconds(run)
+        add("same", rates.same_settings, settings_key(config), seconds, 1, cpu)
         method = config.method_record
         if method.planner is not None and not method.learner:
             steps = planner_steps(config)
@@ -343,12 +361,16 @@ def rates_from(runs: pd.DataFrame, pretrain_samples: dict[str, int]) -> Rates:
             if steps == 0 or planning <= 0:  # no planning step, or none the figure can see
                 continue
             key = (config.task, method.planner, teacher_key(config))
-            rates.planner.setdefault(key, _Total()).add(planning, steps)
+            add("planner", rates.planner, key, planning, steps, cpu)
         elif method.planner is None and method.learner:
-            rates.learner.setdefault((config.task, learner_key(config)), _Total()).add(
-                seconds, learner_steps(config)
-            )
+            key2 = (config.task, learner_key(config))
+            add("learner", rates.learner, key2, seconds, learner_steps(config), cpu)
     return rates
+
+
+def _has_cpu_seconds(run: pd.Series) -> bool:
+    cpu = run.get("cpu_time_s")
+    return cpu is not None and bool(pd.notna(cpu)) and float(cpu) > 0
 
 
 def estimate_seconds(
