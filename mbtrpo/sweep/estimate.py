@@ -29,7 +29,8 @@ episodes, DAgger's environment steps and critic pre-training (seconds each), and
 
 A run's time is its CPU seconds (``cpu_time_s``, all its threads) where it recorded them, else
 its wall time (runs written before the column), which counts the time other work on the machine
-took from it; where runs of both kinds measure one figure, the wall times are left out. An estimate is rough either way and says where each figure came from.
+took from it; where runs of both kinds measure one figure, the wall times are left out. An
+estimate is rough either way and says where each figure came from.
 
 A run that takes its teacher from the store (:mod:`mbtrpo.run.teachers`) is priced by its parts with
 the teacher at zero. Its own recorded time counts no teacher: a teacher-only run of that kind
