@@ -117,10 +117,12 @@ def _run_gaits(
         stage_episodes(data, Stage.EVALUATION, selection.run_ids), "deterministic"
     )
     transfers = METHODS[selection.method].transfers
-    played = protocol_episodes(
-        stage_episodes(data, Stage.CLONE, selection.run_ids), "deterministic"
-    )
-    teacher = started_from(stage_episodes(data, Stage.TEACHER, selection.run_ids), played)
+    teacher = evaluation.iloc[:0]  # TRPO from scratch has no teacher
+    if transfers:
+        played = protocol_episodes(
+            stage_episodes(data, Stage.CLONE, selection.run_ids), "deterministic"
+        )
+        teacher = started_from(stage_episodes(data, Stage.TEACHER, selection.run_ids), played)
     found, unmeasured = [], []
     for run_id, seed in zip(selection.run_ids, selection.seeds, strict=True):
         own = evaluation[evaluation["run_id"] == run_id]
