@@ -109,3 +109,23 @@ def test_the_transfer_budget_reading_moves_only_the_teachers_epochs() -> None:
             update={"teacher": config.teacher.model_copy(update={"epochs": 100})}
         )
         assert same.run_id() in ten
+
+
+def test_the_paper_budget_transfer_files_make_seeds_0_to_9_of_every_variant_once() -> None:
+    # sweeps/fig9_transfer_seed{0..9}.yaml (one seed each: the paper's BC, DAgger as Nagabandi,
+    # top-k labels, both; on MB-TRPO's and MB-MF's teachers) and the two TRPO files.
+    paths = sorted(SWEEPS.glob("fig9_transfer_*.yaml"))
+    configs = [config for path in paths for config in load_sweep(path).configs]
+    assert len({config.run_id() for config in configs}) == len(configs) == 8 * 10 + 10
+    variant = Counter(
+        (c.method, c.model_copy(update={"seed": 0}).run_id()) for c in configs
+    )  # one variant: every setting but the seed
+    assert Counter(method for method, _ in variant) == {"mbtrpo": 4, "mbmf": 4, "trpo": 1}
+    assert set(variant.values()) == {10}
+    assert sorted(c.seed for c in configs if c.method == "trpo") == list(range(10))
+    for seed in range(10):
+        in_file = load_sweep(SWEEPS / f"fig9_transfer_seed{seed}.yaml").configs
+        assert {c.seed for c in in_file} == {seed} and len(in_file) == 8
+    learners = [c for c in configs if c.method != "trpo"]
+    assert {(c.teacher.epochs, c.transfer.samples) for c in learners} == {(196, 100_000)}
+    assert {c.experiment for c in configs} == {"cheetah-fig9-transfer"}
