@@ -1,6 +1,6 @@
-"""The report's "Every variant against a baseline" for learners: Figure 8's claims (jumpstart,
-time to threshold, asymptote) per variant, on a small real store made by the command line (tiny
-runs of MB-TRPO and TRPO, 3 seeds each)."""
+"""The report's "Every variant against a baseline" for learners: the claims of Figures 8 and 9
+(jumpstart, time to threshold, asymptote) per variant, on a small real store made by the command
+line (tiny runs of MB-TRPO and TRPO, 3 seeds each)."""
 
 import math
 from pathlib import Path

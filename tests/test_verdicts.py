@@ -281,3 +281,29 @@ def test_a_censored_difference_is_never_said_to_be_within_the_margin() -> None:
     assert exact.verdict == censored.verdict == SUPPORTED
     assert exact.within_margin and not censored.within_margin
     assert "too small" not in censored.reason
+
+
+def test_the_margins_listed_are_the_measured_claims_with_their_task_named() -> None:
+    # A store of HalfCheetah runs only: Pothole's claims have no runs (no effect) and test
+    # nothing against their margins, so the report's "Margins:" names HalfCheetah's alone.
+    from mbtrpo.report.claim import make_claim, margin_for, margins_used
+
+    rng = np.random.default_rng(31)
+    measured = (rng.normal(0, 1, 5), rng.normal(0, 1, 5))
+    none = (np.array([]), np.array([]))
+    claims = [
+        make_claim(
+            f"starts better ({task})",
+            "Fig. 9",
+            "first evaluation return, A − B",
+            v,
+            True,
+            margin_for("return", task),
+        )
+        for task, v in (("halfcheetah", measured), ("pothole", none), ("halfcheetah", measured))
+    ]
+    assert claims[1].effect is None
+    assert margins_used(claims) == [
+        "first evaluation return: ±250 (halfcheetah: 5% of the ~5,000 the best runs here reach)"
+    ]
+    assert math.isnan(margin_for("return", "my-task").value)

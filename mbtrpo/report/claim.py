@@ -64,8 +64,10 @@ NO_MARGIN = Margin(math.nan, "no margin stated for this task: equivalence is not
 
 def margin_for(quantity: str, task: str) -> Margin:
     """The equivalence margin of ``quantity`` (goals, steps, collisions, reward, return,
-    samples) on ``task``; a task without one gets NaN (never ``equivalent``)."""
-    return MARGINS.get((quantity, task), NO_MARGIN)
+    samples) on ``task``, its reason naming the task; a task without one gets NaN (never
+    ``equivalent``)."""
+    margin = MARGINS.get((quantity, task))
+    return NO_MARGIN if margin is None else Margin(margin.value, f"{task}: {margin.reason}")
 
 
 @dataclass(frozen=True)
@@ -251,10 +253,12 @@ def _small(effect: Comparison) -> bool:
 
 
 def margins_used(claims: Sequence[Claim]) -> list[str]:
-    """``quantity: ±value — reason`` for each distinct margin of ``claims``."""
-    seen: dict[str, str] = {}
+    """``quantity: ±value (task: reason)`` for each distinct margin of the measured
+    ``claims`` (a claim without runs tests nothing against its margin)."""
+    seen: dict[str, None] = {}  # a dict keeps the claims' order
     for claim in claims:
         margin = claim.margin
-        if math.isfinite(margin.value):
-            seen.setdefault(f"{claim.measure.split(',')[0]}: ±{margin.value:g}", margin.reason)
-    return [f"{what} ({reason})" for what, reason in seen.items()]
+        if claim.effect is not None and math.isfinite(margin.value):
+            quantity = claim.measure.split(",")[0]
+            seen[f"{quantity}: ±{margin.value:g} ({margin.reason})"] = None
+    return list(seen)

@@ -6,8 +6,9 @@ method with its compared switches) with one setting of it (:func:`~mbtrpo.report
 and draws:
 
 - learners (methods with TRPO): evaluation return against real samples (teacher's included),
-  mean and 95% band over seeds, and per run two tables of measures. The first holds Figure 8's
-  claims, each measured as the checklist measures it (:func:`mbtrpo.report.learning.run_measures`):
+  mean and 95% band over seeds, and per run two tables of measures. The first holds the learner
+  claims of Figures 8 and 9, each measured as the checklist measures it
+  (:func:`mbtrpo.report.learning.run_measures`):
   the jumpstart (the first evaluation return), the time to the task's threshold (real samples,
   teacher's included; a run that never reaches it counts its last sample count; fewer is
   better) and the asymptote (the median of the last 3 evaluations). The second holds the final
@@ -157,7 +158,8 @@ def figure_threshold(data: ReportData, task: str, given: Mapping[str, float]) ->
 def _learner_measures(
     data: ReportData, task: str, selections: dict[str, Selection], threshold: float
 ) -> tuple[list[Measure], list[Measure]]:
-    """Figure 8's measures (the checklist's own, :func:`run_measures`) and the curve's others."""
+    """The measures of Figures 8 and 9 (the checklist's own, :func:`run_measures`) and the
+    curve's others."""
     measured = {label: run_measures(data, s, threshold) for label, s in selections.items()}
     final, area = {}, {}
     for label, m in measured.items():
@@ -274,9 +276,9 @@ def _learner_tables(
             figure8,
             base,
             labels,
-            f"Figure 8's claims per variant: the jumpstart (first evaluation return), {time} and "
-            f"the asymptote (median of the last {FINAL_POINTS} evaluations, the primary "
-            "endpoint)",
+            "The learner claims of Figures 8 and 9 per variant: the jumpstart (first evaluation "
+            f"return), {time} and the asymptote (median of the last {FINAL_POINTS} "
+            "evaluations, the primary endpoint)",
         ),
         _table(
             others,
@@ -392,8 +394,8 @@ COMPARISONS_NOTE = (
     "the checklist's equivalence margins on Pothole and HalfCheetah, none on another task). "
     "Every test here is in the report's one Holm–Bonferroni family, with the checklist's and "
     "the readings': a comparison shown in several tables is one test with one verdict. "
-    "Learners have two tables: Figure 8's claims per variant (jumpstart, time to the "
-    "threshold the checklist uses for the task, asymptote as the median of the last 3 "
+    "Learners have two tables: the learner claims of Figures 8 and 9 per variant (jumpstart, "
+    "time to the threshold the checklist uses for the task, asymptote as the median of the last 3 "
     "evaluations, measured as the checklist measures them), then the final return, the mean "
     "of the last 3 evaluations (a secondary endpoint) and the area under the curve; teachers "
     f"one table. Curves: {BAND_TEXT}"
