@@ -5,6 +5,7 @@ line (tiny runs of MB-TRPO and TRPO, 3 seeds each)."""
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -96,6 +97,11 @@ def test_the_jumpstart_is_the_difference_of_the_first_evaluations(
     assert jumpstart.effect.estimate == pytest.approx(first["mbtrpo"] - first["trpo"])
     row = figure8.frame.set_index("variant").loc[MBTRPO]
     assert row[f"{JUMPSTART}, − {TRPO}"].startswith(f"{first['mbtrpo'] - first['trpo']:.1f}")
+    # P(better): the share of (MB-TRPO run, TRPO run) pairs whose jumpstart MB-TRPO wins.
+    ours, theirs = jumpstart.effect.groups or (np.array([]), np.array([]))
+    wins = np.mean([float(a > b) + 0.5 * float(a == b) for a in ours for b in theirs])
+    assert len(ours) == len(theirs) == 3
+    assert row[f"{JUMPSTART}, − {TRPO}"].endswith(f"; P(better) {wins:.2f}")
     assert "final evaluation return" in others.frame.columns
     assert "final evaluation return" not in figure8.frame.columns
     # Two tables under one heading, each its own family.

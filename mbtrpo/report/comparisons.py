@@ -57,6 +57,7 @@ from mbtrpo.report.learning import FINAL_POINTS, run_measures, task_learners
 from mbtrpo.report.load import ReportData, Selection, one_setting
 from mbtrpo.report.sections import runs_behind
 from mbtrpo.report.series import align, band, learner_curves, teacher_metric
+from mbtrpo.report.stats import probability_of_improvement
 from mbtrpo.report.summary import mean_std_text
 from mbtrpo.report.survival import compare_times
 from mbtrpo.report.variants import Variant
@@ -221,7 +222,22 @@ def _cell(claim: Claim, digits: int) -> str:
         verdict = f"{UNDECIDED} (runs that never reached it leave it open)"
     elif verdict == UNDECIDED and effect.seeds_text():
         verdict = f"{UNDECIDED} ({effect.seeds_text()} needed)"
-    return f"{effect.format(digits)} {verdict}"
+    return f"{effect.format(digits)} {verdict}{_improvement(claim)}"
+
+
+def _improvement(claim: Claim) -> str:
+    """``; P(better) p``: the chance that a run of the variant beats one of the baseline
+    (rliable's probability of improvement, over all pairs of their runs; a half for a tie), in
+    the claim's better direction. Read beside the IQM where a group is bimodal (learners that
+    end upright or on their backs): the IQM of such a group says little of one run. None for a
+    time to a threshold, whose censored runs have no order."""
+    effect = claim.effect
+    if effect is None or effect.groups is None or claim.censored or effect.test != "Yuen":
+        return ""
+    first, second = effect.groups
+    if not claim.higher_is_claimed:
+        first, second = second, first
+    return f"; P(better) {float(probability_of_improvement(first, second)):.2f}"
 
 
 def _value(measure: Measure, label: str) -> str:
@@ -391,7 +407,11 @@ COMPARISONS_NOTE = (
     "variant the mean ± std over seeds of each measure, and its difference from the baseline "
     "(interquartile mean over seeds [Yuen 95% confidence interval]) with a verdict by the "
     "report's rule ('higher is better', but 'fewer is better' for the time to a threshold; "
-    "the checklist's equivalence margins on Pothole and HalfCheetah, none on another task). "
+    "the checklist's equivalence margins on Pothole and HalfCheetah, none on another task), "
+    "then P(better): the chance that a run of the variant does better than one of the "
+    "baseline (rliable's probability of improvement over all pairs of their runs, a tie "
+    "counting half), which says more than the IQM where a group is bimodal; none for a time, "
+    "whose censored runs have no order. "
     "Every test here is in the report's one Holm–Bonferroni family, with the checklist's and "
     "the readings': a comparison shown in several tables is one test with one verdict. "
     "Learners have two tables: the learner claims of Figures 8 and 9 per variant (jumpstart, "
