@@ -111,15 +111,16 @@ def halfcheetah_behaviour(states: Tensor, actions: Tensor, next_states: Tensor) 
     }
 
 
-FLIPPED, STILL, BACKWARD, NOSE_DOWN, NOSE_UP, UPRIGHT = (
+FLIPPED, PART_FLIPPED, STILL, BACKWARD, NOSE_DOWN, NOSE_UP, UPRIGHT = (
     "flipped",
+    "part-flipped",
     "still",
     "backward",
     "nose-down",
     "nose-up",
     "upright",
 )
-GAITS = (UPRIGHT, NOSE_DOWN, NOSE_UP, FLIPPED, BACKWARD, STILL)
+GAITS = (UPRIGHT, NOSE_DOWN, NOSE_UP, PART_FLIPPED, FLIPPED, BACKWARD, STILL)
 """HalfCheetah's gaits, in the report's order (:func:`halfcheetah_gait`)."""
 STILL_SPEED = 0.5
 """m/s: an episode slower than this (either way) is standing still. Upright runs of TRPO from
@@ -129,23 +130,35 @@ TILT = 0.7
 """rad (40°): an episode whose mean pitch is further than this from level runs nose-down (a
 positive pitch: MuJoCo's rotation about y lowers the head) or nose-up. An upright runner leans
 0.0–0.45 rad; the nose-down gait of ``data/cheetah-fig9-10`` seed 4 holds 1.05–1.15 rad.
-The episode's mean pitch is wrapped, not each step's: an episode on its back for 40–50% of its
-steps (not ``flipped``) may read as nose-down, one that rolls over and lands upright as
-nose-up; such episodes are rare among the shipped learners, whose gaits hold all episode."""
+The episode's mean pitch is wrapped, not each step's (the stored measure is the mean of the
+unbounded hinge angle): an episode on its back for part of its steps is ``part-flipped`` for
+that reason, before its pitch is read; one that rolls over in a full turn and lands upright
+early may still read as nose-up or nose-down (none of the shipped learners' last evaluations
+does)."""
+PART_FLIPPED_FRACTION = 0.2
+"""An episode on its back for more than this share of its steps, but not more than half, is
+``part-flipped``: turned over (or righted) during the episode. Below it the steps on its back
+move the mean pitch by at most 0.2 · π ≈ 0.63 rad, less than :data:`TILT`, so the pitch still
+tells a nose-down gait; above it the mean mixes two gaits. One episode of the shipped learners'
+last evaluations is such (MB-TRPO, top-k labels, seed 1: 37% of its steps on its back, mean
+pitch 1.58 rad: nose-down by the pitch alone)."""
 
 
 def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
     """The gait of one episode from :func:`halfcheetah_behaviour`'s measures, the first that
     holds of: ``flipped`` (more than half its steps more than π/2 from upright: on its back),
-    ``still`` (|forward speed| < :data:`STILL_SPEED`), ``backward`` (forward speed below
-    −:data:`STILL_SPEED`), ``nose-down`` / ``nose-up`` (mean pitch, taken modulo 2π, beyond
-    ±:data:`TILT`), ``upright``. None when a measure is missing or NaN."""
+    ``part-flipped`` (more than :data:`PART_FLIPPED_FRACTION` of them), ``still`` (|forward
+    speed| < :data:`STILL_SPEED`), ``backward`` (forward speed below −:data:`STILL_SPEED`),
+    ``nose-down`` / ``nose-up`` (mean pitch, taken modulo 2π, beyond ±:data:`TILT`),
+    ``upright``. None when a measure is missing or NaN."""
     values = [measures.get(key, math.nan) for key in ("flipped_fraction", "forward_speed", "pitch")]
     if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
         return None
     flipped, speed, pitch = (float(v) for v in values)
     if flipped > 0.5:
         return FLIPPED
+    if flipped > PART_FLIPPED_FRACTION:
+        return PART_FLIPPED
     if abs(speed) < STILL_SPEED:
         return STILL
     if speed < 0:
