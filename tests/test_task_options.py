@@ -1,5 +1,6 @@
 """Task options from a config file: Pothole's layouts, pothole contact and reward readings."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ import torch
 from mbtrpo.cli import main
 from mbtrpo.config.building import build_config
 from mbtrpo.config.sections import ConfigError
-from mbtrpo.tasks import LAYOUTS, PotholeLayout, make_task
+from mbtrpo.tasks import LAYOUTS, PotholeLayout, halfcheetah_task, make_task, register_task
 from mbtrpo.tasks.pothole import PotholeRules
 from tests.conftest import TINY_CLI_FLAGS
 from tests.test_pothole import _random_transitions
@@ -77,9 +78,35 @@ def test_bad_options_are_one_line(options: dict, message: str) -> None:
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
-def test_a_task_without_options_refuses_them() -> None:
-    with pytest.raises(ConfigError, match="task 'halfcheetah' takes no task_options"):
+def test_a_task_without_options_refuses_them(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mbtrpo.tasks import base
+
+    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))  # this test's alone
+    register_task("optionless", halfcheetah_task)  # validation never builds it
+    with pytest.raises(ConfigError, match="task 'optionless' takes no task_options"):
+        build_config({"task": "optionless", "task_options": {"layout": "offset"}})
+    with pytest.raises(ConfigError, match="task_options: layout: unknown key"):
         build_config({"task": "halfcheetah", "task_options": {"layout": "offset"}})
+
+
+def test_the_flip_penalty_is_the_planners_alone_and_leaves_the_run_id_at_zero() -> None:
+    # HalfCheetah's flip_penalty: the planners' reward less the penalty for each next state
+    # on its back (pitch modulo 2π beyond π/2); the environment is HalfCheetah-v5's own.
+    plain = build_config({"task": "halfcheetah"})
+    zero = build_config({"task": "halfcheetah", "task_options": {"flip_penalty": 0}})
+    ten = build_config({"task": "halfcheetah", "task_options": {"flip_penalty": 10}})
+    assert plain.run_id() == zero.run_id() != ten.run_id()
+    state, action = torch.zeros(4, 18), torch.full((4, 6), 0.5)
+    after = torch.zeros(4, 18)
+    after[:, 17] = 2.0  # m/s forward
+    after[:, 1] = torch.tensor([0.3, math.pi, -1.6, 2 * math.pi + 0.1])  # rad: the last rolled
+    reward = make_task("halfcheetah").reward(state, action, after)
+    penalised = make_task("halfcheetah", {"flip_penalty": 10}).reward(state, action, after)
+    assert torch.allclose(reward, torch.full((4,), 2.0 - 0.1 * 6 * 0.25))
+    assert torch.allclose(reward - penalised, torch.tensor([0.0, 10.0, 10.0, 0.0]))
+    assert make_task("halfcheetah", {"flip_penalty": 10}).env_id == make_task("halfcheetah").env_id
+    with pytest.raises(ConfigError, match="flip_penalty"):
+        build_config({"task": "halfcheetah", "task_options": {"flip_penalty": -1}})
 
 
 def test_presets_are_not_mirror_symmetric_about_the_start_goal_line() -> None:

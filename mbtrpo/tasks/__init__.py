@@ -22,7 +22,7 @@ from mbtrpo.tasks.base import (
     task_problem,
 )
 from mbtrpo.tasks.halfcheetah import ENV_ID as HALFCHEETAH_ENV_ID
-from mbtrpo.tasks.halfcheetah import halfcheetah_task
+from mbtrpo.tasks.halfcheetah import HalfCheetahOptions, halfcheetah_task
 from mbtrpo.tasks.pothole_env import PotholeEnv, PotholeLayout
 from mbtrpo.tasks.pothole_options import LAYOUTS, PotholeOptions
 from mbtrpo.types import BatchedPredicate, BatchedReward
@@ -46,7 +46,7 @@ def __getattr__(name: str) -> Any:
 
 
 register_task("pothole", _pothole_task, PotholeOptions)
-register_task("halfcheetah", halfcheetah_task)
+register_task("halfcheetah", halfcheetah_task, HalfCheetahOptions)
 BUILT_IN_TASKS = ("pothole", "halfcheetah")
 """The tasks this package registers; any other comes from a user's module (``--import``)."""
 
@@ -56,6 +56,7 @@ __all__ = [
     "POTHOLE_ENV_ID",
     "BatchedPredicate",
     "BatchedReward",
+    "HalfCheetahOptions",
     "PotholeEnv",
     "PotholeLayout",
     "PotholeOptions",

@@ -27,9 +27,12 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import Field
 
+from mbtrpo.config.strict_yaml import Float, StrictModel
 from mbtrpo.environments import HALFCHEETAH_ENV_ID
 from mbtrpo.tasks.base import Task
+from mbtrpo.types import BatchedReward
 
 if TYPE_CHECKING:
     from torch import Tensor
@@ -171,13 +174,44 @@ def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
     return UPRIGHT
 
 
-def halfcheetah_task() -> Task:
+MAX_FLIP_PENALTY = 1_000.0
+
+
+class HalfCheetahOptions(StrictModel):
+    """HalfCheetah's ``task_options``: what the planners aim for (the environment, its reward
+    and the learner's are HalfCheetah-v5's whatever they are)."""
+
+    flip_penalty: Float = Field(0.0, ge=0, le=MAX_FLIP_PENALTY)
+    """Subtracted from the planners' reward for each predicted step whose torso is more than
+    π/2 from upright (on its back). 0: the environment's reward alone, the paper's reading; the
+    planners then find running on the back (``data/cheetah-fig9-transfer``: every teacher
+    episode), which the reward does not tell from running upright. A penalty of 10 (Nagabandi
+    et al.'s heading penalty for HalfCheetah trajectory following; pytorch_mppi's HalfCheetah
+    example sets one as large for a roll past π/2) outweighs any step's velocity reward."""
+
+
+def flip_penalised_reward(penalty: float) -> BatchedReward:
+    """:func:`halfcheetah_reward` less ``penalty`` for each next state on its back (the pitch,
+    taken modulo 2π, more than π/2 from upright): [B, 18], [B, 6], [B, 18] -> [B]."""
+
+    def reward(state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
+        pitch = next_state[:, PITCH_INDEX]
+        wrapped = (pitch + math.pi) % (2 * math.pi) - math.pi
+        on_its_back = (wrapped.abs() > math.pi / 2).to(next_state.dtype)
+        return halfcheetah_reward(state, action, next_state) - penalty * on_its_back
+
+    return reward
+
+
+def halfcheetah_task(options: HalfCheetahOptions | None = None) -> Task:
     """The paper's HalfCheetah task: 50,000 random samples pretrain the model, 100,000 planner
-    samples are transferred."""
+    samples are transferred. ``options``: what the planners aim for
+    (:class:`HalfCheetahOptions`; None: the environment's reward)."""
+    penalty = options.flip_penalty if options is not None else 0.0
     return Task(
         name="halfcheetah",
         env_id=ENV_ID,
-        reward=halfcheetah_reward,
+        reward=halfcheetah_reward if penalty == 0 else flip_penalised_reward(penalty),
         pretrain_samples=50_000,
         transfer_samples=100_000,
         behaviour=halfcheetah_behaviour,
