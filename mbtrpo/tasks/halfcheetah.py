@@ -185,9 +185,9 @@ class HalfCheetahOptions(StrictModel):
     """Subtracted from the planners' reward for each predicted step whose torso is more than
     π/2 from upright (on its back). 0: the environment's reward alone, the paper's reading; the
     planners then find running on the back (``data/cheetah-fig9-transfer``: every teacher
-    episode), which the reward does not tell from running upright. A penalty of 10 (Nagabandi
-    et al.'s heading penalty for HalfCheetah trajectory following; pytorch_mppi's HalfCheetah
-    example sets one as large for a roll past π/2) outweighs any step's velocity reward."""
+    episode), which the reward does not tell from running upright. A penalty of 10 (as large as
+    pytorch_mppi's HalfCheetah example sets for a roll past π/2) outweighs any step's velocity
+    reward."""
 
 
 def flip_penalised_reward(penalty: float) -> BatchedReward:
