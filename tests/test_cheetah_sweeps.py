@@ -129,3 +129,20 @@ def test_the_paper_budget_transfer_files_make_seeds_0_to_9_of_every_variant_once
     learners = [c for c in configs if c.method != "trpo"]
     assert {(c.teacher.epochs, c.transfer.samples) for c in learners} == {(196, 100_000)}
     assert {c.experiment for c in configs} == {"cheetah-fig9-transfer"}
+
+
+def test_the_flip_penalty_files_are_the_paper_budget_files_with_the_penalty() -> None:
+    # sweeps/cheetah_flip_penalty_seed{0,1}.yaml: the runs of fig9_transfer_seed{0,1}.yaml,
+    # every one with task_options flip_penalty 10, in their own experiment.
+    for seed in (0, 1):
+        penalised = load_sweep(SWEEPS / f"cheetah_flip_penalty_seed{seed}.yaml").configs
+        plain = load_sweep(SWEEPS / f"fig9_transfer_seed{seed}.yaml").configs
+        assert {(c.experiment, json.dumps(c.task_options)) for c in penalised} == {
+            ("cheetah-flip-penalty", '{"flip_penalty": 10.0}')
+        }
+        undone = [
+            c.model_copy(update={"task_options": {}, "experiment": "cheetah-fig9-transfer"})
+            for c in penalised
+        ]
+        assert {c.run_id() for c in undone} == {c.run_id() for c in plain}
+        assert len(penalised) == len(plain) == 8

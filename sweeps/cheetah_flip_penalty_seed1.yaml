@@ -1,0 +1,34 @@
+# The HalfCheetah teachers of data/cheetah-fig9-transfer run on their backs, and their clones
+# carry that gait into TRPO (docs/findings/halfcheetah.md). This file makes the same teachers
+# with the planners' reward penalised for each predicted step on its back (task_options
+# flip_penalty: 10, the planners' alone: the environment and the learner's reward are
+# HalfCheetah-v5's), at the paper's budget (196 epochs of 512 steps after 50,000 random samples;
+# 100,000 transferred), and on each the transfer variants of fig9_transfer_seed1.yaml: the
+# paper's BC, DAgger as Nagabandi et al., top-k labels, both. Seed 1; TRPO from scratch is
+# data/cheetah-fig9-transfer's (it reads no planner reward). 8 runs, 2 teachers; about as dear
+# as fig9_transfer_seed1.yaml (2.6-3.7 CPU-hours measured).
+#   mbtrpo sweep sweeps/cheetah_flip_penalty_seed1.yaml --out data/cheetah-flip-penalty --resume
+name: cheetah_flip_penalty_seed1
+experiment: cheetah-flip-penalty
+description: HalfCheetah teachers whose planners are penalised for running on their backs, and their transfers, seed 1
+base:
+  task_options: {flip_penalty: 10}
+  teacher: {epochs: 196, steps_per_epoch: 512}
+  transfer: {samples: 100000}
+  learner: {timesteps: 300000, eval_every: 20480, eval_episodes: 5}
+grids:
+  - tasks: [halfcheetah]
+    methods: [mbtrpo, mbmf]
+    seeds: [1]
+  - tasks: [halfcheetah]
+    methods: [mbtrpo, mbmf]
+    seeds: [1]
+    set: {transfer.preset: nagabandi-halfcheetah}
+  - tasks: [halfcheetah]
+    methods: [mbtrpo, mbmf]
+    seeds: [1]
+    set: {transfer.labels: top-k}
+  - tasks: [halfcheetah]
+    methods: [mbtrpo, mbmf]
+    seeds: [1]
+    set: {transfer.preset: nagabandi-halfcheetah, transfer.labels: top-k}
