@@ -16,6 +16,8 @@ entry 0 is the torso's height ``rootz`` and entry 1 its pitch ``rooty``.
 (``tests/test_behaviour.py`` checks the indices against the simulator's ``qpos``), and
 :func:`halfcheetah_gait` names the gait an episode shows from those measures (upright,
 nose-down, on its back, standing still, ...), so that the report counts how learners end.
+One task option, :class:`HalfCheetahOptions`' ``flip_penalty``, penalises the planners'
+predicted steps on its back (the planners' reward alone: the environment is unchanged).
 """
 
 from __future__ import annotations
