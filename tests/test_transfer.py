@@ -78,6 +78,29 @@ def test_before_any_update_trpo_acts_as_the_clone(normalise: bool) -> None:
     np.testing.assert_allclose(deterministic, clone_mean.clamp(-1, 1).numpy(), atol=1e-5)
 
 
+def test_fresh_statistics_keep_the_clones_weights_and_sb3s_normaliser() -> None:
+    # transfer.observation_statistics: fresh: TRPO's actor is the clone's, its normaliser
+    # starts as TRPO from scratch has it (mean 0, variance 1), not at the cloned states'.
+    task = make_task("pothole")
+    states, actions = _teacher_like_data(2000, seed=0)
+    transfer = TransferConfig(epochs=5, observation_statistics="fresh")
+    learner = LearnerConfig(net_arch=(32, 32))
+    cloned = clone_behaviour(
+        states, actions, learner.net_arch, transfer, torch.Generator().manual_seed(0)
+    )
+    fresh = build_trpo(task, learner, seed=0, log_std_init=transfer.log_std)
+    warm_start(fresh, cloned, transfer.observation_statistics)
+    teacher = build_trpo(task, learner, seed=0, log_std_init=transfer.log_std)
+    warm_start(teacher, cloned)
+    normaliser = fresh.get_env().obs_rms  # type: ignore[union-attr]
+    np.testing.assert_array_equal(normaliser.mean, np.zeros(2))
+    np.testing.assert_array_equal(normaliser.var, np.ones(2))
+    np.testing.assert_allclose(teacher.get_env().obs_rms.mean, states.mean(0), rtol=1e-5)  # type: ignore[union-attr]
+    # The same networks (the actor the clone's, the critic seed 0's): only the normaliser moved.
+    for a, b in zip(fresh.policy.parameters(), teacher.policy.parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
 def test_discounted_returns_restart_at_episode_ends() -> None:
     rewards = torch.tensor([1.0, 1.0, 1.0, 2.0, 2.0])
     ends = torch.tensor([False, False, True, False, False])
@@ -135,3 +158,14 @@ def test_transfer_metrics_on_hand_made_curves() -> None:
     assert math.isnan(never.time_to_threshold_target)
     with pytest.raises(ValueError, match="no learner curve"):
         LearningCurve.from_curves(curves, "missing")
+
+
+def test_fresh_statistics_are_a_new_run_on_the_same_shared_teacher() -> None:
+    from mbtrpo.config.building import build_config
+    from mbtrpo.run.teachers import shared_teacher_id
+
+    plain = build_config({"method": "mbtrpo"})
+    teacher = build_config({"method": "mbtrpo", "transfer": {"observation_statistics": "teacher"}})
+    fresh = build_config({"method": "mbtrpo", "transfer": {"observation_statistics": "fresh"}})
+    assert plain.run_id() == teacher.run_id() != fresh.run_id()
+    assert shared_teacher_id(plain) == shared_teacher_id(fresh) is not None

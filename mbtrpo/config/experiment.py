@@ -303,6 +303,7 @@ _HASHED_WHEN_CHANGED: tuple[tuple[str, str, Any], ...] = (
     ("transfer", "dagger_action_noise", 0.0),
     ("transfer", "dagger_epochs", None),
     ("transfer", "behaviour_filter", None),
+    ("transfer", "observation_statistics", "teacher"),
     *_STORED_BEFORE,
 )
 """Settings added after results were first stored: hashed into the run id only when set away

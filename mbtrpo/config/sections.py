@@ -193,6 +193,14 @@ class TransferConfig(StrictModel):
     dagger_epochs: Int | None = Field(None, ge=0, le=MAX_EPOCHS)
     """BC epochs of each DAgger refit (a new fit on all pairs so far, from the same initial
     weights); None: ``epochs``."""
+    observation_statistics: Literal["teacher", "fresh"] = "teacher"
+    """Where TRPO's observation normaliser starts (with ``learner.normalize_observations``):
+    ``teacher``, the statistics of the cloned states, the clone's own inputs, weighted as that
+    many observations, so that TRPO's first policy is the clone exactly; ``fresh``, sb3's
+    start, as TRPO from scratch has it (mean 0, variance 1), with the clone's weights and log
+    std: TRPO's first policy is then the clone's network reading states normalised otherwise.
+    On HalfCheetah the teachers run on their backs, and their statistics make an upright state
+    an outlier for the learner (docs/findings/halfcheetah.md)."""
 
 
 class LearnerConfig(StrictModel):

@@ -4,8 +4,9 @@
   ``VecNormalize`` unless switched off, rewards too when switched on), with the policy and
   value networks of the config.
 - :func:`warm_start` copies the cloned mean network into TRPO's actor and sets its log std; the
-  normaliser starts from the statistics the clone was trained on. Before any update the TRPO
-  policy's mean is the cloned mean (``tests/test_transfer.py``).
+  normaliser starts from the statistics the clone was trained on (unless
+  ``transfer.observation_statistics`` is ``fresh``). Before any update the TRPO policy's mean
+  is then the cloned mean (``tests/test_transfer.py``).
 - :func:`pretrain_critic` fits TRPO's value function to the planner's discounted returns.
 - :func:`train` runs ``learn()`` with a callback that evaluates the policy every ``eval_every``
   learner steps (before the first update, after the update that passes each multiple, and
@@ -21,7 +22,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -84,20 +85,25 @@ def build_trpo(task: Task, config: LearnerConfig, seed: int, log_std_init: float
     )
 
 
-def warm_start(model: TRPO, cloned: ClonedPolicy) -> None:
-    """Make TRPO's initial policy the cloned Gaussian: same mean weights, same log std."""
+def warm_start(
+    model: TRPO, cloned: ClonedPolicy, statistics: Literal["teacher", "fresh"] = "teacher"
+) -> None:
+    """Make TRPO's initial policy the cloned Gaussian: same mean weights, same log std; with
+    ``statistics`` ``teacher`` its observation normaliser too starts from the clone's (so the
+    policy is the clone exactly), with ``fresh`` it keeps sb3's start
+    (``transfer.observation_statistics``)."""
     policy = model.policy
     policy.mlp_extractor.policy_net.load_state_dict(cloned.policy.latent.state_dict())
     policy.action_net.load_state_dict(cloned.policy.mean_head.state_dict())
     with torch.no_grad():
         policy.log_std.copy_(cloned.policy.log_std)
     env = model.get_env()
-    if isinstance(env, VecNormalize):
-        statistics = env.obs_rms
-        assert isinstance(statistics, RunningMeanStd)
-        statistics.mean = cloned.statistics.mean.double().numpy().copy()
-        statistics.var = cloned.statistics.var.double().numpy().copy()
-        statistics.count = float(cloned.statistics.count)
+    if isinstance(env, VecNormalize) and statistics == "teacher":
+        running = env.obs_rms
+        assert isinstance(running, RunningMeanStd)
+        running.mean = cloned.statistics.mean.double().numpy().copy()
+        running.var = cloned.statistics.var.double().numpy().copy()
+        running.count = float(cloned.statistics.count)
 
 
 def normalise_for(model: BaseAlgorithm, observations: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:

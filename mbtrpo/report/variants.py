@@ -151,6 +151,8 @@ def transfer_in_words(transfer: TransferConfig) -> str:
         words.append(f"labels {transfer.labels}")
     if transfer.weight_decay != _DEFAULT_TRANSFER.weight_decay:
         words.append(f"weight decay {transfer.weight_decay:g}")
+    if transfer.observation_statistics != _DEFAULT_TRANSFER.observation_statistics:
+        words.append(f"{transfer.observation_statistics} statistics")
     if transfer.behaviour_filter:  # cloned from some of the teacher's episodes only
         chosen = ", ".join(f"{k} {v:g}" for k, v in sorted(transfer.behaviour_filter.items()))
         words.append(f"episodes with {chosen}")

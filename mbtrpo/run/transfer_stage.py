@@ -148,7 +148,7 @@ def warm_started_trpo(
     states = teacher.planner_data.states[-count:]
     rows.trained.cloned = cloned
     model = build_trpo(task, learner, seeds.learner, config.transfer.log_std)
-    warm_start(model, cloned)
+    warm_start(model, cloned, config.transfer.observation_statistics)
     measure = measure_clone(
         model, task, teacher, seeds.teacher_environment, learner.eval_episodes, seeds.evaluation
     )
