@@ -12,7 +12,8 @@ trains TRPO again for each transfer run with artefacts in STORE (its ``cloned_po
 under the run's own configuration and seeds, each ``--modes`` of:
 
 - ``clone``: both, as the run did (its curve must be the stored one: a check of the script);
-- ``weights``: the clone's weights and log std, a fresh normaliser (sb3's: mean 0, variance 1);
+- ``weights``: the clone's weights and log std, a fresh normaliser (sb3's: mean 0, variance 1),
+  which is what ``transfer.observation_statistics: fresh`` does;
 - ``statistics``: TRPO's own initial weights (the run's learner seed) with the clone's log std,
   the normaliser set to the clone's statistics.
 
@@ -63,15 +64,12 @@ def trained(store: str, run_id: str, mode: str, timesteps: int | None) -> dict[s
     seeds = Seeds.of(config.seed)
     model = build_trpo(task, config.learner, seeds.learner, config.transfer.log_std)
     env = model.get_env()
-    if mode in ("clone", "weights"):
-        warm_start(model, cloned)
+    if mode in ("clone", "weights"):  # weights: transfer.observation_statistics fresh
+        warm_start(model, cloned, "teacher" if mode == "clone" else "fresh")
     if isinstance(env, VecNormalize):
-        statistics = env.obs_rms
-        assert isinstance(statistics, RunningMeanStd)
-        if mode == "weights":  # sb3's own start: as TRPO from scratch sees states
-            fresh = RunningMeanStd(shape=statistics.mean.shape)
-            statistics.mean, statistics.var, statistics.count = fresh.mean, fresh.var, fresh.count
-        elif mode == "statistics":
+        if mode == "statistics":  # TRPO's own weights, the clone's normaliser
+            statistics = env.obs_rms
+            assert isinstance(statistics, RunningMeanStd)
             statistics.mean = cloned.statistics.mean.double().numpy().copy()
             statistics.var = cloned.statistics.var.double().numpy().copy()
             statistics.count = float(cloned.statistics.count)
