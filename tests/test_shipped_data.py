@@ -547,18 +547,22 @@ def test_the_shipped_fig8_10_runs_regenerate_the_readme_figure8_at_ten_seeds(
     assert points == [0, *range(10_240, 100_000, 10_240), 100_352]
     report = (out / "report.md").read_text()  # every variant against TRPO: the page's table
     for row in (  # the final evaluation (the second table's first cells)
-        "| mbmf (critic pre-training) | 10 | 44.2 ± 16.7 | 34.0 [24.3, 43.6] supported |",
-        "| mbtrpo | 10 | 37.1 ± 24.6 | 26.9 [-2.1, 55.9] undecided (33 seeds needed) |",
-        "| mbtrpo (critic pre-training) | 10 | 48.4 ± 16.4 | 37.5 [33.2, 41.8] supported |",
-        "| trpo (log std 0) | 10 | 15.5 ± 1.2 | -1.4 [-5.7, 2.9] undecided (> 100 seeds needed) |",
+        "| mbmf (critic pre-training) | 10 | 44.2 ± 16.7 | 34.0 [24.3, 43.6] supported"
+        "; P(better) 0.85 |",
+        "| mbtrpo | 10 | 37.1 ± 24.6 | 26.9 [-2.1, 55.9] undecided (33 seeds needed)"
+        "; P(better) 0.70 |",
+        "| mbtrpo (critic pre-training) | 10 | 48.4 ± 16.4 | 37.5 [33.2, 41.8] supported"
+        "; P(better) 0.89 |",
+        "| trpo (log std 0) | 10 | 15.5 ± 1.2 | -1.4 [-5.7, 2.9] undecided (> 100 seeds needed)"
+        "; P(better) 0.34 |",
     ):
         assert row in report, row
     for cells in (  # the mean of the last 3 evaluations (the secondary endpoint; the IQM of
         # MB-TRPO with critic pre-training is not moved by its one dip of -19,450.5)
-        "| 43.9 ± 16.9 | 34.4 [26.0, 42.8] supported |",
-        "| 37.3 ± 24.3 | 27.6 [-1.0, 56.2] undecided (31 seeds needed) |",
-        "| -602.1 ± 2053.8 | 36.2 [28.2, 44.3] supported |",
-        "| 15.2 ± 1.5 | -1.0 [-5.2, 3.1] undecided (> 100 seeds needed) |",
+        "| 43.9 ± 16.9 | 34.4 [26.0, 42.8] supported; P(better) 0.84 |",
+        "| 37.3 ± 24.3 | 27.6 [-1.0, 56.2] undecided (31 seeds needed); P(better) 0.71 |",
+        "| -602.1 ± 2053.8 | 36.2 [28.2, 44.3] supported; P(better) 0.79 |",
+        "| 15.2 ± 1.5 | -1.0 [-5.2, 3.1] undecided (> 100 seeds needed); P(better) 0.41 |",
     ):
         assert cells in report, cells
 
@@ -611,9 +615,10 @@ def test_the_transfer_variants_store_regenerates_the_readme_inheritance(
         "| mbtrpo | clone | 0, 1, 2, 3, 4, 5, 6, 7, 8, 9 | -3215.2 ± 2071.5 | -5306.7 ± 2099.6 "
         "| 32.7 ± 20.7 |",
         "| mbtrpo | 10 | -3215.2 ± 2071.5 | -3162.4 [-5825.7, -499.1] undecided "
-        "(24 seeds needed) |",
-        "| mbtrpo (labels weighted) | 7 | 15.0 ± 0.8 | 14.5 [13.5, 15.5] supported |",
-        "| 9.0 ± 6.9 | -7.0 [-14.9, 0.9] undecided (36 seeds needed) |",
+        "(24 seeds needed); P(better) 0.00 |",
+        "| mbtrpo (labels weighted) | 7 | 15.0 ± 0.8 | 14.5 [13.5, 15.5] supported"
+        "; P(better) 1.00 |",
+        "| 9.0 ± 6.9 | -7.0 [-14.9, 0.9] undecided (36 seeds needed); P(better) 0.20 |",
     ):
         assert cells in report, cells
     from analysis.mode_averaging import per_run
