@@ -650,7 +650,7 @@ def test_the_store_at_the_papers_transfer_budget_is_the_notes() -> None:
     # variant's clone retention, fit and final learner return. Later seeds' files and the TRPO
     # file ship into the same store: every run is one of theirs, or one of data/cheetah-fig9-10's
     # ten TRPO runs (shipped beside them with --also: the same settings but the experiment).
-    files = sorted(SWEEPS.glob("fig9_transfer_*.yaml"))
+    files = [*sorted(SWEEPS.glob("fig9_transfer_*.yaml")), SWEEPS / "fig9_fresh_statistics.yaml"]
     planned = {c.run_id() for f in files for c in load_sweep(f).configs}
     ten = ResultStore(DATA / "cheetah-fig9-10").read("runs")
     planned |= set(ten.loc[ten["method"] == "trpo", "run_id"])
