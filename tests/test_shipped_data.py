@@ -1,5 +1,6 @@
 """The data behind the README's numbers is shipped, and regenerates them."""
 
+import json
 import math
 import subprocess
 import sys
@@ -669,3 +670,30 @@ def test_the_store_at_the_papers_transfer_budget_is_the_notes() -> None:
     # MB-MF on the shared random-shooting teacher: BC, DAgger, top-k, top-k + DAgger.
     assert final["9b9a010280f8d2d0"] == 1459.9 and final["da909294cf5fca66"] == 3191.5
     assert round(clone.loc["5b571fb501cdf79b", "explained_variance"], 2) == 0.43
+
+
+def test_the_flip_check_and_the_warm_start_rows_are_the_findings() -> None:
+    # docs/findings/halfcheetah.md "What turns the learners over": the effective-action teacher
+    # of seed 0 for 20 epochs with and without flip_penalty 10, and the warm-start ablation.
+    store = ResultStore(DATA / "cheetah-flip-check")
+    runs = store.read("runs").set_index("run_id")
+    episodes = store.read("episodes")
+    teacher = episodes[episodes["stage"] == "teacher"]
+    flipped = teacher["behaviour"].map(lambda text: json.loads(text)["flipped_fraction"] > 0.5)
+    by_penalty = {}
+    for run_id, group in teacher.groupby("run_id"):
+        penalty = json.loads(runs.loc[run_id, "config"])["task_options"].get("flip_penalty", 0)
+        by_penalty[penalty] = (int(flipped[group.index].sum()), group["episode_return"].mean())
+    assert {k: (n, round(r, 1)) for k, (n, r) in by_penalty.items()} == {
+        10.0: (1, 704.8),
+        0: (10, 262.6),
+    }
+    rows = [json.loads(line) for line in (DATA / "cheetah-warm-start" / "rows.jsonl").open()]
+    curves = ResultStore(DATA / "cheetah-fig9-transfer").read("curves")
+    learner = curves[curves["stage"] == "learner"].sort_values("learner_samples")
+    stored = learner.groupby("run_id")["eval_return_mean"].apply(list)
+    (replayed,) = [row for row in rows if row["mode"] == "clone"]
+    assert replayed["returns"] == stored[replayed["run_id"]]  # the script replays the run
+    fresh = [row for row in rows if row["mode"] == "weights"]
+    assert len(fresh) == 8 and all(r["final_return"] > stored[r["run_id"]][-1] for r in fresh)
+    assert sum(r["gait"] == "upright" for r in fresh) == 7
