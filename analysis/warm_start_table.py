@@ -7,8 +7,9 @@ and statistics, as the run warm-started TRPO) and for each mode in ROWS (``weigh
 clone's weights, a fresh normaliser; ``statistics``: TRPO's own weights, the clone's
 normaliser) the final deterministic evaluation return and the gait of the last evaluation
 (the task's rule on each episode; a run's gait is the one more than half of them show).
-A ``statistics`` row depends only on the teacher's states and the seed, so the variants on one
-teacher share it: it is shown once per teacher and seed, on the paper's BC row.
+A ``statistics`` row of behaviour cloning depends only on the teacher's states and the seed, so
+the variants on one teacher share it: it is shown once per teacher and seed, on the paper's BC
+row (a DAgger clone's statistics hold its rollouts' states too: its own row shows them).
 """
 
 from __future__ import annotations
@@ -56,13 +57,17 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for run_id, modes in by_run.items():
         config = json.loads(runs.loc[run_id, "config"])
-        labels = config.get("transfer", {}).get("labels", "executed")
+        transfer = config.get("transfer", {})
+        labels = transfer.get("labels", "executed")
+        dagger = transfer.get("dagger_iterations", 0) > 0
         name = "top-k labels" if labels == "top-k" else "the paper's BC"
-        variant = f"{config['method']}, {name}"
+        variant = f"{config['method']}, {name}{' + DAgger' if dagger else ''}"
         cells = [f"{final[run_id]:.1f}, {stored_gait(episodes, run_id)}"]
         for mode in ("weights", "statistics"):
             row = modes.get(mode)
-            shown = row is not None and (mode == "weights" or labels == "executed")
+            # The teacher's statistics alone: one per teacher and seed, shown on the BC row (a
+            # DAgger clone's statistics hold its rollouts' states too: shown on its own row).
+            shown = row is not None and (mode == "weights" or labels == "executed" or dagger)
             cells.append(f"{row['final_return']:.1f}, {row['gait']}" if shown else "–")
         print(f"| {variant} | {config['seed']} | {' | '.join(cells)} |")
 

@@ -7,7 +7,7 @@ clone's weights and log std become TRPO's actor, and TRPO's observation normalis
 the statistics the clone was trained on, the teacher's states (``count`` of them: about 100,000,
 so they weigh on the normaliser for most of the 300k learner steps). The HalfCheetah teachers
 of ``data/cheetah-fig9-transfer`` run on their backs, so those statistics say "on its back":
-an upright cheetah's pitch is about 3.5 standard deviations from their mean. This script
+an upright cheetah's pitch lies 5.6-6.6 standard deviations from their mean. This script
 trains TRPO again for each transfer run with artefacts in STORE (its ``cloned_policy.pt``),
 under the run's own configuration and seeds, each ``--modes`` of:
 
@@ -60,6 +60,8 @@ def trained(store: str, run_id: str, mode: str, timesteps: int | None) -> dict[s
         config = config.model_copy(update={"learner": learner})
     if run.cloned_policy is None or run.cloned_statistics is None:
         raise SystemExit(f"run {run_id} kept no clone (not a transfer run)")
+    if config.learner.critic_pretraining:  # its critic was fitted to the teacher's returns
+        raise SystemExit(f"run {run_id} pre-trained its critic: this script does not replay it")
     cloned = ClonedPolicy(run.cloned_policy, run.cloned_statistics, [], 0)
     seeds = Seeds.of(config.seed)
     model = build_trpo(task, config.learner, seeds.learner, config.transfer.log_std)

@@ -4,9 +4,10 @@
 # flip_penalty: 10, the planners' alone: the environment and the learner's reward are
 # HalfCheetah-v5's), at the paper's budget (196 epochs of 512 steps after 50,000 random samples;
 # 100,000 transferred), and on each the transfer variants of fig9_transfer_seed0.yaml: the
-# paper's BC, DAgger as Nagabandi et al., top-k labels, both. Seed 0; TRPO from scratch is
-# data/cheetah-fig9-transfer's (it reads no planner reward). 8 runs, 2 teachers; about as dear
-# as fig9_transfer_seed0.yaml (2.6-3.7 CPU-hours measured).
+# paper's BC, DAgger as Nagabandi et al., top-k labels, both. Seed 0. TRPO from scratch too:
+# it reads no planner reward (its curve is fig9_transfer_trpo.yaml's), but the report compares
+# runs of the same task options. 9 runs, 2 teachers; about as dear as fig9_transfer_seed0.yaml
+# (2.6-3.7 CPU-hours measured) and one TRPO run (about 170-320 CPU-seconds).
 #   mbtrpo sweep sweeps/cheetah_flip_penalty_seed0.yaml --out data/cheetah-flip-penalty --resume
 name: cheetah_flip_penalty_seed0
 experiment: cheetah-flip-penalty
@@ -32,3 +33,6 @@ grids:
     methods: [mbtrpo, mbmf]
     seeds: [0]
     set: {transfer.preset: nagabandi-halfcheetah, transfer.labels: top-k}
+  - tasks: [halfcheetah]
+    methods: [trpo]
+    seeds: [0]

@@ -1,8 +1,9 @@
 # TRPO warm-started from the clone's weights and log std, its observation normaliser started
 # fresh (transfer.observation_statistics: fresh) instead of at the teacher's statistics: on the
 # shared teachers of fig9_transfer_seed{3..9}.yaml, the paper's BC and top-k labels, both
-# planners. analysis/what_turns_the_learner.py found, on seeds 0-1's shipped clones, 6 of 7 such
-# learners upright and 5 of 7 above every TRPO run from scratch (docs/findings/halfcheetah.md);
+# planners. analysis/what_turns_the_learner.py found, on seeds 0-1's 8 shipped BC and top-k
+# clones, 7 of 8 such learners upright, all 8 above their runs as made and 5 of 8 above every
+# TRPO run from scratch (docs/findings/halfcheetah.md);
 # this file makes them runs of the store. Run one seed at a time, after that seed's
 # fig9_transfer file has made its teachers (else this file's first runs make them):
 #   mbtrpo sweep sweeps/fig9_fresh_statistics.yaml --out data/cheetah-fig9-transfer --resume --only seed=3

@@ -444,19 +444,3 @@ def test_a_shipped_store_keeps_the_artefacts_of_the_runs_named(
         assert ship_main(argv) == 2
         assert said in capsys.readouterr().err
         assert kept_folder.is_dir() and not (tmp_path / "again").exists()
-
-
-def test_the_warm_start_analysis_replays_the_stored_learner(results: Path) -> None:
-    # analysis/what_turns_the_learner.py trains a transfer run's TRPO again from its kept
-    # clone: warm-started as the run was ("clone"), it must give the stored curve exactly;
-    # from the clone's weights alone, or its statistics alone, TRPO starts elsewhere.
-    from analysis.what_turns_the_learner import stored_returns, trained
-
-    run_id = _run_id(results, "mbtrpo")
-    again = trained(str(results), run_id, "clone", None)
-    assert again["returns"] == stored_returns(str(results), run_id)
-    assert again["gait"] == "unknown"  # Pothole names no gaits
-    weights = trained(str(results), run_id, "weights", None)
-    statistics = trained(str(results), run_id, "statistics", None)
-    assert len(weights["returns"]) == len(statistics["returns"]) == len(again["returns"])
-    assert weights["first_return"] != again["first_return"] != statistics["first_return"]

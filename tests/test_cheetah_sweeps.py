@@ -132,8 +132,8 @@ def test_the_paper_budget_transfer_files_make_seeds_0_to_9_of_every_variant_once
 
 
 def test_the_flip_penalty_files_are_the_paper_budget_files_with_the_penalty() -> None:
-    # sweeps/cheetah_flip_penalty_seed{0,1}.yaml: the runs of fig9_transfer_seed{0,1}.yaml,
-    # every one with task_options flip_penalty 10, in their own experiment.
+    # sweeps/cheetah_flip_penalty_seed{0,1}.yaml: the runs of fig9_transfer_seed{0,1}.yaml and
+    # that seed's TRPO, every one with task_options flip_penalty 10, in their own experiment.
     for seed in (0, 1):
         penalised = load_sweep(SWEEPS / f"cheetah_flip_penalty_seed{seed}.yaml").configs
         plain = load_sweep(SWEEPS / f"fig9_transfer_seed{seed}.yaml").configs
@@ -144,8 +144,11 @@ def test_the_flip_penalty_files_are_the_paper_budget_files_with_the_penalty() ->
             c.model_copy(update={"task_options": {}, "experiment": "cheetah-fig9-transfer"})
             for c in penalised
         ]
-        assert {c.run_id() for c in undone} == {c.run_id() for c in plain}
-        assert len(penalised) == len(plain) == 8
+        trpo = load_sweep(SWEEPS / "fig9_transfer_trpo.yaml").configs
+        assert {c.run_id() for c in undone} == {c.run_id() for c in plain} | {
+            c.run_id() for c in trpo if c.seed == seed
+        }
+        assert len(penalised) == len(plain) + 1 == 9
 
 
 def test_the_fresh_statistics_file_shares_the_paper_budget_teachers() -> None:

@@ -42,6 +42,7 @@ def measures(speed: float, pitch: float, flipped: float) -> dict[str, float]:
         (0.0, 3.2, 0.97, FLIPPED),  # on its back, still: flipped first
         (1.9, 1.58, 0.369, PART_FLIPPED),  # 37% on its back: not nose-down by its mean pitch
         (2.7, 0.64, 0.038, UPRIGHT),  # a few steps past π/2 while leaning
+        (2.1, 1.04, 0.136, PART_FLIPPED),  # 14% on its back lifts a lean past TILT
         (0.01, 0.57, 0.0, STILL),
         (-1.5, 0.0, 0.0, BACKWARD),
         (4.0, 2 * math.pi + 0.1, 0.0, UPRIGHT),  # a full roll that landed upright

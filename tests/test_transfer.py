@@ -169,3 +169,16 @@ def test_fresh_statistics_are_a_new_run_on_the_same_shared_teacher() -> None:
     fresh = build_config({"method": "mbtrpo", "transfer": {"observation_statistics": "fresh"}})
     assert plain.run_id() == teacher.run_id() != fresh.run_id()
     assert shared_teacher_id(plain) == shared_teacher_id(fresh) is not None
+
+
+def test_fresh_statistics_without_a_normaliser_are_refused() -> None:
+    from mbtrpo.config.building import build_config
+    from mbtrpo.config.sections import ConfigError
+
+    values = {
+        "method": "mbtrpo",
+        "transfer": {"observation_statistics": "fresh"},
+        "learner": {"normalize_observations": False},
+    }
+    with pytest.raises(ConfigError, match=r"needs learner\.normalize_observations true"):
+        build_config(values)

@@ -127,6 +127,12 @@ class ExperimentConfig(StrictModel):
                 "learner.critic_pretraining fits the critic to unscaled returns: it cannot be "
                 "combined with learner.normalize_rewards"
             )
+        fresh = self.transfer.observation_statistics == "fresh"
+        if method.transfers and fresh and not learner.normalize_observations:
+            raise ValueError(
+                "transfer.observation_statistics fresh starts TRPO's observation normaliser "
+                "afresh: it needs learner.normalize_observations true"
+            )
         rollout = learner.n_steps * learner.n_envs
         if method.learner and 0 < learner.eval_every < rollout:
             # The policy only changes once per rollout: more often would re-measure it.

@@ -198,9 +198,11 @@ class TransferConfig(StrictModel):
     ``teacher``, the statistics of the cloned states, the clone's own inputs, weighted as that
     many observations, so that TRPO's first policy is the clone exactly; ``fresh``, sb3's
     start, as TRPO from scratch has it (mean 0, variance 1), with the clone's weights and log
-    std: TRPO's first policy is then the clone's network reading states normalised otherwise.
-    On HalfCheetah the teachers run on their backs, and their statistics make an upright state
-    an outlier for the learner (docs/findings/halfcheetah.md)."""
+    std: TRPO's first policy is then the clone's network reading states normalised otherwise,
+    and what the report calls the clone (retention, the clone's episodes: the warm-started
+    policy before any update) is that policy. On HalfCheetah the teachers run on their backs,
+    and their statistics make an upright state an outlier for the learner
+    (docs/findings/halfcheetah.md). Needs ``learner.normalize_observations``."""
 
 
 class LearnerConfig(StrictModel):

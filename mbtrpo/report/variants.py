@@ -130,7 +130,9 @@ def options_in_words(options: dict[str, Any]) -> str:
     for key, value in sorted(options.items()):
         if isinstance(value, bool):
             words.append(key.replace("_", " ") if value else f"no {key.replace('_', ' ')}")
-        elif isinstance(value, (str, int, float)):
+        elif isinstance(value, (int, float)):
+            words.append(f"{key.replace('_', ' ')} {value}")
+        elif isinstance(value, str):
             words.append(f"{key} {value}")
         else:
             words.append(f"custom {key}")

@@ -140,13 +140,15 @@ unbounded hinge angle): an episode on its back for part of its steps is ``part-f
 that reason, before its pitch is read; one that rolls over in a full turn and lands upright
 early may still read as nose-up or nose-down (none of the shipped learners' last evaluations
 does)."""
-PART_FLIPPED_FRACTION = 0.2
+PART_FLIPPED_FRACTION = 0.08
 """An episode on its back for more than this share of its steps, but not more than half, is
-``part-flipped``: turned over (or righted) during the episode. Below it the steps on its back
-move the mean pitch by at most 0.2 · π ≈ 0.63 rad, less than :data:`TILT`, so the pitch still
-tells a nose-down gait; above it the mean mixes two gaits. One episode of the shipped learners'
-last evaluations is such (MB-TRPO, top-k labels, seed 1: 37% of its steps on its back, mean
-pitch 1.58 rad: nose-down by the pitch alone)."""
+``part-flipped``: turned over (or righted) during the episode. The steps on its back move the
+mean pitch by up to this share · π, on top of an upright runner's lean of up to 0.45 rad: at
+0.08 the two stay under :data:`TILT` (0.45 + 0.25 = 0.70), so the pitch still tells a nose-down
+gait; above it the mean mixes two gaits. Of the shipped learners' last evaluations one episode
+is such (MB-TRPO, top-k labels, seed 1: 37% of its steps on its back, mean pitch 1.58 rad);
+earlier evaluations hold more (13.6% on its back at a mean pitch of 1.04 rad: nose-down by the
+pitch alone)."""
 
 
 def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
@@ -177,6 +179,7 @@ def halfcheetah_gait(measures: Mapping[str, float]) -> str | None:
 
 
 MAX_FLIP_PENALTY = 1_000.0
+"""The largest ``flip_penalty`` a config may set (per step; a step's velocity reward is a few)."""
 
 
 class HalfCheetahOptions(StrictModel):
@@ -188,8 +191,8 @@ class HalfCheetahOptions(StrictModel):
     π/2 from upright (on its back). 0: the environment's reward alone, the paper's reading; the
     planners then find running on the back (``data/cheetah-fig9-transfer``: every teacher
     episode), which the reward does not tell from running upright. A penalty of 10 (as large as
-    pytorch_mppi's HalfCheetah example sets for a roll past π/2) outweighs any step's velocity
-    reward."""
+    pytorch_mppi's HalfCheetah example sets for a roll past π/2) outweighs the velocity reward
+    of any step below 10 m/s (the fastest runs here make 7)."""
 
 
 def flip_penalised_reward(penalty: float) -> BatchedReward:
