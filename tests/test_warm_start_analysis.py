@@ -2,11 +2,11 @@
 
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from mbtrpo.cli import main
 from tests.conftest import TINY_CLI_FLAGS
+from tests.test_artifacts import _run_id
 
 
 @pytest.fixture(scope="module")
@@ -15,11 +15,6 @@ def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
     argv = ["run", "--method", "mbtrpo", "--epochs", "1", "--out", str(out), "--quiet"]
     assert main([*argv, *TINY_CLI_FLAGS]) == 0
     return out
-
-
-def _run_id(results: Path, method: str) -> str:
-    runs = pd.read_parquet(results / "runs")
-    return str(runs.loc[runs["method"] == method, "run_id"].iloc[0])
 
 
 def test_the_warm_start_analysis_replays_the_stored_learner(results: Path) -> None:
