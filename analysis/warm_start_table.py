@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from mbtrpo.report.gaits import majority_gait
 from mbtrpo.results.store import ResultStore
 from mbtrpo.tasks import make_task
 
@@ -34,8 +35,7 @@ def stored_gait(episodes: pd.DataFrame, run_id: str) -> str:
         (own["evaluation"] == own["evaluation"].max()) & (own["protocol"] == "deterministic")
     ]
     gaits = Counter(str(rule(json.loads(text))) for text in last["behaviour"])
-    gait, count = gaits.most_common(1)[0]
-    return gait if 2 * count > sum(gaits.values()) else "mixed"
+    return majority_gait(gaits)
 
 
 def main() -> None:

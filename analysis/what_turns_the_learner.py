@@ -41,6 +41,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from mbtrpo.core.learner import build_trpo, start_normaliser, train, warm_start
 from mbtrpo.core.transfer import ClonedPolicy
+from mbtrpo.report.gaits import majority_gait
 from mbtrpo.results.store import ResultStore
 from mbtrpo.run.artifacts import load_run
 from mbtrpo.run.seeds import Seeds
@@ -83,7 +84,6 @@ def trained(store: str, run_id: str, mode: str, timesteps: int | None) -> dict[s
         for p in last.played
         if p["protocol"] == "deterministic"
     )
-    gait, count = gaits.most_common(1)[0]
     return {
         "run_id": run_id,
         "method": config.method,
@@ -92,7 +92,7 @@ def trained(store: str, run_id: str, mode: str, timesteps: int | None) -> dict[s
         "first_return": returns[0],
         "final_return": returns[-1],
         "asymptote": float(np.median(returns[-3:])),
-        "gait": gait if 2 * count > sum(gaits.values()) else "mixed",
+        "gait": majority_gait(gaits) if task.gait is not None else "unknown",  # no gait rule
         "episodes": dict(gaits),
         "returns": returns,
         "cpu_s": round(time.process_time() - started, 1),

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from mbtrpo.report.gaits import MIXED, _majority, gait_blocks, gait_groups, gaits_table
+from mbtrpo.report.gaits import MIXED, gait_blocks, gait_groups, gaits_table, majority_gait
 from mbtrpo.report.load import load
 from mbtrpo.tasks import make_task, task_gaits
 from mbtrpo.tasks.halfcheetah import (
@@ -70,10 +70,10 @@ def test_only_tasks_with_a_gait_rule_are_counted() -> None:
 def test_a_run_takes_the_gait_of_more_than_half_its_episodes() -> None:
     from collections import Counter
 
-    assert _majority(Counter({FLIPPED: 4, STILL: 1})) == FLIPPED
-    assert _majority(Counter({FLIPPED: 2, STILL: 2, UPRIGHT: 1})) == MIXED
-    assert _majority(Counter({FLIPPED: 1, STILL: 1})) == MIXED
-    assert _majority(Counter({"unknown": 5})) == MIXED
+    assert majority_gait(Counter({FLIPPED: 4, STILL: 1})) == FLIPPED
+    assert majority_gait(Counter({FLIPPED: 2, STILL: 2, UPRIGHT: 1})) == MIXED
+    assert majority_gait(Counter({FLIPPED: 1, STILL: 1})) == MIXED
+    assert majority_gait(Counter({"unknown": 5})) == MIXED
 
 
 SEED0 = {  # run id -> (variant, gait, episodes per gait) of seed 0 at the paper's budget

@@ -104,7 +104,9 @@ def _named(task: Task, episodes: pd.DataFrame) -> Counter[str]:
     return counts
 
 
-def _majority(counts: Counter[str]) -> str:
+def majority_gait(counts: Counter[str]) -> str:
+    """A run's gait from its episodes' gait counts: the one more than half of them show, else
+    ``mixed`` (``unknown`` never wins)."""
     total = sum(counts.values())
     gait, most = counts.most_common(1)[0]
     return gait if most * 2 > total and gait != UNKNOWN else MIXED
@@ -140,7 +142,7 @@ def _run_gaits(
                 variant=selection.label,
                 seed=seed,
                 run_id=run_id,
-                gait=_majority(counts),
+                gait=majority_gait(counts),
                 episodes=dict(counts),
                 final_return=float(own["episode_return"].mean()),
                 teacher=dict(teacher_counts),
