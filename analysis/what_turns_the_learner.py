@@ -37,9 +37,10 @@ from typing import Any
 
 import numpy as np
 import torch
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecNormalize
 
-from mbtrpo.core.learner import build_trpo, start_normaliser, train, warm_start
+from mbtrpo.core.learner import build_trpo, train, warm_start
 from mbtrpo.core.transfer import ClonedPolicy
 from mbtrpo.report.gaits import majority_gait
 from mbtrpo.results.store import ResultStore
@@ -70,7 +71,11 @@ def trained(store: str, run_id: str, mode: str, timesteps: int | None) -> dict[s
         warm_start(model, cloned, "teacher" if mode == "clone" else "fresh")
     if isinstance(env, VecNormalize):
         if mode == "statistics":  # TRPO's own weights, the clone's normaliser
-            start_normaliser(model, cloned.statistics)
+            statistics = env.obs_rms  # as warm_start sets it, without the clone's weights
+            assert isinstance(statistics, RunningMeanStd)
+            statistics.mean = cloned.statistics.mean.double().numpy().copy()
+            statistics.var = cloned.statistics.var.double().numpy().copy()
+            statistics.count = float(cloned.statistics.count)
     elif mode != "clone":
         raise SystemExit(f"run {run_id} normalises no observations: mode {mode} is the clone's")
     started = time.process_time()

@@ -41,12 +41,7 @@ from mbtrpo.core.checkpoint import EpisodeRecorder, StageCheckpoints, State, res
 from mbtrpo.core.inheritance import PlayedEpisode, mean_std, model_policy, play_episode
 from mbtrpo.core.learner_state import learner_checkpoint, restore_learner
 from mbtrpo.core.minibatches import minibatch_epochs
-from mbtrpo.core.transfer import (
-    NORMALISER_CLIP,
-    NORMALISER_EPSILON,
-    ClonedPolicy,
-    ObservationStatistics,
-)
+from mbtrpo.core.transfer import NORMALISER_CLIP, NORMALISER_EPSILON, ClonedPolicy
 from mbtrpo.tasks.base import Task
 
 
@@ -102,20 +97,13 @@ def warm_start(
     policy.action_net.load_state_dict(cloned.policy.mean_head.state_dict())
     with torch.no_grad():
         policy.log_std.copy_(cloned.policy.log_std)
-    if statistics == "teacher":
-        start_normaliser(model, cloned.statistics)
-
-
-def start_normaliser(model: TRPO, statistics: ObservationStatistics) -> None:
-    """Start TRPO's observation normaliser (if it has one) at ``statistics``, weighted as their
-    ``count`` observations."""
     env = model.get_env()
-    if isinstance(env, VecNormalize):
+    if isinstance(env, VecNormalize) and statistics == "teacher":
         running = env.obs_rms
         assert isinstance(running, RunningMeanStd)
-        running.mean = statistics.mean.double().numpy().copy()
-        running.var = statistics.var.double().numpy().copy()
-        running.count = float(statistics.count)
+        running.mean = cloned.statistics.mean.double().numpy().copy()
+        running.var = cloned.statistics.var.double().numpy().copy()
+        running.count = float(cloned.statistics.count)
 
 
 def normalise_for(model: BaseAlgorithm, observations: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
