@@ -27,10 +27,14 @@ ORDER = (
     ("mbtrpo (DAgger 3×2, weight decay 0.001)", "MB-TRPO, DAgger as Nagabandi"),
     ("mbtrpo (labels top-k)", "MB-TRPO, top-k labels"),
     ("mbtrpo (DAgger 3×2, labels top-k, weight decay 0.001)", "MB-TRPO, top-k + DAgger"),
+    ("mbtrpo (fresh statistics)", "MB-TRPO, BC, fresh statistics"),
+    ("mbtrpo (labels top-k, fresh statistics)", "MB-TRPO, top-k, fresh statistics"),
     ("mbmf", "MB-MF, the paper's BC"),
     ("mbmf (DAgger 3×2, weight decay 0.001)", "MB-MF, DAgger as Nagabandi"),
     ("mbmf (labels top-k)", "MB-MF, top-k labels"),
     ("mbmf (DAgger 3×2, labels top-k, weight decay 0.001)", "MB-MF, top-k + DAgger"),
+    ("mbmf (fresh statistics)", "MB-MF, BC, fresh statistics"),
+    ("mbmf (labels top-k, fresh statistics)", "MB-MF, top-k, fresh statistics"),
     ("trpo", "TRPO from scratch"),
 )
 
@@ -53,7 +57,9 @@ def main(argv: list[str]) -> int:
     columns = ("variant", "seeds", "retention", "explained variance", "jumpstart")
     print(f"| {' | '.join(columns)} | final return | the learners end |")
     print("|---|---|---|---|---|---|---|")
-    for label, words in ORDER:
+    named = dict(ORDER)
+    others = sorted(label for task, label in gaits if task == "halfcheetah" and label not in named)
+    for label, words in [*ORDER, *((label, label) for label in others)]:  # none left out
         group = gaits.get(("halfcheetah", label))
         if group is None:
             continue

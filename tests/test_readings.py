@@ -111,14 +111,15 @@ def test_readings_md_judges_each_claim_under_each_reading(results: Path) -> None
     table = pd.read_csv(out / "readings.csv").set_index("claim (paper)")
     goals = table.loc["The effective-action planner reaches the goal more often and in fewer steps"]
     # Two goals more per run, every seed alike: real, and within the ±5 that matters.
-    assert goals["default"] == "2.0 [2.0, 2.0] supported (within ±5)"
-    assert goals["fresh re-planning"] == "2.0 [2.0, 2.0] supported (within ±5)"
+    assert goals["default"] == "2.0 [2.0, 2.0] supported (within ±5); P(better) 1.00"
+    assert goals["fresh re-planning"] == "2.0 [2.0, 2.0] supported (within ±5); P(better) 1.00"
     assert goals["stochastic evaluation"] == "–"
-    assert goals["layout offset"] == "-2.0 [-2.0, -2.0] opposite (within ±5)"
+    assert goals["layout offset"] == "-2.0 [-2.0, -2.0] opposite (within ±5); P(better) 0.00"
     jumpstart = table.loc["MB-TRPO has a jumpstart over TRPO (pothole)"]
-    assert jumpstart["default"].endswith(" supported")
+    # Each run of MB-TRPO starts above each of TRPO's, and below under the other protocol.
+    assert jumpstart["default"].endswith(" supported; P(better) 1.00")
     assert jumpstart["stochastic evaluation"].startswith("-60.0 [")
-    assert jumpstart["stochastic evaluation"].endswith(" opposite")
+    assert jumpstart["stochastic evaluation"].endswith(" opposite; P(better) 0.00")
     assert jumpstart["layout offset"] == "no data"
     # Claims without data under any reading (HalfCheetah, MB-MF) are left out.
     assert not any("halfcheetah" in claim for claim in table.index)
@@ -209,8 +210,11 @@ def test_a_combined_reading_is_one_column_paired_with_the_runs_of_its_task_optio
     assert combined.runs.groupby("method").size().to_dict() == {"eff-planner": 3, "rs-planner": 3}
     table = readings_table(data).set_index("claim (paper)")
     goals = table.loc["The effective-action planner reaches the goal more often and in fewer steps"]
-    assert goals["reward timed, fresh re-planning"] == "2.0 [2.0, 2.0] supported (within ±5)"
-    assert goals["reward timed"] == "0.00 [0.00, 0.00] equivalent"
+    assert (
+        goals["reward timed, fresh re-planning"]
+        == "2.0 [2.0, 2.0] supported (within ±5); P(better) 1.00"
+    )
+    assert goals["reward timed"] == "0.00 [0.00, 0.00] equivalent; P(better) 0.50"
     from mbtrpo.report.table1_readings import table1_by_reading
 
     numbers = table1_by_reading(data).set_index("reading")

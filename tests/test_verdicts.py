@@ -259,8 +259,8 @@ def test_a_real_difference_inside_the_margin_says_it_is_too_small_to_matter() ->
     assert small.within_margin and not large.within_margin
     assert small.reason.endswith("after Holm): too small to matter")
     assert "too small" not in large.reason
-    assert _cell(small).endswith(" opposite (within ±250)")
-    assert _cell(large).endswith(" opposite")
+    assert _cell(small).endswith(" opposite (within ±250); P(better) 0.00")
+    assert _cell(large).endswith(" opposite; P(better) 0.00")
 
 
 def test_a_censored_difference_is_never_said_to_be_within_the_margin() -> None:

@@ -248,6 +248,21 @@ def _improvement(effect: Comparison | None) -> str:
     return interval([first, second], probability_of_improvement).format(2)
 
 
+def improvement_text(claim: Claim) -> str:
+    """``; P(better) p``: the chance that a run of the first group beats one of the second
+    (rliable's probability of improvement, over all pairs of their runs; a half for a tie), in
+    the claim's better direction. Read beside the IQM where a group is bimodal (learners that
+    end upright or on their backs): the IQM of such a group says little of one run. Empty for
+    a time to a threshold, whose censored runs have no order, and where nothing was measured."""
+    effect = claim.effect
+    if effect is None or effect.groups is None or claim.censored or effect.test != "Yuen":
+        return ""
+    first, second = effect.groups
+    if not claim.higher_is_claimed:
+        first, second = second, first
+    return f"; P(better) {float(probability_of_improvement(first, second)):.2f}"
+
+
 def _small(effect: Comparison) -> bool:
     return math.isfinite(effect.estimate) and abs(effect.estimate) < 1
 

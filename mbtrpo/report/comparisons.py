@@ -48,6 +48,7 @@ from mbtrpo.report.claim import (
     NO_MARGIN,
     UNDECIDED,
     Claim,
+    improvement_text,
     judged,
     margin_for,
 )
@@ -57,7 +58,6 @@ from mbtrpo.report.learning import FINAL_POINTS, run_measures, task_learners
 from mbtrpo.report.load import ReportData, Selection, one_setting
 from mbtrpo.report.sections import runs_behind
 from mbtrpo.report.series import align, band, learner_curves, teacher_metric
-from mbtrpo.report.stats import probability_of_improvement
 from mbtrpo.report.summary import mean_std_text
 from mbtrpo.report.survival import compare_times
 from mbtrpo.report.variants import Variant
@@ -222,22 +222,7 @@ def _cell(claim: Claim, digits: int) -> str:
         verdict = f"{UNDECIDED} (runs that never reached it leave it open)"
     elif verdict == UNDECIDED and effect.seeds_text():
         verdict = f"{UNDECIDED} ({effect.seeds_text()} needed)"
-    return f"{effect.format(digits)} {verdict}{_improvement(claim)}"
-
-
-def _improvement(claim: Claim) -> str:
-    """``; P(better) p``: the chance that a run of the variant beats one of the baseline
-    (rliable's probability of improvement, over all pairs of their runs; a half for a tie), in
-    the claim's better direction. Read beside the IQM where a group is bimodal (learners that
-    end upright or on their backs): the IQM of such a group says little of one run. None for a
-    time to a threshold, whose censored runs have no order."""
-    effect = claim.effect
-    if effect is None or effect.groups is None or claim.censored or effect.test != "Yuen":
-        return ""
-    first, second = effect.groups
-    if not claim.higher_is_claimed:
-        first, second = second, first
-    return f"; P(better) {float(probability_of_improvement(first, second)):.2f}"
+    return f"{effect.format(digits)} {verdict}{improvement_text(claim)}"
 
 
 def _value(measure: Measure, label: str) -> str:

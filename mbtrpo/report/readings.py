@@ -27,7 +27,7 @@ from pathlib import Path
 import pandas as pd
 
 from mbtrpo.config.sections import EffectiveActionConfig
-from mbtrpo.report.claim import NO_DATA, UNDECIDED, Claim, judged
+from mbtrpo.report.claim import NO_DATA, UNDECIDED, Claim, improvement_text, judged
 from mbtrpo.report.claims import learner_claims, planner_claims, table1_claims
 from mbtrpo.report.document import write_titled_table
 from mbtrpo.report.learning import task_learners
@@ -110,8 +110,9 @@ def claims_under(data: ReportData) -> list[Claim]:
 
 
 def _cell(claim: Claim) -> str:
-    """``effect [95% CI] verdict``; an undecided cell adds the seeds 80% power would need, and a
-    supported or opposite one ``(within ±m)`` where the difference is also inside the margin."""
+    """``effect [95% CI] verdict; P(better) p``; an undecided cell adds the seeds 80% power would
+    need, and a supported or opposite one ``(within ±m)`` where the difference is also inside the
+    margin; a time to a threshold has no P(better) (:func:`.claim.improvement_text`)."""
     if claim.verdict == NO_DATA or claim.effect is None:
         return "no data"
     digits = 2 if abs(claim.effect.estimate) < 1 else 1
@@ -120,7 +121,7 @@ def _cell(claim: Claim) -> str:
         verdict = f"undecided ({claim.effect.seeds_text()} needed)"
     if claim.within_margin:
         verdict = f"{verdict} (within ±{claim.margin.value:g})"
-    return f"{claim.effect.format(digits)} {verdict}"
+    return f"{claim.effect.format(digits)} {verdict}{improvement_text(claim)}"
 
 
 def _judged_together(by_reading: list[list[Claim]], applies: list[list[bool]]) -> list[list[Claim]]:
@@ -223,7 +224,9 @@ READINGS_NOTE = (
     "equivalence test too puts the difference inside the margin m: real, but too small to "
     "matter), equivalent, undecided (with the seeds per group "
     "80% power would need at the observed effect, at the report's Bonferroni level), too few "
-    "seeds. The `stochastic evaluation` "
+    "seeds; then P(better), the chance that a run of the first named does better than one of "
+    "the second (rliable's probability of improvement over all pairs of their runs, none for a "
+    "time to a threshold). The `stochastic evaluation` "
     "column reads the learners' evaluation episodes with actions drawn from the policy instead "
     "of its mean action (– : a planner's claim, which the protocol does not touch)."
 )
