@@ -261,6 +261,11 @@ def test_a_real_difference_inside_the_margin_says_it_is_too_small_to_matter() ->
     assert "too small" not in large.reason
     assert _cell(small).endswith(" opposite (within ±250); P(better) 0.00")
     assert _cell(large).endswith(" opposite; P(better) 0.00")
+    # The variants' tables say it as the readings table does.
+    from mbtrpo.report.comparisons import _cell as variant_cell
+
+    assert variant_cell(small, 1).endswith(" opposite (within ±250); P(better) 0.00")
+    assert variant_cell(large, 1).endswith(" opposite; P(better) 0.00")
 
 
 def test_a_censored_difference_is_never_said_to_be_within_the_margin() -> None:

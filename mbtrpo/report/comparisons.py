@@ -222,6 +222,8 @@ def _cell(claim: Claim, digits: int) -> str:
         verdict = f"{UNDECIDED} (runs that never reached it leave it open)"
     elif verdict == UNDECIDED and effect.seeds_text():
         verdict = f"{UNDECIDED} ({effect.seeds_text()} needed)"
+    if claim.within_margin:  # real, but too small to matter: as the readings table says it
+        verdict = f"{verdict} (within ±{claim.margin.value:g})"
     return f"{effect.format(digits)} {verdict}{improvement_text(claim)}"
 
 
@@ -392,11 +394,12 @@ COMPARISONS_NOTE = (
     "variant the mean ± std over seeds of each measure, and its difference from the baseline "
     "(interquartile mean over seeds [Yuen 95% confidence interval]) with a verdict by the "
     "report's rule ('higher is better', but 'fewer is better' for the time to a threshold; "
-    "the checklist's equivalence margins on Pothole and HalfCheetah, none on another task), "
-    "then P(better): the chance that a run of the variant does better than one of the "
-    "baseline (rliable's probability of improvement over all pairs of their runs, a tie "
-    "counting half), which says more than the IQM where a group is bimodal; none for a time, "
-    "whose censored runs have no order. "
+    "the checklist's equivalence margins on Pothole and HalfCheetah, none on another task; "
+    "`(within ±m)` where a supported or opposite difference is also inside the margin m: "
+    "real, but too small to matter), then P(better): the chance that a run of the variant "
+    "does better than one of the baseline (rliable's probability of improvement over all "
+    "pairs of their runs, a tie counting half), which says more than the IQM where a group "
+    "is bimodal; none for a time, whose censored runs have no order. "
     "Every test here is in the report's one Holm–Bonferroni family, with the checklist's and "
     "the readings': a comparison shown in several tables is one test with one verdict. "
     "Learners have two tables: the learner claims of Figures 8 and 9 per variant (jumpstart, "
