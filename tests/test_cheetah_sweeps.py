@@ -152,17 +152,17 @@ def test_the_flip_penalty_files_are_the_paper_budget_files_with_the_penalty() ->
 
 
 def test_the_fresh_statistics_file_shares_the_paper_budget_teachers() -> None:
-    # sweeps/fig9_fresh_statistics.yaml: the BC and top-k runs of fig9_transfer_seed{0..9}.yaml
+    # sweeps/fig9_fresh_statistics.yaml: the BC and top-k runs of fig9_transfer_seed{3..9}.yaml
     # with TRPO's normaliser started fresh, on the same shared teachers.
     from mbtrpo.run.teachers import shared_teacher_id
 
     fresh = load_sweep(SWEEPS / "fig9_fresh_statistics.yaml").configs
     paper = [
         c
-        for seed in range(10)
+        for seed in range(3, 10)
         for c in load_sweep(SWEEPS / f"fig9_transfer_seed{seed}.yaml").configs
     ]
-    assert len(fresh) == 4 * 10 and {c.transfer.observation_statistics for c in fresh} == {"fresh"}
+    assert len(fresh) == 4 * 7 and {c.transfer.observation_statistics for c in fresh} == {"fresh"}
     undone = [
         c.model_copy(
             update={"transfer": c.transfer.model_copy(update={"observation_statistics": "teacher"})}
