@@ -1,9 +1,9 @@
 # TRPO warm-started from the clone's weights and log std, its observation normaliser started
 # fresh (transfer.observation_statistics: fresh) instead of at the teacher's statistics: on the
 # shared teachers of fig9_transfer_seed{3..9}.yaml, the paper's BC and top-k labels, both
-# planners. analysis/what_turns_the_learner.py found, on seeds 0-1's 8 shipped BC and top-k
-# clones, 7 of 8 such learners upright, all 8 above their runs as made and 5 of 8 above every
-# TRPO run from scratch (docs/findings/halfcheetah.md);
+# planners. analysis/what_turns_the_learner.py found, on seeds 0-2's 12 BC and top-k clones,
+# 11 of 12 such learners upright, all 12 above their runs as made and 8 of 12 above every TRPO
+# run from scratch (docs/findings/halfcheetah.md);
 # this file makes them runs of the store. Seeds 0-2 are not in it: their shared teachers were
 # written by older code (a26bca7), which a run of this file's code does not take (it would make
 # the teacher again, 1-2 CPU-hours each); analysis/what_turns_the_learner.py --modes weights

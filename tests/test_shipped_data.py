@@ -695,5 +695,6 @@ def test_the_flip_check_and_the_warm_start_rows_are_the_findings() -> None:
     (replayed,) = [row for row in rows if row["mode"] == "clone"]
     assert replayed["returns"] == stored[replayed["run_id"]]  # the script replays the run
     fresh = [row for row in rows if row["mode"] == "weights"]
-    assert len(fresh) == 8 and all(r["final_return"] > stored[r["run_id"]][-1] for r in fresh)
-    assert sum(r["gait"] == "upright" for r in fresh) == 7
+    assert len(fresh) == 12 and all(r["final_return"] > stored[r["run_id"]][-1] for r in fresh)
+    assert sum(r["gait"] == "upright" for r in fresh) == 11
+    assert sum(r["final_return"] > 5613.9 for r in fresh) == 8  # above every TRPO from scratch
