@@ -44,6 +44,12 @@ def _variant(config: dict) -> tuple[str, str, int, str]:
     )
 
 
+def _makes_teacher(variant: tuple[str, str, int, str]) -> bool:
+    """Whether runs of ``variant`` make their seed's teacher: the paper's BC, first in each
+    seed's file, with the teacher's statistics (a fresh-statistics file runs after its seed's)."""
+    return variant[1:3] == BC and variant[3] == "teacher"
+
+
 def _words(variant: tuple[str, str, int, str]) -> str:
     method, labels, dagger, statistics = variant
     if method == "trpo":
@@ -75,9 +81,10 @@ def main(argv: list[str]) -> int:
         seconds[_variant(config)][int(run["seed"])] = float(run["cpu_time_s"])
 
     teachers: dict[str, list[float]] = defaultdict(list)
-    for (method, labels, dagger, statistics), by_seed in seconds.items():
-        if (labels, dagger) != BC or statistics != "teacher":
+    for variant, by_seed in seconds.items():
+        if not _makes_teacher(variant):
             continue
+        method = variant[0]
         top_k = seconds.get((method, *TOP_K, "teacher"), {})
         teachers[method] += [s - top_k[seed] for seed, s in by_seed.items() if seed in top_k]
 
@@ -86,7 +93,7 @@ def main(argv: list[str]) -> int:
     total_per_seed = 0.0
     for variant in sorted(seconds):
         values = list(seconds[variant].values())
-        made = " (makes the teacher)" if variant[1:3] == BC and variant[3] == "teacher" else ""
+        made = " (makes the teacher)" if _makes_teacher(variant) else ""
         print(
             f"| {_words(variant)}{made} | {len(values)} | {np.mean(values):,.0f} "
             f"({min(values):,.0f}–{max(values):,.0f}) |"
@@ -102,9 +109,9 @@ def main(argv: list[str]) -> int:
     means = {
         variant: float(np.mean(list(by_seed.values()))) for variant, by_seed in seconds.items()
     }
-    makers = [s for v, s in means.items() if v[1:3] == BC and v[3] == "teacher" and v[0] != "trpo"]
-    others = [s for v, s in means.items() if not (v[1:3] == BC and v[3] == "teacher")]
-    path = (max(makers, default=0.0) + max(others, default=0.0)) / 3600
+    makers = [s for v, s in means.items() if _makes_teacher(v)]
+    takers = [s for v, s in means.items() if v[0] != "trpo" and not _makes_teacher(v)]
+    path = (max(makers, default=0.0) + max(takers, default=0.0)) / 3600
     per_node = max(total_per_seed / 3600 / args.cores, path)
     hours = total_per_seed * args.seeds / 3600
     print(
