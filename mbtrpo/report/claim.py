@@ -248,6 +248,20 @@ def _improvement(effect: Comparison | None) -> str:
     return interval([first, second], probability_of_improvement).format(2)
 
 
+def verdict_text(claim: Claim) -> str:
+    """The verdict as a table's cell says it: ``undecided (14 seeds needed)`` with the seeds 80%
+    power would need (not where censored runs made it undecided: no power estimate holds for
+    those), ``supported (within ±250)`` or ``opposite (within ±250)`` where the difference is
+    also inside the margin (:attr:`Claim.within_margin`)."""
+    verdict = claim.verdict
+    seeds = claim.effect.seeds_text() if claim.effect is not None else ""
+    if verdict == UNDECIDED and not claim.censored and seeds:
+        verdict = f"{UNDECIDED} ({seeds} needed)"
+    if claim.within_margin:
+        verdict = f"{verdict} (within ±{claim.margin.value:g})"
+    return verdict
+
+
 def improvement_text(claim: Claim) -> str:
     """``; P(better) p``: the chance that a run of the first group beats one of the second
     (rliable's probability of improvement, over all pairs of their runs; a half for a tie), in

@@ -51,6 +51,7 @@ from mbtrpo.report.claim import (
     improvement_text,
     judged,
     margin_for,
+    verdict_text,
 )
 from mbtrpo.report.document import Block, Figure, Heading, Paragraph, Table
 from mbtrpo.report.figures import BAND_TEXT, _draw, _Line
@@ -215,15 +216,13 @@ def _claim(measure: Measure, label: str, baseline: str) -> Claim:
 
 
 def _cell(claim: Claim, digits: int) -> str:
-    effect, verdict = claim.effect, claim.verdict
+    effect = claim.effect
     if effect is None:
         return f"{NO_DATA} ({claim.note})" if claim.note else NO_DATA
     if claim.censored:
         verdict = f"{UNDECIDED} (runs that never reached it leave it open)"
-    elif verdict == UNDECIDED and effect.seeds_text():
-        verdict = f"{UNDECIDED} ({effect.seeds_text()} needed)"
-    if claim.within_margin:  # real, but too small to matter: as the readings table says it
-        verdict = f"{verdict} (within ±{claim.margin.value:g})"
+    else:
+        verdict = verdict_text(claim)
     return f"{effect.format(digits)} {verdict}{improvement_text(claim)}"
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 import pandas as pd
 
 from mbtrpo.config.sections import EffectiveActionConfig
-from mbtrpo.report.claim import NO_DATA, UNDECIDED, Claim, improvement_text, judged
+from mbtrpo.report.claim import NO_DATA, Claim, improvement_text, judged, verdict_text
 from mbtrpo.report.claims import learner_claims, planner_claims, table1_claims
 from mbtrpo.report.document import write_titled_table
 from mbtrpo.report.learning import task_learners
@@ -116,12 +116,7 @@ def _cell(claim: Claim) -> str:
     if claim.verdict == NO_DATA or claim.effect is None:
         return "no data"
     digits = 2 if abs(claim.effect.estimate) < 1 else 1
-    verdict = claim.verdict
-    if verdict == UNDECIDED and not claim.censored and claim.effect.seeds_needed is not None:
-        verdict = f"undecided ({claim.effect.seeds_text()} needed)"
-    if claim.within_margin:
-        verdict = f"{verdict} (within ±{claim.margin.value:g})"
-    return f"{claim.effect.format(digits)} {verdict}{improvement_text(claim)}"
+    return f"{claim.effect.format(digits)} {verdict_text(claim)}{improvement_text(claim)}"
 
 
 def _judged_together(by_reading: list[list[Claim]], applies: list[list[bool]]) -> list[list[Claim]]:
