@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mbtrpo.report.load import load
+from mbtrpo.results.store import ResultsError
 
 BC = ("executed", 0)
 """A run's (labels, DAgger iterations) for the paper's BC, the run that makes the teacher."""
@@ -69,10 +70,17 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--cores", type=int, default=2)
     args = parser.parse_args(argv)
+    if args.seeds < 1 or args.cores < 1:
+        print("fig9_transfer_cost: --seeds and --cores must be at least 1", file=sys.stderr)
+        return 2
     if not Path(args.store).is_dir():
         print(f"fig9_transfer_cost: no store at {args.store}", file=sys.stderr)
         return 2
-    runs = load(Path(args.store)).runs
+    try:
+        runs = load(Path(args.store)).runs
+    except ResultsError as error:  # empty, damaged or not a store: named, not a traceback
+        print(f"fig9_transfer_cost: {error}", file=sys.stderr)
+        return 2
     seconds: dict[tuple[str, str, int, str], dict[int, float]] = defaultdict(dict)
     for _, run in runs.iterrows():
         config = json.loads(run["config"])

@@ -60,7 +60,12 @@ def test_the_cost_table_prices_each_teacher_as_its_bc_run_less_its_top_k_run(
     assert float(per_seed.group(1)) == pytest.approx(sum(variant_means) / 3600, abs=0.006)
 
 
-def test_the_cost_table_refuses_a_missing_store(tmp_path: Path) -> None:
+def test_the_cost_table_refuses_bad_input_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     from analysis.fig9_transfer_cost import main
 
-    assert main([str(tmp_path / "absent")]) == 2
+    for argv in ([str(tmp_path / "absent")], [str(tmp_path)], [str(STORE), "--cores", "0"]):
+        assert main(argv) == 2, argv
+        error = capsys.readouterr().err
+        assert len(error.strip().splitlines()) == 1 and "Traceback" not in error, argv
