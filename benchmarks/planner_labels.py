@@ -16,15 +16,10 @@ import argparse
 import json
 import time
 
-import gymnasium as gym
 import torch
+from untrained_planners import UntrainedSetup
 
-from mbtrpo.config.sections import EffectiveActionConfig, RandomShootingConfig
-from mbtrpo.core.dynamics import DeltaDynamicsModel
-from mbtrpo.core.planners import EffectiveActionPlanner, RandomShootingPlanner
-from mbtrpo.core.planning_model import PlanningModel
 from mbtrpo.provenance import cpu_description
-from mbtrpo.tasks import make_task
 from mbtrpo.types import LabelSettings
 
 
@@ -34,50 +29,15 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    task = make_task(args.task)
-    env = task.make_env()
-    space = env.action_space
-    assert isinstance(space, gym.spaces.Box)
-    state, _ = env.reset(seed=0)
-    env.close()
-    low = torch.as_tensor(space.low, dtype=torch.float32)
-    high = torch.as_tensor(space.high, dtype=torch.float32)
-    torch.manual_seed(0)
-    network = DeltaDynamicsModel(len(state), len(low), (500, 500))
-    model = PlanningModel(network, "float32")
-    observation = torch.as_tensor(state, dtype=torch.float32)
+    setup = UntrainedSetup(args.task)
     labels = LabelSettings(top_k=10, temperature=1.0)
-
-    def planners(with_labels: bool) -> dict[str, object]:
-        chosen = labels if with_labels else None
-        return {
-            "random_shooting": RandomShootingPlanner(
-                model,
-                task.reward,
-                low,
-                high,
-                RandomShootingConfig(),
-                torch.Generator().manual_seed(1),
-                chosen,
-            ),
-            "effective_action": EffectiveActionPlanner(
-                model,
-                task.reward,
-                low,
-                high,
-                EffectiveActionConfig(),
-                torch.Generator().manual_seed(1),
-                labels=chosen,
-            ),
-        }
-
-    arms = {"labels": planners(True), "none": planners(False)}
+    arms = {"labels": setup.planners(labels), "none": setup.planners(None)}
     spent = {(arm, name): 0.0 for arm in arms for name in arms[arm]}
     for _ in range(args.repeats):
         for arm, built in arms.items():  # alternating: both arms see the same machine load
             for name, planner in built.items():
                 started = time.thread_time()
-                planner.plan(observation)  # type: ignore[attr-defined]
+                planner.plan(setup.observation)
                 spent[arm, name] += time.thread_time() - started
     result: dict[str, object] = {"task": args.task, "cpu": cpu_description()}
     for name in arms["none"]:

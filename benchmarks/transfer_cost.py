@@ -24,18 +24,10 @@ import argparse
 import json
 import time
 
-import gymnasium as gym
 import torch
+from untrained_planners import UntrainedSetup
 
-from mbtrpo.config.sections import (
-    EffectiveActionConfig,
-    LearnerConfig,
-    RandomShootingConfig,
-    TransferConfig,
-)
-from mbtrpo.core.dynamics import DeltaDynamicsModel
-from mbtrpo.core.planners import EffectiveActionPlanner, RandomShootingPlanner
-from mbtrpo.core.planning_model import PlanningModel
+from mbtrpo.config.sections import LearnerConfig, TransferConfig
 from mbtrpo.core.transfer import clone_behaviour
 from mbtrpo.provenance import cpu_description
 from mbtrpo.tasks import make_task
@@ -57,30 +49,13 @@ def cloning_seconds(states: int, actions: int, pairs: int, epochs: int, batch: i
 
 def plan_milliseconds(task_name: str, repeats: int) -> dict[str, float]:
     """CPU milliseconds per plan of each planner from a reset state of the task."""
-    task = make_task(task_name)
-    env = task.make_env()
-    space = env.action_space
-    assert isinstance(space, gym.spaces.Box)
-    state, _ = env.reset(seed=0)
-    env.close()
-    low = torch.as_tensor(space.low, dtype=torch.float32)
-    high = torch.as_tensor(space.high, dtype=torch.float32)
-    torch.manual_seed(0)
-    model = PlanningModel(DeltaDynamicsModel(len(state), len(low), (500, 500)), "float32")
-    observation = torch.as_tensor(state, dtype=torch.float32)
-    planners = {
-        "random_shooting": RandomShootingPlanner(
-            model, task.reward, low, high, RandomShootingConfig(), torch.Generator().manual_seed(1)
-        ),
-        "effective_action": EffectiveActionPlanner(
-            model, task.reward, low, high, EffectiveActionConfig(), torch.Generator().manual_seed(1)
-        ),
-    }
+    setup = UntrainedSetup(task_name)
+    planners = setup.planners()
     spent = dict.fromkeys(planners, 0.0)
     for _ in range(repeats):
         for name, planner in planners.items():  # alternating: both see the same machine load
             started = time.thread_time()
-            planner.plan(observation)
+            planner.plan(setup.observation)
             spent[name] += time.thread_time() - started
     return {name: 1000 * seconds / repeats for name, seconds in spent.items()}
 
