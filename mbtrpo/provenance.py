@@ -4,10 +4,10 @@
   every ``runs`` row;
 - :func:`package_versions`: Python's, the packages' and the CPU's, kept in every row too;
 - :func:`source_fingerprint`: what a checkpoint must match to be continued. The digest of the
-  package's own source files and of the versions of the packages that compute, so that a
-  checkpoint goes on under a later commit that changed only documentation, data or tests
-  (which ``git describe`` would call another version), and is refused where any code that
-  computes changed.
+  package's own source files (but the report's, :data:`NOT_COMPUTING`) and of the versions of
+  the packages that compute, so that a checkpoint goes on under a later commit that changed
+  only documentation, data, tests or the report (which ``git describe`` would call another
+  version), and is refused where any code that computes changed.
 """
 
 from __future__ import annotations
@@ -113,16 +113,24 @@ COMPUTING_PACKAGES = (
     "sb3-contrib",
 )
 """The packages whose arithmetic a run's numbers pass through (the rest store or schedule)."""
+NOT_COMPUTING = ("report",)
+"""Folders of the package that no run imports (``tests/test_checkpoints.py`` checks it), left
+out of :func:`source_fingerprint`: the report reads finished rows only, and it is what changes
+most while a long experiment runs, so a commit to it does not make the experiment's
+checkpoints and shared teachers those of other code."""
 
 
-def python_files(package: Path) -> list[tuple[str, Path]]:
-    """(path inside ``package``, path) of every ``.py`` file below it, sorted; linked folders
-    are followed (``Path.rglob`` would skip them). Hidden names are left out: no module can be
-    imported from one, and an editor's lock file (``.#factory.py``, a dangling link) would make
-    every fingerprint unreadable."""
+def python_files(package: Path, left_out: tuple[str, ...] = ()) -> list[tuple[str, Path]]:
+    """(path inside ``package``, path) of every ``.py`` file below it, sorted, but those in its
+    top-level folders named in ``left_out``; linked folders are followed (``Path.rglob`` would
+    skip them). Hidden names are left out: no module can be imported from one, and an editor's
+    lock file (``.#factory.py``, a dangling link) would make every fingerprint unreadable."""
     found = []
     for folder, folders, names in os.walk(package, followlinks=True):
-        folders[:] = [name for name in folders if not name.startswith(".")]
+        top = Path(folder) == package
+        folders[:] = [
+            name for name in folders if not name.startswith(".") and not (top and name in left_out)
+        ]
         for name in names:
             if name.endswith(".py") and not name.startswith("."):
                 path = Path(folder) / name
@@ -133,9 +141,9 @@ def python_files(package: Path) -> list[tuple[str, Path]]:
 @functools.cache
 def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...] = ()) -> str:
     """sha256 (hex) over Python's version, the versions of :data:`COMPUTING_PACKAGES`, every
-    ``.py`` file of ``package`` (its path inside it, then its bytes) and ``task_files`` (the code
-    of a task registered from outside the package, whose code a run computes with too:
-    :func:`mbtrpo.tasks.base.task_source_files`).
+    ``.py`` file of ``package`` outside :data:`NOT_COMPUTING` (its path inside it, then its
+    bytes) and ``task_files`` (the code of a task registered from outside the package, whose
+    code a run computes with too: :func:`mbtrpo.tasks.base.task_source_files`).
 
     A file that cannot be read (a dangling link, no permission) makes a fingerprint of this
     process alone, which no checkpoint matches: the run starts over rather than trusting code
@@ -148,7 +156,8 @@ def source_fingerprint(package: Path = PACKAGE_DIR, task_files: tuple[Path, ...]
         except metadata.PackageNotFoundError:
             versions[name] = "not installed"
     digest.update(json.dumps(versions, sort_keys=True).encode())
-    files = [*python_files(package), *((f"task:{path}", path) for path in task_files)]
+    own = python_files(package, NOT_COMPUTING)
+    files = [*own, *((f"task:{path}", path) for path in task_files)]
     for name, path in files:
         try:
             content = path.read_bytes()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -21,13 +22,14 @@ import torch
 import mbtrpo.run.checkpoints as checkpoints_module
 from mbtrpo.config.experiment import ExperimentConfig
 from mbtrpo.core.checkpoint import State
-from mbtrpo.provenance import code_version, source_fingerprint
+from mbtrpo.provenance import NOT_COMPUTING, code_version, source_fingerprint
 from mbtrpo.results.check import check_store
 from mbtrpo.results.store import ResultStore
 from mbtrpo.run.checkpoints import FORMAT, RunCheckpoints
 from mbtrpo.run.pipeline import run_experiment
 from mbtrpo.run.progress import Progress
 from tests.conftest import TINY, tiny_config
+from tests.sweep_helpers import REPO
 
 RESUMABLE = {
     "teacher.epochs": 4,
@@ -251,6 +253,15 @@ def test_the_source_fingerprint_follows_the_code_not_the_rest(tmp_path: Path) ->
     assert fingerprint(package) != first
     (package / "b.py").rename(package / "sub" / "b.py")
     assert fingerprint(package) == first
+    # The report's code is left out (no run imports it), at the top only.
+    (package / "report").mkdir()
+    (package / "report" / "tables.py").write_text("t = 1\n")
+    assert fingerprint(package) == first
+    (package / "sub" / "report").mkdir()
+    (package / "sub" / "report" / "tables.py").write_text("t = 1\n")
+    assert fingerprint(package) != first
+    shutil.rmtree(package / "sub" / "report")
+    assert fingerprint(package) == first
 
     # A user's task module counts; a linked folder's code too.
     task = tmp_path / "my_task.py"
@@ -268,6 +279,29 @@ def test_the_source_fingerprint_follows_the_code_not_the_rest(tmp_path: Path) ->
     # Code it cannot read matches nothing, not even itself in another process.
     (package / "gone.py").symlink_to(tmp_path / "missing.py")
     assert fingerprint(package) != fingerprint(package)
+
+
+def test_a_run_and_a_sweeps_trial_import_no_report_code(tmp_path: Path) -> None:
+    # What lets the fingerprint leave the report out (mbtrpo.provenance.NOT_COMPUTING): a run of
+    # every stage, in a process of its own, never imports it.
+    script = (
+        "import sys\n"
+        "import mbtrpo.sweep.trial\n"
+        "from mbtrpo.results.store import ResultStore\n"
+        "from mbtrpo.run.pipeline import run_experiment\n"
+        "from tests.conftest import tiny_config\n"
+        "config = tiny_config(method='mbtrpo', **{'transfer.labels': 'top-k', "
+        "'transfer.dagger_iterations': 1, 'transfer.dagger_rollouts': 1})\n"
+        f"result = run_experiment(config, ResultStore.open({str(tmp_path / 'r')!r}))\n"
+        "assert result.status == 'ok', result\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('mbtrpo.report', 'mbtrpo.cli'))))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=600, cwd=REPO
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.strip().splitlines()[-1] == "[]", done.stdout[-2000:]
+    assert "report" in NOT_COMPUTING
 
 
 def test_a_checkpoint_holds_plain_values_only_and_names_its_run(
@@ -393,7 +427,6 @@ def test_a_user_tasks_module_is_part_of_its_checkpoints_source() -> None:
     from mbtrpo.run.pipeline import _checkpoints
     from mbtrpo.sweep.files import import_task_modules
     from mbtrpo.tasks.base import task_source_file
-    from tests.sweep_helpers import REPO
 
     import_task_modules(["examples/pendulum_task.py"], REPO)
     assert task_source_file("pendulum") == (REPO / "examples" / "pendulum_task.py").resolve()
